@@ -23,9 +23,9 @@ os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
 
 import numpy as np  # noqa: E402
 
-from pipeline.camera import Intrinsics  # noqa: E402
+from pipeline.geometry.camera import Intrinsics  # noqa: E402
 from pipeline.reconstruct import backproject_depth, backproject_frames, ray_grid  # noqa: E402
-from pipeline.render import Renderer  # noqa: E402
+from pipeline.render.renderer import Renderer  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_tsdf import bunny_1m, sphere_poses  # noqa: E402

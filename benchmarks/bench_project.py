@@ -1,4 +1,4 @@
-"""Throughput of pipeline.camera.project against cv2.projectPoints (same points, same model).
+"""Throughput of pipeline.geometry.camera.project against cv2.projectPoints (same points, same model).
 
     .venv/bin/python benchmarks/bench_project.py [--points 1000000] [--repeats 7]
 
@@ -18,7 +18,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from pipeline.camera import Intrinsics, project  # noqa: E402
+from pipeline.geometry.camera import Intrinsics, project  # noqa: E402
 
 BYTES_PER_POINT = 3 * 8 + 2 * 8 + 8          # read xyz, write uv and z (float64)
 
@@ -74,7 +74,7 @@ def main() -> None:
     n = args.points
     print(f"points: {n}, distortion: 5 coefficients, best of {args.repeats} (numpy {np.__version__}, "
           f"OpenCV {cv2.__version__})")
-    print(f"pipeline.camera.project : {n / t_ours:12.4g} points/s  ({t_ours * 1e3:7.2f} ms)")
+    print(f"pipeline.geometry.camera.project : {n / t_ours:12.4g} points/s  ({t_ours * 1e3:7.2f} ms)")
     print(f"cv2.projectPoints       : {n / t_cv:12.4g} points/s  ({t_cv * 1e3:7.2f} ms)")
     print(f"ratio (ours / OpenCV)   : {t_cv / t_ours:12.2f} x")
     print(f"max |uv difference|     : {max_diff:12.3g} px")

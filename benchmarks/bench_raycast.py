@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from pipeline.camera import Intrinsics, look_at, pixel_grid, unproject
+from pipeline.geometry.camera import Intrinsics, look_at, pixel_grid, unproject
 from pipeline.compare.raycast import DepthCaster, available_backends
 
 REPO = Path(__file__).resolve().parents[1]
@@ -42,7 +42,7 @@ def _best_of(fn, repeat: int) -> float:
 
 
 def _meshes() -> list[tuple[str, trimesh.Trimesh, np.ndarray]]:
-    from pipeline.scene import load_scene
+    from pipeline.scene.loader import load_scene
 
     out = []
     default = REPO / "assets" / "default" / "scene.yaml"

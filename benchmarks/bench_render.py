@@ -47,9 +47,9 @@ def bare_pyrender_fps(scene_path: Path, frames: int) -> float:
     """The floor: pyrender alone, one renderer, one scene, only the camera node moves, nothing written."""
     import pyrender
 
-    from pipeline.camera import opengl_from_opencv, pyrender_camera_params
-    from pipeline.scene import load_scene
-    from pipeline.trajectory import trajectory_from_spec
+    from pipeline.geometry.camera import opengl_from_opencv, pyrender_camera_params
+    from pipeline.scene.loader import load_scene
+    from pipeline.scene.trajectory import trajectory_from_spec
 
     scene = load_scene(scene_path)
     poses = trajectory_from_spec(scene.trajectory, frames=frames).T_world_cam
@@ -71,7 +71,7 @@ def bare_pyrender_fps(scene_path: Path, frames: int) -> float:
 
 
 def camloop_fps(scene_path: Path, frames: int, workers: int, cull_back_faces: bool = False) -> float:
-    from pipeline.render_job import render_sequence
+    from pipeline.render.job import render_sequence
 
     out = Path(tempfile.mkdtemp(prefix="bench-render-"))
     try:

@@ -1,7 +1,7 @@
 """`python -m pipeline` is the same as the `camloop` command."""
 import sys
 
-from pipeline.cli import main
+from pipeline.cli.main import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -1,4 +1,4 @@
-"""pipeline.camera against independent oracles: OpenCV (projectPoints, undistortPoints, resize),
+"""pipeline.geometry.camera against independent oracles: OpenCV (projectPoints, undistortPoints, resize),
 pyrender's projection matrix, and plain K @ P algebra; hypothesis for the round trips."""
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from pipeline import camera
-from pipeline.camera import (
+from pipeline.geometry import camera
+from pipeline.geometry.camera import (
     Intrinsics,
     distort_normalized,
     look_at,

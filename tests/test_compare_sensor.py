@@ -32,7 +32,7 @@ depth_sensor:
 
 @pytest.fixture(scope="module")
 def sensor_seq(tmp_path_factory) -> Path:
-    from pipeline.render_job import render_sequence
+    from pipeline.render.job import render_sequence
 
     root = tmp_path_factory.mktemp("sensor")
     small_room(root)
@@ -79,7 +79,7 @@ def test_report_json_carries_the_figures_of_each_depth_kind(sensor_seq, tmp_path
 def test_distorted_kinect_like_render_agrees_with_default_options(tmp_path):
     """A sensor render with a distorted colour camera (Kinect v1 coefficients) and a depth camera beside
     it passes `camloop compare` as it comes: the resampling allowance follows from the manifest."""
-    from pipeline.render_job import render_sequence
+    from pipeline.render.job import render_sequence
 
     small_room(tmp_path)
     # 320x240: at thumbnail sizes silhouette pixels are too large a share for the default thresholds.
@@ -97,7 +97,7 @@ def test_distorted_kinect_like_render_agrees_with_default_options(tmp_path):
 @pytest.fixture(scope="module")
 def noisy_sensor_seq(tmp_path_factory) -> Path:
     """The Kinect v1 noise preset (lateral, axial, quantization, grazing, range) on a 320x240 rig."""
-    from pipeline.render_job import render_sequence
+    from pipeline.render.job import render_sequence
 
     root = tmp_path_factory.mktemp("noisy")
     small_room(root)

@@ -21,7 +21,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from pipeline.camera import Intrinsics
+from pipeline.geometry.camera import Intrinsics
 from pipeline.errors import CamloopError
 from pipeline.formats import io as fio
 from pipeline.formats import nerfstudio, sequence, tum, video

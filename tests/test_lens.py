@@ -16,9 +16,9 @@ import trimesh
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from pipeline.camera import Intrinsics, pixel_grid, project, unproject
+from pipeline.geometry.camera import Intrinsics, pixel_grid, project, unproject
 from pipeline.errors import CamloopError
-from pipeline.lens import (
+from pipeline.render.lens import (
     LensResampler,
     check_distortion_folds,
     distort_pixels,
@@ -135,7 +135,7 @@ def grid_of_squares(z: float = 2.0, n: int = 9, m: int = 7, pitch: float = 0.17,
 
 
 def test_distorted_render_agrees_with_project_and_opencv_on_mesh_vertices():
-    from pipeline.render import Renderer
+    from pipeline.render.renderer import Renderer
 
     z, half = 2.0, 0.05
     mesh = grid_of_squares(z=z, side=2 * half)
@@ -177,14 +177,14 @@ def test_distorted_render_agrees_with_project_and_opencv_on_mesh_vertices():
 
 
 def test_planar_depth_resampling_is_exact_on_a_slanted_plane_where_nearest_is_not():
-    from pipeline.render import Renderer
+    from pipeline.render.renderer import Renderer
 
     # A floor seen obliquely: z changes fast from row to row.
     floor = trimesh.creation.box(extents=[20, 20, 0.02])
     floor.apply_translation([0, 0, -0.01])
     intr = Intrinsics(160, 120, 130, 130, 79.5, 59.5, distortion=BARREL)
     lens = LensResampler.for_camera(intr)
-    from pipeline.camera import look_at
+    from pipeline.geometry.camera import look_at
 
     T_world_cam = look_at([0, -2.0, 1.2], [0, 1.0, 0.0])
     with Renderer([floor], lens.render) as renderer:
@@ -280,7 +280,7 @@ def small_room(folder: Path) -> None:
 
 def test_compare_passes_on_a_distorted_sequence_and_fails_when_its_coefficients_are_dropped(tmp_path):
     from pipeline.compare import Tolerances, compare_sequence
-    from pipeline.render_job import render_sequence
+    from pipeline.render.job import render_sequence
 
     small_room(tmp_path)
     (tmp_path / "scene.yaml").write_text(SEQ_SCENE)

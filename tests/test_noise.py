@@ -12,10 +12,10 @@ import pytest
 import trimesh
 from scipy import stats
 
-from pipeline.camera import Intrinsics, look_at, pixel_grid, unproject
+from pipeline.geometry.camera import Intrinsics, look_at, pixel_grid, unproject
 from pipeline.errors import CamloopError
-from pipeline.scene import load_scene, validate_noise
-from pipeline.sensor_noise import (
+from pipeline.scene.loader import load_scene, validate_noise
+from pipeline.render.noise import (
     NOISE_PRESETS,
     apply_noise,
     axial_sigma,
@@ -28,7 +28,7 @@ INTR = Intrinsics(160, 120, 130, 130, 79.5, 59.5)
 
 
 def render(meshes, T_world_cam, intr=INTR):
-    from pipeline.render import Renderer
+    from pipeline.render.renderer import Renderer
 
     with Renderer(meshes, intr) as renderer:
         return renderer.render_depth(T_world_cam).astype(np.float64)

@@ -13,8 +13,8 @@ import trimesh
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pipeline.camera import Intrinsics, look_at
-from pipeline.cli import main
+from pipeline.geometry.camera import Intrinsics, look_at
+from pipeline.cli.main import main
 from pipeline.formats.ply import read_ply, write_ply
 from pipeline.reconstruct import (
     PointAccumulator,
@@ -226,7 +226,7 @@ def test_mesh_ply_round_trips_through_trimesh_both_ways(tmp_path):
 @pytest.fixture(scope="module")
 def box_views():
     """A box rendered (noiseless float depth) from 32 views on a ring around it."""
-    from pipeline.render import Renderer
+    from pipeline.render.renderer import Renderer
 
     intr = Intrinsics(240, 180, 210.0, 210.0, 119.5, 89.5)
     poses = ring_poses(32, 0.8)
@@ -348,7 +348,7 @@ Y_UP_TO_Z_UP = (0.7071067811865476, 0.7071067811865476, 0.0, 0.0)  # +90 degrees
 
 def render(tmp: Path, mesh: Path, scale=1.0, t=(0, 0, 0), q=(1.0, 0.0, 0.0, 0.0), frames=12, radius=0.8,
            height=0.3) -> Path:
-    from pipeline.render_job import render_sequence
+    from pipeline.render.job import render_sequence
 
     scene = tmp / "scene.yaml"
     scene.write_text(SCENE.format(mesh=mesh, scale=scale, t=list(t), q=list(q), frames=frames, radius=radius,

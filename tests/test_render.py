@@ -1,6 +1,6 @@
-"""pipeline.render: depth is exact z, pixels land where camera.project says, masks, textures, lights.
+"""pipeline.render.renderer: depth is exact z, pixels land where camera.project says, masks, textures, lights.
 
-Oracles: analytic ray-plane and ray-sphere geometry, pipeline.camera.project/unproject (OpenCV
+Oracles: analytic ray-plane and ray-sphere geometry, pipeline.geometry.camera.project/unproject (OpenCV
 pinhole, independently tested in test_camera), trimesh ray casting (embree) and the mesh's own
 texture image sampled at the ray hit's UV.
 """
@@ -17,11 +17,11 @@ import trimesh
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pipeline import camera
-from pipeline.camera import Intrinsics, look_at, pixel_grid, project, unproject
-from pipeline.render import Renderer, depth_resolution
-from pipeline.scene import Scene, SceneLight, load_scene
-from pipeline.transforms import invert_transform, transform_points
+from pipeline.geometry import camera
+from pipeline.geometry.camera import Intrinsics, look_at, pixel_grid, project, unproject
+from pipeline.render.renderer import Renderer, depth_resolution
+from pipeline.scene.loader import Scene, SceneLight, load_scene
+from pipeline.geometry.transforms import invert_transform, transform_points
 
 REPO = Path(__file__).resolve().parents[1]
 INTR = Intrinsics(160, 120, 150.0, 150.0, 79.5, 59.5)
@@ -140,7 +140,7 @@ def _edge_errors(depth: np.ndarray, uv_corners: np.ndarray) -> np.ndarray:
 
 def _render_square(u0, v0, u1, v1):
     mesh = _quad_world(_rectangle(u0, v0, u1, v1), 1.7)
-    # The corners as pipeline.camera.project sees them (world -> extrinsic -> K).
+    # The corners as pipeline.geometry.camera.project sees them (world -> extrinsic -> K).
     uv, _ = project(mesh.vertices, invert_transform(T_WORLD_CAM), INTR)
     with Renderer([mesh], INTR) as renderer:
         return renderer.render(T_WORLD_CAM).depth, uv
@@ -277,7 +277,7 @@ def test_real_textured_mesh_renders_texture_colours_and_ray_cast_depth(shared_me
 
 
 def test_default_scene_every_frame_sees_geometry_with_texture():
-    from pipeline.trajectory import trajectory_from_spec
+    from pipeline.scene.trajectory import trajectory_from_spec
 
     scene = load_scene(REPO / "assets" / "default" / "scene.yaml")
     poses = trajectory_from_spec(scene.trajectory).T_world_cam
@@ -333,7 +333,7 @@ def test_scene_without_lights_and_ambient_is_black_and_default_rig_is_not():
 
 
 def test_importing_render_does_not_import_opengl():
-    code = "import sys, pipeline.render; sys.exit(int('pyrender' in sys.modules or 'OpenGL' in sys.modules))"
+    code = "import sys, pipeline.render.renderer; sys.exit(int('pyrender' in sys.modules or 'OpenGL' in sys.modules))"
     assert subprocess.run([sys.executable, "-c", code], cwd=REPO).returncode == 0
 
 
@@ -375,9 +375,9 @@ def test_instance_ids_above_255_survive_the_colour_encoding():
 _DIGEST_SCRIPT = """
 import hashlib
 import numpy as np, trimesh
-from pipeline.camera import Intrinsics, look_at
-from pipeline.render import Renderer
-from pipeline.scene import Scene, SceneLight
+from pipeline.geometry.camera import Intrinsics, look_at
+from pipeline.render.renderer import Renderer
+from pipeline.scene.loader import Scene, SceneLight
 rng = np.random.default_rng(7)
 meshes = [trimesh.creation.icosphere(subdivisions=3, radius=0.5), trimesh.creation.box(extents=(3, 3, 0.1))]
 meshes[1].apply_translation([0, 0, -0.6])

@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 import trimesh
 
-from pipeline.camera import Intrinsics, look_at, pixel_grid, project, unproject
+from pipeline.geometry.camera import Intrinsics, look_at, pixel_grid, project, unproject
 from pipeline.errors import CamloopError
-from pipeline.lens import LensResampler
-from pipeline.rgbd import (
+from pipeline.render.lens import LensResampler
+from pipeline.render.rig import (
     DepthRig,
     align_depth_to_color,
     alignment_picture,
@@ -25,9 +25,9 @@ from pipeline.rgbd import (
     occlusion_mask,
     save_alignment_picture,
 )
-from pipeline.rotations import matrix_from_rotvec
-from pipeline.scene import load_scene
-from pipeline.transforms import invert_transform, transform_from
+from pipeline.geometry.rotations import matrix_from_rotvec
+from pipeline.scene.loader import load_scene
+from pipeline.geometry.transforms import invert_transform, transform_from
 from scenes import write_small_room
 
 COLOR = Intrinsics(320, 240, 260, 260, 159.5, 119.5)
@@ -55,7 +55,7 @@ def rig_meshes() -> list[trimesh.Trimesh]:
 
 def render_depths(meshes, color: Intrinsics, depth: Intrinsics, T_color_depth: np.ndarray,
                   depth_lens: LensResampler | None = None) -> tuple[np.ndarray, np.ndarray]:
-    from pipeline.render import Renderer
+    from pipeline.render.renderer import Renderer
 
     with Renderer(meshes, color) as rc, Renderer(meshes, depth_lens.render if depth_lens else depth) as rd:
         z_color = rc.render_depth(T_WORLD_CAM)
@@ -337,7 +337,7 @@ depth_sensor:
 def test_render_job_writes_raw_aligned_and_ground_truth_depth_and_resumes_to_the_same_bytes(tmp_path):
     from pipeline.formats.io import read_depth_png
     from pipeline.formats.sequence import read_sequence
-    from pipeline.render_job import JOB_FILE, plan_render, render_sequence
+    from pipeline.render.job import JOB_FILE, plan_render, render_sequence
 
     small_room(tmp_path)
     scene = tmp_path / "scene.yaml"
@@ -374,7 +374,7 @@ def test_render_job_writes_raw_aligned_and_ground_truth_depth_and_resumes_to_the
 
 def test_without_noise_the_aligned_depth_matches_the_ground_truth_depth(tmp_path):
     from pipeline.formats.sequence import read_sequence
-    from pipeline.render_job import render_sequence
+    from pipeline.render.job import render_sequence
 
     small_room(tmp_path)
     scene = tmp_path / "scene.yaml"

@@ -1,4 +1,4 @@
-"""pipeline.rotations against independent oracles: scipy's Rotation / Slerp, OpenCV's Rodrigues,
+"""pipeline.geometry.rotations against independent oracles: scipy's Rotation / Slerp, OpenCV's Rodrigues,
 scipy.linalg.expm, the Kabsch solution of Rotation.align_vectors, and the textbook slerp formula.
 
 scipy quaternions are scalar last (x, y, z, w); ours are scalar first: converted here only.
@@ -16,7 +16,7 @@ from hypothesis.extra.numpy import arrays
 from scipy.linalg import expm
 from scipy.spatial.transform import Rotation, Slerp
 
-from pipeline import rotations as rot
+from pipeline.geometry import rotations as rot
 
 TOL = 1e-9
 SEQUENCES = ["xyz", "xzy", "yxz", "yzx", "zxy", "zyx", "xyx", "xzx", "yxy", "yzy", "zxz", "zyz"]

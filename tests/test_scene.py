@@ -1,4 +1,4 @@
-"""pipeline.scene: the YAML scene file -> Scene, with errors that name the file and the key path.
+"""pipeline.scene.loader: the YAML scene file -> Scene, with errors that name the file and the key path.
 
 Oracles: scipy's Rotation (mesh poses), trimesh's own export/load (glTF Y-up files), the
 trajectory module (the validated spec must be what it consumes), the generator script (the
@@ -19,9 +19,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from pipeline.camera import Intrinsics
+from pipeline.geometry.camera import Intrinsics
 from pipeline.errors import CamloopError
-from pipeline.scene import TRAJECTORY_DEFAULTS, Scene, SceneLight, default_lights, load_scene, validate_trajectory
+from pipeline.scene.loader import TRAJECTORY_DEFAULTS, Scene, SceneLight, default_lights, load_scene, validate_trajectory
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -206,7 +206,7 @@ TRAJECTORIES = [
 
 @pytest.mark.parametrize("spec", TRAJECTORIES, ids=lambda s: s["type"])
 def test_validated_trajectory_is_what_trajectory_from_spec_consumes(spec):
-    from pipeline.trajectory import trajectory_from_spec
+    from pipeline.scene.trajectory import trajectory_from_spec
 
     out = validate_trajectory(spec)
     assert all(out[key] == value for key, value in spec.items())     # given values kept as given
@@ -215,7 +215,7 @@ def test_validated_trajectory_is_what_trajectory_from_spec_consumes(spec):
 
 
 def test_trajectory_defaults_agree_with_trajectory_module():
-    from pipeline.trajectory import SPEC_DEFAULTS
+    from pipeline.scene.trajectory import SPEC_DEFAULTS
 
     for key, value in TRAJECTORY_DEFAULTS.items():
         expected = SPEC_DEFAULTS[key]

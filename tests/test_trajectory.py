@@ -1,4 +1,4 @@
-"""pipeline.trajectory: keyframe paths (Slerp + line / Catmull-Rom), orbits, random views, random SO(3).
+"""pipeline.scene.trajectory: keyframe paths (Slerp + line / Catmull-Rom), orbits, random views, random SO(3).
 
 Oracles: scipy.spatial.transform (Rotation, Slerp), scipy.stats KS tests against the analytic
 distributions, the Barry-Goldman pyramid (a different formulation of Catmull-Rom), and geometry
@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from scipy import stats
 from scipy.spatial.transform import Rotation, Slerp
 
-from pipeline.trajectory import (
+from pipeline.scene.trajectory import (
     Trajectory,
     catmull_rom,
     keyframe_trajectory,

@@ -1,4 +1,4 @@
-"""pipeline.transforms against independent oracles: numpy's general inverse and matrix products,
+"""pipeline.geometry.transforms against independent oracles: numpy's general inverse and matrix products,
 scipy.linalg.expm of the twist matrix, scipy's RigidTransform exponential coordinates, scipy's
 Rotation.apply and Slerp.
 """
@@ -12,8 +12,8 @@ from hypothesis.extra.numpy import arrays
 from scipy.linalg import expm
 from scipy.spatial.transform import RigidTransform, Rotation, Slerp
 
-from pipeline import rotations as rot
-from pipeline import transforms as tf
+from pipeline.geometry import rotations as rot
+from pipeline.geometry import transforms as tf
 
 TOL = 1e-9
 property_settings = settings(max_examples=60, deadline=None)

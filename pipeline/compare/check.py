@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.camera import Intrinsics, project
+from pipeline.geometry.camera import Intrinsics, project
 from pipeline.compare.metrics import (
     ShiftEstimate,
     combine_shift_estimates,
@@ -43,8 +43,8 @@ from pipeline.compare.metrics import (
 from pipeline.compare.raycast import BACKENDS, DepthCaster
 from pipeline.errors import CamloopError
 from pipeline.progress import progress_bar
-from pipeline.transforms import invert_transform
-from pipeline.render import DEFAULT_ZFAR, DEFAULT_ZNEAR
+from pipeline.geometry.transforms import invert_transform
+from pipeline.render.renderer import DEFAULT_ZFAR, DEFAULT_ZNEAR
 
 __all__ = ["CompareReport", "FramePicture", "Tolerances", "compare_sequence", "GL_FLIP"]
 
@@ -91,7 +91,7 @@ class Tolerances:
         remapping a pinhole render with nearest-neighbour depth: about 0.5 source pixels); widens
         the budget by ``position_px |grad z|`` and the edge test to ``max(edge_eps_px, position_px)``.
     znear_m, zfar_m : float
-        The renderer's clipping planes (pipeline.render defaults), for the depth-buffer term. Left
+        The renderer's clipping planes (pipeline.render.renderer defaults), for the depth-buffer term. Left
         at the defaults, manifest.json's ``renderer`` block (when present) supplies them.
     aligned_median_mm, aligned_p99_mm : float
         Noiseless sensor depth (aligned depth/, raw depth_raw/ of a distorted or lower-resolution
@@ -579,7 +579,7 @@ _MODEL_CAUSES = ("axis_flip", "ray_distance", "depth_scale", "distortion_missing
 # --------------------------------------------------------------------------------------------- sequence
 
 def _load_scene_mesh(seq, scene_path: str | Path | None):
-    from pipeline.scene import load_scene
+    from pipeline.scene.loader import load_scene
 
     if scene_path is None:
         if seq.scene_file is None:

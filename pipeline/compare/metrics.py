@@ -23,9 +23,9 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.camera import project
-from pipeline.sensor_noise import depth_edges
-from pipeline.transforms import invert_transform
+from pipeline.geometry.camera import project
+from pipeline.render.noise import depth_edges
+from pipeline.geometry.transforms import invert_transform
 
 __all__ = [
     "ShiftEstimate",
@@ -207,7 +207,7 @@ def depth_budget(z_analytic: Any, depth_scale: float, znear: float, zfar: float,
     -------
     (H, W) float64
     """
-    from pipeline.render import depth_resolution
+    from pipeline.render.renderer import depth_resolution
 
     za = np.asarray(z_analytic, dtype=np.float64)
     budget = 0.5 / depth_scale + 2.0 * depth_resolution(za, znear, zfar)
@@ -519,7 +519,7 @@ def sample_depth_bilinear(depth: Any, uv: Any, max_rel_spread: float = 0.05) -> 
 
 def _near_depth_edge(z: np.ndarray, radius_px: int, ratio: float = 0.05) -> np.ndarray:
     """(H, W) bool: pixels within ``radius_px`` (4-connected steps) of a depth discontinuity
-    (:func:`pipeline.sensor_noise.depth_edges`)."""
+    (:func:`pipeline.render.noise.depth_edges`)."""
     from scipy.ndimage import binary_dilation
 
     edge = depth_edges(z, ratio)
@@ -529,7 +529,7 @@ def _near_depth_edge(z: np.ndarray, radius_px: int, ratio: float = 0.05) -> np.n
 def points_check(points_world: Any, T_world_cam: Any, intrinsics, z_rendered: Any, z_analytic: Any,
                  visibility_m: float = 0.01, agree_m: float = 1e-4, budget: Any | None = None,
                  edge_px: float = 0.0) -> dict[str, Any]:
-    """Project surface points with ``pipeline.camera.project`` and z-test them against a depth PNG.
+    """Project surface points with ``pipeline.geometry.camera.project`` and z-test them against a depth PNG.
 
     A point is *seen by the model* when its projected z agrees (within ``agree_m``) with the ray-cast
     depth bilinearly sampled at its ``(u, v)``: it is the first surface there and not on an edge (so

@@ -1,7 +1,7 @@
 """Analytic depth: one ray per pixel centre through the camera model, cast against the scene's triangles.
 
 The ray of pixel ``(u, v)`` is ``d_cam = unproject((u, v), 1)`` = ``(x, y, 1)`` with ``(x, y)`` the
-undistorted normalized coordinates (so lens distortion is undone exactly as ``pipeline.camera`` does it),
+undistorted normalized coordinates (so lens distortion is undone exactly as ``pipeline.geometry.camera`` does it),
 rotated to the world by ``T_world_cam``: ``d_world = R d_cam``, from the camera centre ``o = t``.
 
 Which triangle a ray hits first comes from embree (``embreex``, float32, the fast path) or from
@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import trimesh
 
-from pipeline.camera import Intrinsics, pixel_grid, unproject
+from pipeline.geometry.camera import Intrinsics, pixel_grid, unproject
 
 __all__ = ["BACKENDS", "DepthCaster", "available_backends", "ray_directions_cam"]
 

@@ -1,6 +1,6 @@
 """Checks of an RGB-D sensor sequence's measured depth: the aligned depth/ and the raw depth_raw/.
 
-A sensor sequence (pipeline.rgbd) holds three depth images per frame: ``depth_gt/`` (the exact depth
+A sensor sequence (pipeline.render.rig) holds three depth images per frame: ``depth_gt/`` (the exact depth
 of the colour camera, checked strictly by :mod:`pipeline.compare.check`), ``depth/`` (the depth
 sensor's measurement aligned into the colour camera) and ``depth_raw/`` (the depth camera's own
 image). The aligned depth cannot be exact everywhere: the depth camera sits elsewhere, so
@@ -40,9 +40,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from pipeline.camera import Intrinsics, project_points_cam
-from pipeline.sensor_noise import depth_edges
-from pipeline.transforms import invert_transform
+from pipeline.geometry.camera import Intrinsics, project_points_cam
+from pipeline.render.noise import depth_edges
+from pipeline.geometry.transforms import invert_transform
 
 __all__ = ["DROPOUT_MODELS", "noise_sigma", "depth_camera_sees", "discontinuities", "dilate",
            "measured_depth_statistics", "dropout_mask", "plain_splat_cracks", "surfel_normals_unreliable"]
@@ -52,7 +52,7 @@ DROPOUT_MODELS = ("lateral", "grazing", "range", "dark")
 
 MM = 1000.0
 SURFEL_STRAIGHT_DEG = 10.0
-"""The alignment's single-face test (pipeline.sensor_noise.normals_from_depth, strict): two consecutive
+"""The alignment's single-face test (pipeline.render.noise.normals_from_depth, strict): two consecutive
 depth differences along an axis within this angle."""
 
 
@@ -74,7 +74,7 @@ def noise_sigma(z: Any, models: Mapping[str, Any] | None, theta: Any = None, foc
     -------
     sigma : array like ``z``, float64
     """
-    from pipeline.sensor_noise import axial_sigma
+    from pipeline.render.noise import axial_sigma
 
     z = np.asarray(z, dtype=np.float64)
     var = np.zeros_like(z)
@@ -93,7 +93,7 @@ def noise_sigma(z: Any, models: Mapping[str, Any] | None, theta: Any = None, foc
 
 def discontinuities(z: Any, rel: float = 0.05) -> np.ndarray:
     """(H, W) bool: silhouettes and occlusion edges of a depth image, by the rule the noise models use
-    (:func:`pipeline.sensor_noise.depth_edges`: a 4-neighbour misses where the pixel hits, or the
+    (:func:`pipeline.render.noise.depth_edges`: a 4-neighbour misses where the pixel hits, or the
     depths differ by more than ``rel`` of the nearer one)."""
     return depth_edges(np.asarray(z, dtype=np.float64), rel)
 
@@ -303,9 +303,9 @@ def measured_depth_statistics(z_measured: Any, z_analytic: Any, budget: np.ndarr
 def lateral_band_radius(z_clean: np.ndarray, intrinsics, lateral: Mapping[str, Any]) -> int:
     """Pixels of the band in which the lateral model jittered a depth camera image.
 
-    The same rule as :func:`pipeline.sensor_noise.add_lateral_noise` inside ``apply_noise``:
-    ``ceil(3 max sigma_L(theta))`` over the :func:`~pipeline.sensor_noise.depth_edges` pixels of the
-    clean image, with the viewing angles of :func:`~pipeline.sensor_noise.viewing_angles`. One grazing
+    The same rule as :func:`pipeline.render.noise.add_lateral_noise` inside ``apply_noise``:
+    ``ceil(3 max sigma_L(theta))`` over the :func:`~pipeline.render.noise.depth_edges` pixels of the
+    clean image, with the viewing angles of :func:`~pipeline.render.noise.viewing_angles`. One grazing
     edge pixel widens the whole band (sigma_L grows like theta / (pi/2 - theta)).
 
     Parameters
@@ -316,7 +316,7 @@ def lateral_band_radius(z_clean: np.ndarray, intrinsics, lateral: Mapping[str, A
         The depth camera.
     lateral : camera.json ``noise.models.lateral`` (a_px, b_px, edge_ratio).
     """
-    from pipeline.sensor_noise import depth_edges, lateral_sigma_px, viewing_angles
+    from pipeline.render.noise import depth_edges, lateral_sigma_px, viewing_angles
 
     edges = depth_edges(z_clean, lateral.get("edge_ratio", 0.05))
     if not edges.any():

@@ -20,7 +20,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from pipeline.camera import Intrinsics, nerfstudio_intrinsics, opencv_from_opengl, opengl_from_opencv
+from pipeline.geometry.camera import Intrinsics, nerfstudio_intrinsics, opencv_from_opengl, opengl_from_opencv
 from pipeline.errors import CamloopError
 from pipeline.formats.io import DEPTH_SCALE
 

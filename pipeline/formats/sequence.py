@@ -12,7 +12,7 @@ Layout (one folder)::
     scene.yaml            copy of the scene file
     manifest.json         seed, scene_file, package versions, sha256 of every other file (written last)
 
-With a depth sensor or depth noise (pipeline.rgbd), also (same PNG format and depth_scale)::
+With a depth sensor or depth noise (pipeline.render.rig), also (same PNG format and depth_scale)::
 
     depth_gt/000000.png   the exact depth of the colour camera (ground truth, registered to rgb)
     depth_raw/000000.png  the depth sensor's own image (its intrinsics and pose), noisy; only with a
@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.camera import Intrinsics
+from pipeline.geometry.camera import Intrinsics
 from pipeline.errors import CamloopError
 from pipeline.formats.io import (
     DEPTH_SCALE,
@@ -163,7 +163,7 @@ def camera_dict(intrinsics: Intrinsics, depth_scale: float = DEPTH_SCALE,
                 extra: dict[str, Any] | None = None) -> dict[str, Any]:
     """The content of camera.json: intrinsics fields, K, depth_scale and the conventions block.
 
-    ``extra`` adds top-level keys (the depth sensor and noise blocks of pipeline.rgbd); it must not
+    ``extra`` adds top-level keys (the depth sensor and noise blocks of pipeline.render.rig); it must not
     shadow the standard ones.
     """
     data = intrinsics.to_dict()
@@ -559,7 +559,7 @@ def read_sequence(
 
 
 def _sensor_fields(camera: dict | None, camera_path: Path, root: Path, depth_paths: list[Path]) -> dict[str, Any]:
-    """The depth-sensor entries of camera.json (pipeline.rgbd) as Sequence fields."""
+    """The depth-sensor entries of camera.json (pipeline.render.rig) as Sequence fields."""
     out: dict[str, Any] = {}
     if not camera:
         return out

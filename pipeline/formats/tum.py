@@ -25,8 +25,8 @@ import numpy as np
 
 from pipeline.errors import CamloopError
 from pipeline.formats.io import atomic_write_text
-from pipeline.rotations import matrix_from_quaternion, quaternion_from_matrix
-from pipeline.transforms import check_rigid_transform
+from pipeline.geometry.rotations import matrix_from_quaternion, quaternion_from_matrix
+from pipeline.geometry.transforms import check_rigid_transform
 
 MAX_DIFFERENCE = 0.02
 """associate.py's default: largest |t_rgb - t_depth| (seconds) of an associated pair."""

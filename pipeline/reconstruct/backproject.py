@@ -22,7 +22,7 @@ from functools import lru_cache
 import numba
 import numpy as np
 
-from pipeline.camera import Intrinsics, pixel_grid, unproject
+from pipeline.geometry.camera import Intrinsics, pixel_grid, unproject
 
 __all__ = ["BackProjection", "ray_grid", "backproject_depth", "backproject_frames", "camera_centres"]
 

@@ -18,7 +18,7 @@ Point-to-surface distance
     It never underestimates, and it is exact whenever the closest triangle is among the candidates
     (the test suite checks it against trimesh's exact but slow ``proximity.closest_point``).
 Depth agreement
-    The reconstructed mesh re-rendered from the sequence's poses (pipeline.render) against the frames'
+    The reconstructed mesh re-rendered from the sequence's poses (pipeline.render.renderer) against the frames'
     depth, with the figures of the compare tool (pipeline.compare.metrics): median / p99 |dz| where
     both see a surface, and the IoU of the "sees a surface" masks.
 """
@@ -33,8 +33,8 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
-from pipeline.camera import Intrinsics, project
-from pipeline.transforms import invert_transform
+from pipeline.geometry.camera import Intrinsics, project
+from pipeline.geometry.transforms import invert_transform
 
 __all__ = [
     "SurfaceDistance",
@@ -273,7 +273,7 @@ def rerender_depth_figures(mesh: trimesh.Trimesh, intrinsics: Intrinsics, T_worl
         the per-frame median and p99, mean IoU, worst IoU).
     """
     from pipeline.compare.metrics import depth_statistics, silhouette_statistics
-    from pipeline.render import Renderer
+    from pipeline.render.renderer import Renderer
 
     per_frame = []
     with Renderer([mesh], intrinsics) as renderer:

@@ -43,7 +43,7 @@ import numpy as np
 import trimesh
 from skimage.measure import marching_cubes
 
-from pipeline.camera import Intrinsics
+from pipeline.geometry.camera import Intrinsics
 
 from .backproject import ray_grid
 from .voxels import check_voxel_size, pack_keys, unpack_keys

@@ -28,7 +28,7 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
-from pipeline.camera import Intrinsics
+from pipeline.geometry.camera import Intrinsics
 from pipeline.formats.io import atomic_write_bytes
 
 from .backproject import ray_grid

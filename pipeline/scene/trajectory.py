@@ -26,10 +26,10 @@ from typing import Any, Callable
 
 import numpy as np
 
-from pipeline.camera import look_at as _look_at
-from pipeline.camera import look_at_degeneracy
-from pipeline.rotations import canonical_quaternion, matrix_from_quaternion, quaternion_from_matrix, slerp
-from pipeline.transforms import transform_from
+from pipeline.geometry.camera import look_at as _look_at
+from pipeline.geometry.camera import look_at_degeneracy
+from pipeline.geometry.rotations import canonical_quaternion, matrix_from_quaternion, quaternion_from_matrix, slerp
+from pipeline.geometry.transforms import transform_from
 
 __all__ = [
     "Trajectory",

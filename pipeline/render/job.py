@@ -12,7 +12,7 @@ Reproducibility and resume:
   the end, from the trajectory and the PNGs on disk; the job file is removed last. So a run that was killed
   and resumed ends byte-identical to one that never stopped.
 
-The sensor (pipeline.rgbd.SensorRenderer) takes over when the scene asks for more than a pinhole camera:
+The sensor (pipeline.render.rig.SensorRenderer) takes over when the scene asks for more than a pinhole camera:
 camera distortion (render wider, resample), a ``depth_sensor`` (depth rendered from its own pose
 ``T_world_cam @ T_color_depth`` and intrinsics, written to depth_raw/, aligned into colour for depth/),
 ``noise`` (seeded per frame from ``(seed, frame index)``, so resumed and parallel runs match). Then
@@ -30,15 +30,15 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.camera import Intrinsics
+from pipeline.geometry.camera import Intrinsics
 from pipeline.errors import CamloopError
 from pipeline.formats.io import atomic_write_text
 from pipeline.formats.sequence import SequenceWriter
 from pipeline.progress import progress_bar
-from pipeline.render import DEFAULT_ZFAR, DEFAULT_ZNEAR
-from pipeline.scene import Scene, load_scene
-from pipeline.sensor_noise import NOISE_MODELS
-from pipeline.trajectory import Trajectory, trajectory_from_spec
+from pipeline.render.renderer import DEFAULT_ZFAR, DEFAULT_ZNEAR
+from pipeline.scene.loader import Scene, load_scene
+from pipeline.render.noise import NOISE_MODELS
+from pipeline.scene.trajectory import Trajectory, trajectory_from_spec
 
 JOB_FILE = ".camloop-job.json"
 VIDEO_NAME = "flythrough.mp4"
@@ -112,7 +112,7 @@ def _sensor_plan(scene: Scene, intrinsics: Intrinsics, seed: int, file: str) -> 
     Checks here, before anything is written, that each distorted camera can be resampled (its
     undistorted footprint fits a render).
     """
-    from pipeline.lens import render_intrinsics
+    from pipeline.render.lens import render_intrinsics
 
     ds, noise_on = scene.depth_sensor, _noise_on(scene.noise)
     for key, intr in (("camera", intrinsics), ("depth_sensor", ds.intrinsics if ds else None)):
@@ -138,7 +138,7 @@ def _sensor_plan(scene: Scene, intrinsics: Intrinsics, seed: int, file: str) -> 
             "alignment": "depth pixels back-projected (depth intrinsics), moved by T_color_depth, projected "
                          "(colour intrinsics), surfel-splatted (each colour pixel takes the depth pixel whose "
                          "plane its ray meets inside that pixel), z-buffered (nearest surface wins); pixels no "
-                         "depth pixel reaches are 0 (pipeline.rgbd.align_depth_to_color)",
+                         "depth pixel reaches are 0 (pipeline.render.rig.align_depth_to_color)",
         })
         extra["depth_sensor"] = block
     if noise_on:
@@ -267,17 +267,17 @@ def _writer(plan: RenderPlan) -> SequenceWriter:
 
 class _FrameMaker:
     """Renders frame i of a plan: the plain Renderer for a pinhole camera without depth sensor or
-    noise (the default output, unchanged), else the RGB-D sensor of pipeline.rgbd."""
+    noise (the default output, unchanged), else the RGB-D sensor of pipeline.render.rig."""
 
     def __init__(self, plan: RenderPlan, scene: Scene):
         self.plan = plan
         self._sensor = self._renderer = None
         if plan.sensor:
-            from pipeline.rgbd import SensorRenderer
+            from pipeline.render.rig import SensorRenderer
 
             self._sensor = SensorRenderer(scene, plan.intrinsics, seed=plan.seed)
         else:
-            from pipeline.render import Renderer
+            from pipeline.render.renderer import Renderer
 
             self._renderer = Renderer(scene, plan.intrinsics, cull_back_faces=plan.cull_back_faces)
 

@@ -29,7 +29,7 @@ import warnings
 
 import numpy as np
 
-from pipeline._validate import as_array as _as_array, first_index as _first_index, format_value as _format_value, label as _label
+from pipeline.checks import as_array as _as_array, first_index as _first_index, format_value as _format_value, label as _label
 
 __all__ = [
     "GimbalLockWarning",
@@ -1021,7 +1021,7 @@ def slerp(q0, q1, t, shortest: bool = True) -> np.ndarray:
     See Also
     --------
     nlerp : cheaper, not constant velocity.
-    pipeline.transforms.interpolate_transforms : slerp for rotations + lerp for translations.
+    pipeline.geometry.transforms.interpolate_transforms : slerp for rotations + lerp for translations.
     """
     q0 = _unit_quaternion(q0, "q0")
     q1 = _unit_quaternion(q1, "q1")

@@ -2,7 +2,7 @@
 
 Each model is a small pure function of a depth image (z along the optical axis in metres, 0 = no
 surface, CONVENTIONS.md); :func:`apply_noise` runs the enabled ones of a validated ``noise:`` section
-(``pipeline.scene``) in this order, each from its own random stream
+(``pipeline.scene.loader``) in this order, each from its own random stream
 ``numpy.random.default_rng([seed, frame, k])`` (k = the model's place in :data:`NOISE_MODELS`, from 1),
 so a frame's noise depends only on (seed, frame index) -- resumed and parallel renders match -- and
 switching one model on or off leaves the others' noise unchanged:
@@ -61,7 +61,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from pipeline.camera import Intrinsics, pixel_grid, unproject
+from pipeline.geometry.camera import Intrinsics, pixel_grid, unproject
 
 __all__ = [
     "NOISE_MODELS",
@@ -470,7 +470,7 @@ def apply_noise(depth: Any, spec: Mapping[str, Any], intrinsics: Intrinsics, *, 
     depth : (H, W) float
         Clean z in metres from the depth sensor (0 = no surface).
     spec : mapping
-        ``Scene.noise`` (``pipeline.scene`` validates it and expands presets): for each name of
+        ``Scene.noise`` (``pipeline.scene.loader`` validates it and expands presets): for each name of
         :data:`NOISE_MODELS`, a dict of parameters or None (off). Other keys (preset, seed) are
         ignored here.
     intrinsics : Intrinsics

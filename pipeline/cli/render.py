@@ -33,7 +33,7 @@ def register(sub) -> None:
 
 
 def run_render(scene, out, args) -> int:
-    from pipeline.render_job import render_sequence
+    from pipeline.render.job import render_sequence
 
     path = render_sequence(scene, out, frames=args.frames, fps=args.fps, width=args.width,
                            height=args.height, seed=args.seed, video=args.video, workers=args.workers,

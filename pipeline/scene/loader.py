@@ -26,8 +26,8 @@ Keys (``*`` = required)
 ``camera`` * : ``width``, ``height`` (1..16384), ``fx`` (> 0), ``fy`` (default fx), ``cx``, ``cy``
     (default centred, ``(W - 1) / 2``), ``skew`` (default 0), ``distortion`` (OpenCV
     ``[k1, k2, p1, p2[, k3[, k4, k5, k6]]]``, optional; it must not fold the image: the distortion
-    map must be monotonic over it, :func:`pipeline.lens.check_distortion_folds`)
-    -> :class:`pipeline.camera.Intrinsics`.
+    map must be monotonic over it, :func:`pipeline.render.lens.check_distortion_folds`)
+    -> :class:`pipeline.geometry.camera.Intrinsics`.
 ``trajectory`` * : the section of docs/ARCHITECTURE.md; ``type`` keyframes (default) | orbit |
     sphere | random_rotation. Common: ``frames`` (1..100000, default 60), ``fps`` (> 0, default
     30), ``t0`` (default 0), ``up`` (non-zero, default [0, 0, 1]). keyframes: ``keyframes`` * (>= 1 of ``{position *, look_at | rotation_wxyz}``),
@@ -36,7 +36,7 @@ Keys (``*`` = required)
     ``radius_min`` *, ``radius_max`` * (0 < min <= max), ``center``, ``min_elevation_deg``,
     ``max_elevation_deg`` (-90 <= min <= max <= 90), ``radius_distribution`` (volume | uniform).
     random_rotation: ``position``. Kept as a plain dict with the defaults filled in (the same
-    defaults as ``pipeline.trajectory.SPEC_DEFAULTS``); trajectory.py turns it into poses.
+    defaults as ``pipeline.scene.trajectory.SPEC_DEFAULTS``); trajectory.py turns it into poses.
 ``lights`` : list of ``{type * (directional | point | spot), color [r, g, b] in [0, 1]
     (default white), intensity (> 0; default 3 for directional, 10 for point/spot), frame
     (world | camera; default world), position, direction | look_at, inner_cone_deg,
@@ -50,14 +50,14 @@ Keys (``*`` = required)
 ``ambient`` : ``[r, g, b]`` in [0, 1], default ``[0.3, 0.3, 0.3]``.
 ``background`` : ``[r, g, b(, a)]`` in [0, 1], default black ``[0, 0, 0, 1]``.
 ``depth_sensor`` : a depth camera beside the colour camera -> :class:`DepthSensor`. ``preset``
-    (kinect_v1 | realsense_d435, :data:`pipeline.sensor_noise.DEPTH_SENSOR_PRESETS`) fills every key;
+    (kinect_v1 | realsense_d435, :data:`pipeline.render.noise.DEPTH_SENSOR_PRESETS`) fills every key;
     keys given override it (``width``/``height`` alone rescale the preset's intrinsics exactly).
     ``width`` *, ``height`` *, ``fx`` *, ``fy``, ``cx``, ``cy``, ``skew``, ``distortion`` as in
     ``camera``; ``T_color_depth``: the depth camera's pose in the colour camera frame
     (``p_color = T_color_depth p_depth``), ``{translation: [x, y, z], rotation_wxyz: [w, x, y, z]}``
     or a 4x4 matrix that must be rigid; default identity. ``hole_filling``: ``{mode: farthest |
     nearest, size: 3 (odd, 3..15), iterations: 1 (1..10)}``, applied to the aligned depth; default off.
-``noise`` : depth noise models (:mod:`pipeline.sensor_noise`), each optional; ``preset`` (kinect_v1 |
+``noise`` : depth noise models (:mod:`pipeline.render.noise`), each optional; ``preset`` (kinect_v1 |
     realsense_d435) turns on its models, a model given as a mapping overrides the preset's keys and
     ``false`` turns a model off. ``seed`` (>= 0; default the job's ``--seed``). Models and keys
     (numbers >= 0): ``lateral {a_px *, b_px, edge_ratio (> 0)}``, ``axial {a *, b *, z0, c}``,
@@ -93,12 +93,12 @@ import yaml
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, Strict, ValidationError, field_validator, model_validator
 from pydantic_core import PydanticCustomError
 
-from pipeline.camera import Intrinsics, look_at_degeneracy
+from pipeline.geometry.camera import Intrinsics, look_at_degeneracy
 from pipeline.errors import CamloopError
-from pipeline.lens import check_distortion_folds
-from pipeline.rotations import matrix_from_quaternion
-from pipeline.sensor_noise import DEPTH_SENSOR_PRESETS, NOISE_MODELS, NOISE_PRESETS
-from pipeline.transforms import check_rigid_transform, transform_from
+from pipeline.render.lens import check_distortion_folds
+from pipeline.geometry.rotations import matrix_from_quaternion
+from pipeline.render.noise import DEPTH_SENSOR_PRESETS, NOISE_MODELS, NOISE_PRESETS
+from pipeline.geometry.transforms import check_rigid_transform, transform_from
 
 __all__ = [
     "Scene",
@@ -796,9 +796,9 @@ class DepthSensor:
         Rigid pose of the depth camera in the colour camera frame: ``p_color = T_color_depth p_depth``;
         the depth camera's world pose is ``T_world_cam @ T_color_depth``.
     preset : str or None
-        The preset the section started from (:data:`pipeline.sensor_noise.DEPTH_SENSOR_PRESETS`).
+        The preset the section started from (:data:`pipeline.render.noise.DEPTH_SENSOR_PRESETS`).
     hole_filling : dict or None
-        ``{mode, size, iterations}`` for :func:`pipeline.rgbd.fill_holes` on the aligned depth; None = off.
+        ``{mode, size, iterations}`` for :func:`pipeline.render.rig.fill_holes` on the aligned depth; None = off.
     """
 
     intrinsics: Intrinsics
@@ -808,7 +808,7 @@ class DepthSensor:
 
     def __post_init__(self) -> None:
         if not isinstance(self.intrinsics, Intrinsics):
-            raise ValueError(f"intrinsics: must be a pipeline.camera.Intrinsics, got {type(self.intrinsics).__name__}")
+            raise ValueError(f"intrinsics: must be a pipeline.geometry.camera.Intrinsics, got {type(self.intrinsics).__name__}")
         T = check_rigid_transform(np.array(self.T_color_depth, dtype=np.float64), "T_color_depth")
         if T.shape != (4, 4):
             raise ValueError(f"T_color_depth: must have shape (4, 4), got shape {T.shape}")
@@ -825,7 +825,7 @@ class Scene:
     path : pathlib.Path or None
         Absolute path of the scene file (None for :meth:`from_meshes`).
     meshes : list of SceneMesh
-    camera : pipeline.camera.Intrinsics
+    camera : pipeline.geometry.camera.Intrinsics
     trajectory : dict or None
         The validated ``trajectory:`` section with defaults filled in (plain dict).
     lights : list of SceneLight
@@ -837,7 +837,7 @@ class Scene:
         The depth camera, when the file declares one (else depth comes from the colour camera).
     noise : dict or None
         The validated ``noise:`` section with its preset expanded: ``preset``, ``seed`` and one
-        entry per name of :data:`pipeline.sensor_noise.NOISE_MODELS` (a dict of parameters, or None
+        entry per name of :data:`pipeline.render.noise.NOISE_MODELS` (a dict of parameters, or None
         when off); None when the file has no ``noise``.
     """
 
@@ -856,7 +856,7 @@ class Scene:
         if self.depth_sensor is not None and not isinstance(self.depth_sensor, DepthSensor):
             raise ValueError(f"depth_sensor: must be a DepthSensor, got {type(self.depth_sensor).__name__}")
         if not isinstance(self.camera, Intrinsics):
-            raise ValueError(f"camera: must be a pipeline.camera.Intrinsics, got {type(self.camera).__name__}")
+            raise ValueError(f"camera: must be a pipeline.geometry.camera.Intrinsics, got {type(self.camera).__name__}")
         self.meshes = list(self.meshes)
         if not all(isinstance(m, SceneMesh) for m in self.meshes):
             raise ValueError("meshes: must be SceneMesh objects (use Scene.from_meshes for trimeshes)")
@@ -1002,7 +1002,7 @@ def validate_noise(spec: Any, file: str | None = None) -> dict:
     -------
     dict
         ``preset``, ``seed`` (None: the job's seed) and, for each name of
-        :data:`pipeline.sensor_noise.NOISE_MODELS`, its parameters with defaults filled in, or None (off).
+        :data:`pipeline.render.noise.NOISE_MODELS`, its parameters with defaults filled in, or None (off).
 
     Raises
     ------

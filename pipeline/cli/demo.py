@@ -4,7 +4,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from pipeline.commands.render import add_render_options, run_render
+from pipeline.cli.render import add_render_options, run_render
 
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT_SCENE = REPO / "assets" / "default" / "scene.yaml"

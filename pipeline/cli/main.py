@@ -31,9 +31,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in COMMANDS:
         try:
-            module = importlib.import_module(f"pipeline.commands.{name}")
+            module = importlib.import_module(f"pipeline.cli.{name}")
         except ModuleNotFoundError as err:
-            if err.name == f"pipeline.commands.{name}":
+            if err.name == f"pipeline.cli.{name}":
                 continue
             raise
         module.register(sub)

@@ -27,7 +27,7 @@ The splat. ``subpixel=False``: each point goes to its nearest colour pixel with 
 off by the slope over up to half a pixel (2 mm at 2 m on a surface at 45 degrees for f = 525, so
 only ~60 % of the pixels agree within 1 mm). ``subpixel=True`` (default), surfel splatting: each
 depth pixel is a small planar patch with the normal of its own face
-(:func:`pipeline.sensor_noise.normals_from_depth` with ``strict=True``); it is offered to the 4
+(:func:`pipeline.render.noise.normals_from_depth` with ``strict=True``); it is offered to the 4
 colour pixels around its projection, and a colour pixel takes it when the pixel's ray
 ``r = (x, y, 1)`` meets the patch's plane, at ``z = (n . P_c) / (n . r)``, inside that depth pixel
 (re-projected, within half a pixel + 0.05 of its centre); the rank is that distance, so each colour
@@ -43,7 +43,7 @@ pixel either way (the depth pixel on the silhouette covers both sides).
 
 :class:`SensorRenderer` puts it together for the render job: colour (and the ground-truth depth)
 from the colour camera, depth from the depth camera, lens distortion by resampling
-(:mod:`pipeline.lens`), noise (:mod:`pipeline.sensor_noise`), alignment, hole filling.
+(:mod:`pipeline.render.lens`), noise (:mod:`pipeline.render.noise`), alignment, hole filling.
 """
 from __future__ import annotations
 
@@ -55,11 +55,11 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from pipeline.camera import Intrinsics, project_points_cam
-from pipeline.lens import LensResampler
-from pipeline.scene import DepthSensor, Scene
-from pipeline.sensor_noise import NOISE_MODELS, apply_noise, normals_from_depth, pixel_rays
-from pipeline.transforms import check_rigid_transform, invert_transform
+from pipeline.geometry.camera import Intrinsics, project_points_cam
+from pipeline.render.lens import LensResampler
+from pipeline.scene.loader import DepthSensor, Scene
+from pipeline.render.noise import NOISE_MODELS, apply_noise, normals_from_depth, pixel_rays
+from pipeline.geometry.transforms import check_rigid_transform, invert_transform
 
 __all__ = [
     "DepthRig",
@@ -431,12 +431,12 @@ class SensorRenderer:
     seed : int
         Noise seed when the scene's ``noise.seed`` is not set.
 
-    Each camera with distortion is rendered through a :class:`pipeline.lens.LensResampler`; one
+    Each camera with distortion is rendered through a :class:`pipeline.render.lens.LensResampler`; one
     :class:`pipeline.render.Renderer` (one GL context) per camera.
     """
 
     def __init__(self, scene: Scene, color_intrinsics: Intrinsics | None = None, *, seed: int = 0):
-        from pipeline.render import Renderer
+        from pipeline.render.renderer import Renderer
 
         if not isinstance(scene, Scene):
             raise ValueError(f"scene: must be a Scene, got {type(scene).__name__}")

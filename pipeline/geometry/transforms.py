@@ -18,7 +18,7 @@ from functools import reduce
 
 import numpy as np
 
-from pipeline.rotations import (
+from pipeline.geometry.rotations import (
     ORTHONORMALITY_TOLERANCE,
     check_rotation_matrix,
     matrix_from_quaternion,
@@ -30,8 +30,8 @@ from pipeline.rotations import (
     so3_left_jacobian_inverse,
 )
 # The validation helpers are shared so that both modules word their errors alike.
-from pipeline._validate import as_array as _as_array, first_index as _first_index, format_value as _format_value, label as _label
-from pipeline.rotations import _rotation_failure
+from pipeline.checks import as_array as _as_array, first_index as _first_index, format_value as _format_value, label as _label
+from pipeline.geometry.rotations import _rotation_failure
 
 __all__ = [
     "check_affine_transform",
@@ -171,7 +171,7 @@ def transform_from(R, t) -> np.ndarray:
     Parameters
     ----------
     R : array-like, shape (..., 3, 3)
-        Rotation matrices (validated, see ``pipeline.rotations.check_rotation_matrix``).
+        Rotation matrices (validated, see ``pipeline.geometry.rotations.check_rotation_matrix``).
     t : array-like, shape (..., 3)
         Translations; batch shapes broadcast.
 
@@ -315,7 +315,7 @@ def se3_exp(xi) -> np.ndarray:
     """Exponential map se(3) -> SE(3) of twists ``ξ = (ρ, φ)`` (translation first).
 
     ``exp(ξ^) = [[exp([φ]x), J(φ) ρ], [0, 1]]``, R by Rodrigues and J the left Jacobian of SO(3)
-    (``pipeline.rotations.so3_left_jacobian``), both robust at small angles.
+    (``pipeline.geometry.rotations.so3_left_jacobian``), both robust at small angles.
 
     Parameters
     ----------

@@ -8,8 +8,8 @@ Conventions
 -----------
 - Poses are OpenCV camera poses ``T_world_cam`` (+X right, +Y down, +Z forward), world +Z up.
   The OpenGL boundary is crossed in one place, :meth:`Renderer._camera_node_pose` (and the
-  intrinsics in :meth:`Renderer.__init__`), through :func:`pipeline.camera.opengl_from_opencv`
-  and :func:`pipeline.camera.pyrender_camera_params` (principal point + 0.5: pyrender's pixel
+  intrinsics in :meth:`Renderer.__init__`), through :func:`pipeline.geometry.camera.opengl_from_opencv`
+  and :func:`pipeline.geometry.camera.pyrender_camera_params` (principal point + 0.5: pyrender's pixel
   origin is the image corner, ours the first pixel centre).
 - ``depth`` is z along the optical axis in metres (float32), 0 where nothing was hit. It comes
   from a 24-bit depth buffer: with near/far planes n, f the quantisation step at depth z is
@@ -47,10 +47,10 @@ from typing import Any, Sequence
 import numpy as np
 import trimesh
 
-from pipeline import camera as _camera
-from pipeline.camera import Intrinsics
-from pipeline.scene import Scene, SceneLight
-from pipeline.transforms import check_rigid_transform
+from pipeline.geometry import camera as _camera
+from pipeline.geometry.camera import Intrinsics
+from pipeline.scene.loader import Scene, SceneLight
+from pipeline.geometry.transforms import check_rigid_transform
 
 __all__ = ["Renderer", "RenderResult", "depth_resolution", "DEFAULT_ZNEAR", "DEFAULT_ZFAR"]
 
@@ -334,7 +334,7 @@ class Renderer:
             raise ValueError(f"scene_or_meshes: at most 65535 meshes (uint16 instance ids), got {len(scene.meshes)}")
         intr = scene.camera if intrinsics is None else intrinsics
         if not isinstance(intr, Intrinsics):
-            raise ValueError(f"intrinsics: must be a pipeline.camera.Intrinsics, got {type(intr).__name__}")
+            raise ValueError(f"intrinsics: must be a pipeline.geometry.camera.Intrinsics, got {type(intr).__name__}")
         znear, zfar = float(znear), float(zfar)
         if not (math.isfinite(znear) and znear > 0):
             raise ValueError(f"znear: must be > 0, got {znear}")

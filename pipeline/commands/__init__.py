@@ -1,1 +1,0 @@
-"""One module per `camloop` subcommand; each has ``register(subparsers)`` (see pipeline/cli.py)."""

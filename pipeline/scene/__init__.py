@@ -1,0 +1,1 @@
+"""Scene input: the YAML scene file validated into typed specs, and the camera trajectories."""
