@@ -21,14 +21,14 @@ from pathlib import Path
 
 os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from pipeline.geometry.camera import Intrinsics  # noqa: E402
-from pipeline.reconstruct import backproject_depth, backproject_frames, ray_grid  # noqa: E402
-from pipeline.render.renderer import Renderer  # noqa: E402
+from pipeline.geometry.camera import Intrinsics
+from pipeline.reconstruct import backproject_depth, backproject_frames, ray_grid
+from pipeline.render.renderer import Renderer
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_tsdf import bunny_1m, sphere_poses  # noqa: E402
+from bench_tsdf import bunny_1m, sphere_poses
 
 
 def rate(fn, seconds: float = 1.5, repeats: int = 3) -> float:

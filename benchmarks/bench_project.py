@@ -18,7 +18,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from pipeline.geometry.camera import Intrinsics, project  # noqa: E402
+from pipeline.geometry.camera import Intrinsics, project
 
 BYTES_PER_POINT = 3 * 8 + 2 * 8 + 8          # read xyz, write uv and z (float64)
 

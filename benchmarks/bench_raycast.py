@@ -23,8 +23,8 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from pipeline.geometry.camera import Intrinsics, look_at, pixel_grid, unproject
 from pipeline.compare.raycast import DepthCaster, available_backends
+from pipeline.geometry.camera import Intrinsics, look_at, pixel_grid, unproject
 
 REPO = Path(__file__).resolve().parents[1]
 VGA = Intrinsics(640, 480, 525.0, 525.0, 319.5, 239.5)

@@ -20,7 +20,6 @@ from pathlib import Path
 
 os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
 
-import numpy as np  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 BUNNY = REPO.parent / "shared" / "meshes" / "stanford-bunny.obj"
@@ -47,7 +46,7 @@ def bare_pyrender_fps(scene_path: Path, frames: int) -> float:
     """The floor: pyrender alone, one renderer, one scene, only the camera node moves, nothing written."""
     import pyrender
 
-    from pipeline.geometry.camera import opengl_from_opencv, pyrender_camera_params
+    from pipeline.geometry.conventions import opengl_from_opencv, pyrender_camera_params
     from pipeline.scene.loader import load_scene
     from pipeline.scene.trajectory import trajectory_from_spec
 

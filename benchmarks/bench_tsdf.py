@@ -24,12 +24,12 @@ from pathlib import Path
 
 os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
 
-import numpy as np  # noqa: E402
-import trimesh  # noqa: E402
+import numpy as np
+import trimesh
 
-from pipeline.geometry.camera import Intrinsics, look_at  # noqa: E402
-from pipeline.reconstruct import SurfaceDistance, TSDFVolume, backproject_frames, blocks_near_points  # noqa: E402
-from pipeline.render.renderer import Renderer  # noqa: E402
+from pipeline.geometry.camera import Intrinsics, look_at
+from pipeline.reconstruct import SurfaceDistance, TSDFVolume, backproject_frames, blocks_near_points
+from pipeline.render.renderer import Renderer
 
 MESHES = Path(__file__).resolve().parents[2] / "shared" / "meshes"
 

@@ -14,7 +14,7 @@ The package reads like the pipeline (data flows one way, top to bottom):
     cli                     `camloop` / `python -m pipeline`
 
 Conventions (OpenCV camera axes, +Z-up world, wxyz quaternions, pixel centres at integers,
-``T_a_b`` naming) are those of ../shared/CONVENTIONS.md; docs/ARCHITECTURE.md lists the API.
+``T_a_b`` naming) are those of docs/CONVENTIONS.md; docs/ARCHITECTURE.md lists the API.
 """
 
 __version__ = "0.1.0"

@@ -4,8 +4,8 @@ from pathlib import Path
 
 os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
 
-import pytest  # noqa: E402
-from hypothesis import settings  # noqa: E402
+import pytest
+from hypothesis import settings
 
 # CI runs the property tests on a fixed, reproducible set of examples (a red CI is then a real,
 # repeatable failure); a developer's run explores new random examples each time.

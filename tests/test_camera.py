@@ -17,15 +17,17 @@ from pipeline.geometry.camera import (
     Intrinsics,
     distort_normalized,
     look_at,
-    nerfstudio_intrinsics,
-    opencv_from_opengl,
-    opengl_from_opencv,
     pixel_grid,
     project,
     project_points_cam,
-    pyrender_camera_params,
     undistort_normalized,
     unproject,
+)
+from pipeline.geometry.conventions import (
+    nerfstudio_intrinsics,
+    opencv_from_opengl,
+    opengl_from_opencv,
+    pyrender_camera_params,
 )
 
 HYP = settings(max_examples=40, deadline=None)

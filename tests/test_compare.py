@@ -21,7 +21,6 @@ import trimesh
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pipeline.geometry.camera import Intrinsics, look_at, pixel_grid, unproject
 from pipeline.cli.main import main
 from pipeline.compare import (
     DepthCaster,
@@ -36,6 +35,7 @@ from pipeline.compare import (
 from pipeline.compare.check import GL_FLIP
 from pipeline.formats.io import encode_png
 from pipeline.formats.sequence import SequenceWriter, read_sequence
+from pipeline.geometry.camera import Intrinsics, look_at, pixel_grid, unproject
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_SCENE = REPO / "assets" / "default" / "scene.yaml"

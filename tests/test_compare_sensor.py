@@ -15,11 +15,11 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from test_rgbd import BASE_YAML, small_room  # noqa: E402
+from test_rgbd import BASE_YAML, small_room
 
-from pipeline.compare import compare_sequence  # noqa: E402
-from pipeline.formats.io import encode_depth_png, write_png  # noqa: E402
-from pipeline.formats.sequence import read_sequence  # noqa: E402
+from pipeline.compare import compare_sequence
+from pipeline.formats.io import encode_depth_png, write_png
+from pipeline.formats.sequence import read_sequence
 
 SENSOR = BASE_YAML.replace("width: 96, height: 72, fx: 76.8", "width: 128, height: 96, fx: 102.4") + """\
 depth_sensor:

@@ -21,10 +21,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from pipeline.geometry.camera import Intrinsics
 from pipeline.errors import CamloopError
 from pipeline.formats import io as fio
 from pipeline.formats import nerfstudio, sequence, tum, video
+from pipeline.geometry.camera import Intrinsics
 
 GL_FLIP = np.diag([1.0, -1.0, -1.0, 1.0])
 # A TUM line as CONVENTIONS.md fixes it: t with 6 decimals, 7 pose values with 9, single spaces.

@@ -15,9 +15,10 @@ import pytest
 import trimesh
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
+from scenes import write_small_room
 
-from pipeline.geometry.camera import Intrinsics, pixel_grid, project, unproject
 from pipeline.errors import CamloopError
+from pipeline.geometry.camera import Intrinsics, pixel_grid, project, unproject
 from pipeline.render.lens import (
     LensResampler,
     check_distortion_folds,
@@ -28,7 +29,6 @@ from pipeline.render.lens import (
     undistort,
     undistort_pixels,
 )
-from scenes import write_small_room
 
 # Calibrations published with real cameras (TUM RGB-D benchmark, Freiburg 1), and a strong barrel lens.
 TUM_FR1_RGB = (0.2624, -0.9531, -0.0054, 0.0026, 1.1633)

@@ -12,9 +12,8 @@ import pytest
 import trimesh
 from scipy import stats
 
-from pipeline.geometry.camera import Intrinsics, look_at, pixel_grid, unproject
 from pipeline.errors import CamloopError
-from pipeline.scene.loader import load_scene, validate_noise
+from pipeline.geometry.camera import Intrinsics, look_at, pixel_grid, unproject
 from pipeline.render.noise import (
     NOISE_PRESETS,
     apply_noise,
@@ -23,6 +22,7 @@ from pipeline.render.noise import (
     noise_rng,
     viewing_angles,
 )
+from pipeline.scene.loader import load_scene, validate_noise
 
 INTR = Intrinsics(160, 120, 130, 130, 79.5, 59.5)
 

@@ -13,9 +13,9 @@ import trimesh
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pipeline.geometry.camera import Intrinsics, look_at
 from pipeline.cli.main import main
 from pipeline.formats.ply import read_ply, write_ply
+from pipeline.geometry.camera import Intrinsics, look_at
 from pipeline.reconstruct import (
     PointAccumulator,
     SurfaceDistance,

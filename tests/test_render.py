@@ -17,11 +17,11 @@ import trimesh
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pipeline.geometry import camera
+from pipeline.geometry import conventions
 from pipeline.geometry.camera import Intrinsics, look_at, pixel_grid, project, unproject
+from pipeline.geometry.transforms import invert_transform, transform_points
 from pipeline.render.renderer import Renderer, depth_resolution
 from pipeline.scene.loader import Scene, SceneLight, load_scene
-from pipeline.geometry.transforms import invert_transform, transform_points
 
 REPO = Path(__file__).resolve().parents[1]
 INTR = Intrinsics(160, 120, 150.0, 150.0, 79.5, 59.5)
@@ -157,7 +157,7 @@ def test_silhouette_check_fails_if_pyrender_principal_point_lacks_the_half_pixel
     def forgot_half_pixel(intr):
         return {"fx": intr.fx, "fy": intr.fy, "cx": intr.cx, "cy": intr.cy}
 
-    monkeypatch.setattr(camera, "pyrender_camera_params", forgot_half_pixel)
+    monkeypatch.setattr(conventions, "pyrender_camera_params", forgot_half_pixel)
     depth, uv = _render_square(40.25, 30.25, 100.25, 80.25)
     errors = _edge_errors(depth, uv)
     assert errors.max() > 0.5

@@ -12,9 +12,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scenes import write_small_room
 
 from pipeline.cli.main import main
-from scenes import write_small_room
 
 SCENE_YAML = """\
 meshes:

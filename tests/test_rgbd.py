@@ -13,9 +13,12 @@ import cv2
 import numpy as np
 import pytest
 import trimesh
+from scenes import write_small_room
 
-from pipeline.geometry.camera import Intrinsics, look_at, pixel_grid, project, unproject
 from pipeline.errors import CamloopError
+from pipeline.geometry.camera import Intrinsics, look_at, pixel_grid, project, unproject
+from pipeline.geometry.rotations import matrix_from_rotvec
+from pipeline.geometry.transforms import invert_transform, transform_from
 from pipeline.render.lens import LensResampler
 from pipeline.render.rig import (
     DepthRig,
@@ -25,10 +28,7 @@ from pipeline.render.rig import (
     occlusion_mask,
     save_alignment_picture,
 )
-from pipeline.geometry.rotations import matrix_from_rotvec
 from pipeline.scene.loader import load_scene
-from pipeline.geometry.transforms import invert_transform, transform_from
-from scenes import write_small_room
 
 COLOR = Intrinsics(320, 240, 260, 260, 159.5, 119.5)
 T_WORLD_CAM = look_at([2.2, -1.2, 1.4], [0, 0.1, 0.5])

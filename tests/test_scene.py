@@ -19,9 +19,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from pipeline.geometry.camera import Intrinsics
 from pipeline.errors import CamloopError
-from pipeline.scene.loader import TRAJECTORY_DEFAULTS, Scene, SceneLight, default_lights, load_scene, validate_trajectory
+from pipeline.geometry.camera import Intrinsics
+from pipeline.scene.loader import (
+    TRAJECTORY_DEFAULTS,
+    Scene,
+    SceneLight,
+    default_lights,
+    load_scene,
+    validate_trajectory,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 

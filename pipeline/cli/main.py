@@ -1,6 +1,6 @@
 """Command line: `camloop` and `python -m pipeline` (the same entry point).
 
-Each subcommand lives in ``pipeline/commands/<name>.py`` with ``register(subparsers)``, which adds
+Each subcommand lives in ``pipeline/cli/<name>.py`` with ``register(subparsers)``, which adds
 its parser and sets ``func(args) -> int``. User errors are :class:`pipeline.errors.CamloopError`:
 printed as one line on stderr, exit code 2, no traceback, and (the commands' job) nothing written.
 """
@@ -14,8 +14,8 @@ import sys
 from pipeline import __version__
 from pipeline.errors import CamloopError
 
-# Order is the order of `camloop --help`; a module that is missing is skipped.
-COMMANDS = ("render", "demo", "compare", "reconstruct", "info")
+# Order is the order of `camloop --help`.
+COMMANDS = ("render", "demo", "compare", "reconstruct")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -30,13 +30,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"camloop {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in COMMANDS:
-        try:
-            module = importlib.import_module(f"pipeline.cli.{name}")
-        except ModuleNotFoundError as err:
-            if err.name == f"pipeline.cli.{name}":
-                continue
-            raise
-        module.register(sub)
+        importlib.import_module(f"pipeline.cli.{name}").register(sub)
     return parser
 
 

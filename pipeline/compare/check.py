@@ -28,7 +28,6 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.geometry.camera import Intrinsics, project
 from pipeline.compare.metrics import (
     ShiftEstimate,
     combine_shift_estimates,
@@ -42,8 +41,9 @@ from pipeline.compare.metrics import (
 )
 from pipeline.compare.raycast import BACKENDS, DepthCaster
 from pipeline.errors import CamloopError
-from pipeline.progress import progress_bar
+from pipeline.geometry.camera import Intrinsics, project
 from pipeline.geometry.transforms import invert_transform
+from pipeline.progress import progress_bar
 from pipeline.render.renderer import DEFAULT_ZFAR, DEFAULT_ZNEAR
 
 __all__ = ["CompareReport", "FramePicture", "Tolerances", "compare_sequence", "GL_FLIP"]
@@ -371,9 +371,16 @@ class SensorCheck:
                 z_aligned: np.ndarray, tol: Tolerances, depth_scale: float) -> dict:
         """Figures of depth/ (the sensor depth aligned to colour) against the colour camera's ray cast."""
         from pipeline.compare.metrics import depth_gradient_norm
-        from pipeline.compare.sensor import (depth_camera_sees, dilate, discontinuities, dropout_mask,
-                                             measured_depth_statistics, noise_sigma, plain_splat_cracks,
-                                             surfel_normals_unreliable)
+        from pipeline.compare.sensor import (
+            depth_camera_sees,
+            dilate,
+            discontinuities,
+            dropout_mask,
+            measured_depth_statistics,
+            noise_sigma,
+            plain_splat_cracks,
+            surfel_normals_unreliable,
+        )
 
         T = np.asarray(T_world_cam, dtype=np.float64)
         flat = z_a.reshape(-1)
@@ -422,8 +429,14 @@ class SensorCheck:
 
     def raw(self, T_world_cam: np.ndarray, z_raw: np.ndarray, points_world: np.ndarray, depth_scale: float) -> dict:
         """Figures of depth_raw/ against the depth camera's own ray cast (strict when noiseless)."""
-        from pipeline.compare.sensor import (dilate, discontinuities, dropout_mask, lateral_band_radius,
-                                             measured_depth_statistics, noise_sigma)
+        from pipeline.compare.sensor import (
+            dilate,
+            discontinuities,
+            dropout_mask,
+            lateral_band_radius,
+            measured_depth_statistics,
+            noise_sigma,
+        )
 
         tol = self.raw_tol
         T_wd = np.asarray(T_world_cam, dtype=np.float64) @ self.T_color_depth

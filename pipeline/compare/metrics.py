@@ -24,8 +24,8 @@ from typing import Any
 import numpy as np
 
 from pipeline.geometry.camera import project
-from pipeline.render.noise import depth_edges
 from pipeline.geometry.transforms import invert_transform
+from pipeline.render.noise import depth_edges
 
 __all__ = [
     "ShiftEstimate",

@@ -60,11 +60,10 @@ def write_report(report, out_dir: str | Path) -> Path:
     Path
         report.md.
     """
-    from pipeline.compare.pictures import frame_figure, sequence_figure
+    import time
 
     from pipeline.compare.check import Tolerances
-
-    import time
+    from pipeline.compare.pictures import frame_figure, sequence_figure
 
     t0 = time.perf_counter()
     out = Path(out_dir)

@@ -36,13 +36,14 @@ spurious pixels
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
 from pipeline.geometry.camera import Intrinsics, project_points_cam
-from pipeline.render.noise import depth_edges
 from pipeline.geometry.transforms import invert_transform
+from pipeline.render.noise import depth_edges
 
 __all__ = ["DROPOUT_MODELS", "noise_sigma", "depth_camera_sees", "discontinuities", "dilate",
            "measured_depth_statistics", "dropout_mask", "plain_splat_cracks", "surfel_normals_unreliable"]

@@ -3,7 +3,7 @@
     io          atomic writes, deterministic PNG, 16-bit depth PNG (depth_scale 5000), sha256
     tum         groundtruth.txt, rgb.txt / depth.txt, associations.txt, associate.py matching
     nerfstudio  transforms.json (OpenGL camera axes, corner-origin principal point)
-    sequence    the RGB-D sequence folder of ../shared/CONVENTIONS.md: SequenceWriter, read_sequence
+    sequence    the RGB-D sequence folder of docs/CONVENTIONS.md: SequenceWriter, read_sequence
     ply         point clouds and meshes as PLY
     video       fly-through mp4 / GIF: colour beside colour-mapped depth
 

@@ -6,7 +6,7 @@ target with :func:`os.replace` (atomic on POSIX within one file system). So a ta
 complete: an interrupted run leaves at worst a hidden temp file, never a truncated frame, and
 "the file exists" can mean "this frame is done" when a render resumes.
 
-Depth PNGs follow ../shared/CONVENTIONS.md "Depth": ``raw = round(z * depth_scale)`` as uint16,
+Depth PNGs follow docs/CONVENTIONS.md "Depth": ``raw = round(z * depth_scale)`` as uint16,
 clipped to 65535, 0 = no surface, depth_scale 5000 (TUM RGB-D: 1 m = 5000, at most 13.107 m).
 """
 from __future__ import annotations

@@ -3,7 +3,7 @@
 nerfstudio (https://docs.nerf.studio/quickstart/data_conventions.html) stores camera-to-world
 matrices with **OpenGL camera axes** (+X right, +Y up, looking down -Z) and a principal point
 measured from the image **corner**. camloop's poses are OpenCV-axed ``T_world_cam`` with pixel
-centres at integers, so (../shared/CONVENTIONS.md):
+centres at integers, so (docs/CONVENTIONS.md):
 
     transform_matrix = T_world_cam_cv @ diag(1, -1, -1, 1)        (the same matrix converts back)
     cx_ns = cx + 0.5,  cy_ns = cy + 0.5
@@ -15,14 +15,15 @@ from __future__ import annotations
 
 import json
 import os
-from pathlib import Path
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 
-from pipeline.geometry.camera import Intrinsics, nerfstudio_intrinsics, opencv_from_opengl, opengl_from_opencv
 from pipeline.errors import CamloopError
 from pipeline.formats.io import DEPTH_SCALE
+from pipeline.geometry.camera import Intrinsics
+from pipeline.geometry.conventions import nerfstudio_intrinsics, opencv_from_opengl, opengl_from_opencv
 
 _DISTORTION_KEYS = ("k1", "k2", "p1", "p2")
 # Intrinsics field -> transforms.json key, so errors name the key the user sees.
@@ -60,7 +61,7 @@ def transforms_dict(
     -------
     dict
         ``camera_model, fl_x, fl_y, cx, cy (corner origin: + 0.5), w, h, k1, k2, p1, p2`` (plus
-        any further coefficients camera.nerfstudio_intrinsics adds), ``frames`` (``file_path``,
+        any further coefficients conventions.nerfstudio_intrinsics adds), ``frames`` (``file_path``,
         ``transform_matrix`` OpenGL camera-to-world as 4x4 nested lists, ``depth_file_path``)
         and ``depth_unit_scale_factor``.
     """

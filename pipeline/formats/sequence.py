@@ -1,4 +1,4 @@
-"""The RGB-D sequence folder of ../shared/CONVENTIONS.md: writer (resumable) and reader.
+"""The RGB-D sequence folder of docs/CONVENTIONS.md: writer (resumable) and reader.
 
 Layout (one folder)::
 
@@ -41,7 +41,6 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.geometry.camera import Intrinsics
 from pipeline.errors import CamloopError
 from pipeline.formats.io import (
     DEPTH_SCALE,
@@ -66,6 +65,7 @@ from pipeline.formats.tum import (
     write_groundtruth,
     write_rgb_list,
 )
+from pipeline.geometry.camera import Intrinsics
 
 RGB_DIR = "rgb"
 DEPTH_DIR = "depth"

@@ -1,7 +1,7 @@
 """TUM RGB-D text files: groundtruth.txt, rgb.txt / depth.txt, associations.txt.
 
 Formats (https://cvg.cit.tum.de/data/datasets/rgbd-dataset/file_formats and its tools
-``associate.py`` / ``evaluate_ate.py``), as ../shared/CONVENTIONS.md fixes them for camloop:
+``associate.py`` / ``evaluate_ate.py``), as docs/CONVENTIONS.md fixes them for camloop:
 
 - ``groundtruth.txt``: ``"# ..."`` comment lines, then one pose per line
   ``t tx ty tz qx qy qz qw`` — ``T_world_cam`` of the colour camera (camera-to-world, OpenCV camera

@@ -15,8 +15,8 @@ from __future__ import annotations
 import functools
 import io as _io
 import os
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Iterable
 
 import cv2
 import numpy as np

@@ -1,6 +1,6 @@
-"""The pinhole camera: intrinsics, OpenCV lens distortion, project / unproject, look_at, adapters.
+"""The pinhole camera: intrinsics, OpenCV lens distortion, project / unproject, look_at.
 
-Conventions (../shared/CONVENTIONS.md is the contract)
+Conventions (docs/CONVENTIONS.md is the contract)
 ------------------------------------------------------
 Camera axes
     OpenCV: +X right, +Y down, +Z forward along the optical axis. A camera-frame point
@@ -25,18 +25,9 @@ Distortion
     ``undistort_normalized`` returns NaN where Newton's method finds no preimage on the inner,
     orientation-preserving branch.
 
-The OpenGL / pyrender / nerfstudio boundary (each conversion exists here, once)
------------------------------------------------------------------------------
-Poses
-    OpenGL camera axes are +X right, +Y up, looking down -Z, so
-    ``T_world_cam_gl = T_world_cam_cv @ diag(1, -1, -1, 1)``; the same matrix converts back
-    (:func:`opengl_from_opencv` / :func:`opencv_from_opengl`).
-Principal point
-    pyrender's ``IntrinsicsCamera`` (like OpenGL, nerfstudio and COLMAP) measures pixel
-    coordinates from the image corner, so pixel centres sit at half-integers: it takes
-    ``cx + 0.5, cy + 0.5`` (its projection matrix has ``P[0][2] = 1 - 2 cx / W`` and
-    ``P[1][2] = 2 cy / H - 1``). See :func:`pyrender_camera_params` and
-    :func:`nerfstudio_intrinsics`. Forgetting the half pixel shifts every depth by half a pixel.
+The OpenGL / pyrender / nerfstudio boundary and per-pixel rays live in
+:mod:`pipeline.geometry.conventions`.
+
 Resizing
     An image resized by ``s`` (per axis) has ``fx' = s fx`` and ``cx' = s (cx + 0.5) - 0.5``:
     the image *corner* scales, not the first pixel centre (:meth:`Intrinsics.resized`).
@@ -45,8 +36,9 @@ from __future__ import annotations
 
 import math
 import numbers
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -62,10 +54,6 @@ __all__ = [
     "pixel_grid",
     "look_at",
     "look_at_degeneracy",
-    "opengl_from_opencv",
-    "opencv_from_opengl",
-    "pyrender_camera_params",
-    "nerfstudio_intrinsics",
 ]
 
 MAX_IMAGE_SIDE = 16384
@@ -75,8 +63,6 @@ MAX_IMAGE_SIDE = 16384
 _BLOCK = 32768
 DISTORTION_LENGTHS = (4, 5, 8)
 _DISTORTION_NAMES = ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6")
-# diag(1, -1, -1, 1) as a column scale: T @ diag(...) flips the camera's y and z axes.
-_GL_FLIP = np.array([1.0, -1.0, -1.0, 1.0])
 
 
 # ----------------------------------------------------------------------------- validation helpers
@@ -835,73 +821,3 @@ def look_at(eye: Any, target: Any, up: Any = (0.0, 0.0, 1.0)) -> np.ndarray:
     T[..., :3, 3] = eye
     T[..., 3, 3] = 1.0
     return T
-
-
-def opengl_from_opencv(T_world_cam: Any) -> np.ndarray:
-    """Camera pose in OpenGL/pyrender/nerfstudio axes (+Y up, looking down -Z) from OpenCV axes.
-
-    ``T_world_cam_gl = T_world_cam_cv @ diag(1, -1, -1, 1)``: the camera's y and z axes flip;
-    the position is unchanged. The map is an involution (the same matrix converts back).
-
-    Parameters
-    ----------
-    T_world_cam : (4, 4) or (N, 4, 4) float64
-
-    Returns
-    -------
-    T_world_cam_gl : same shape
-    """
-    T = _check_transform(T_world_cam, "T_world_cam")
-    return T * _GL_FLIP                                  # scales columns: exact sign flips
-
-
-def opencv_from_opengl(T_world_cam_gl: Any) -> np.ndarray:
-    """Inverse of :func:`opengl_from_opencv` (the same column flip ``@ diag(1, -1, -1, 1)``)."""
-    T = _check_transform(T_world_cam_gl, "T_world_cam_gl")
-    return T * _GL_FLIP
-
-
-# ----------------------------------------------------------------------------- adapters
-
-def pyrender_camera_params(intrinsics: Intrinsics) -> dict[str, float]:
-    """Keyword arguments for ``pyrender.IntrinsicsCamera`` (corner-origin principal point).
-
-    Returns ``dict(fx=fx, fy=fy, cx=cx + 0.5, cy=cy + 0.5)``. pyrender renders the pinhole part
-    only: distortion is applied afterwards by resampling (CONVENTIONS.md); skew cannot be
-    represented and raises ValueError.
-    """
-    intr = _check_intrinsics(intrinsics)
-    if intr.skew != 0.0:
-        raise ValueError(f"intrinsics.skew: pyrender's IntrinsicsCamera has no skew, got {intr.skew}")
-    return {"fx": intr.fx, "fy": intr.fy, "cx": intr.cx + 0.5, "cy": intr.cy + 0.5}
-
-
-def nerfstudio_intrinsics(intrinsics: Intrinsics) -> dict[str, Any]:
-    """The intrinsics keys of a nerfstudio ``transforms.json`` (corner-origin principal point).
-
-    Returns ``camera_model`` ("OPENCV" with distortion, else "PINHOLE"), ``fl_x, fl_y, cx + 0.5,
-    cy + 0.5, w, h`` and, with distortion, ``k1, k2, p1, p2`` (+ ``k3`` for 5 or 8 coefficients).
-    nerfstudio's radial polynomial has no rational denominator (its ``k4`` is an r^8 term, not
-    OpenCV's), so non-zero k4..k6 raise ValueError, as does skew.
-    """
-    intr = _check_intrinsics(intrinsics)
-    if intr.skew != 0.0:
-        raise ValueError(f"intrinsics.skew: nerfstudio has no skew, got {intr.skew}")
-    out: dict[str, Any] = {
-        "camera_model": "OPENCV" if intr.distortion else "PINHOLE",
-        "fl_x": intr.fx,
-        "fl_y": intr.fy,
-        "cx": intr.cx + 0.5,
-        "cy": intr.cy + 0.5,
-        "w": intr.width,
-        "h": intr.height,
-    }
-    if intr.distortion:
-        d = intr.distortion
-        if len(d) == 8 and any(d[5:]):
-            raise ValueError(f"intrinsics.distortion: nerfstudio's OPENCV model has no rational terms "
-                             f"k4, k5, k6, got {list(d)}")
-        out.update({"k1": d[0], "k2": d[1], "p1": d[2], "p2": d[3]})
-        if len(d) >= 5:
-            out["k3"] = d[4]
-    return out

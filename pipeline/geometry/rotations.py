@@ -1,6 +1,6 @@
 """SO(3): rotation matrices, quaternions, rotation vectors, Euler angles, exp/log, interpolation.
 
-Conventions (../shared/CONVENTIONS.md):
+Conventions (docs/CONVENTIONS.md):
 
 - Rotations are active: ``v_a = R_a_b @ v_b``. Matrices are ``(..., 3, 3)`` float64.
 - Quaternions are Hamilton, **scalar first** ``q = (w, x, y, z) = (cos(θ/2), sin(θ/2) n)``.
@@ -29,7 +29,10 @@ import warnings
 
 import numpy as np
 
-from pipeline.checks import as_array as _as_array, first_index as _first_index, format_value as _format_value, label as _label
+from pipeline.checks import as_array as _as_array
+from pipeline.checks import first_index as _first_index
+from pipeline.checks import format_value as _format_value
+from pipeline.checks import label as _label
 
 __all__ = [
     "GimbalLockWarning",

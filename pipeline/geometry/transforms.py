@@ -1,6 +1,6 @@
 """SE(3) and Sim(3): build, compose, invert, apply, exp/log (twists), interpolate.
 
-Conventions (../shared/CONVENTIONS.md):
+Conventions (docs/CONVENTIONS.md):
 
 - ``T_a_b`` maps points of frame b into frame a: ``p_a = T_a_b p_b``; composing names cancel,
   ``T_a_c = compose(T_a_b, T_b_c)``. ``T_world_cam`` is a camera pose, its inverse the extrinsic.
@@ -18,8 +18,14 @@ from functools import reduce
 
 import numpy as np
 
+# The validation helpers are shared so that both modules word their errors alike.
+from pipeline.checks import as_array as _as_array
+from pipeline.checks import first_index as _first_index
+from pipeline.checks import format_value as _format_value
+from pipeline.checks import label as _label
 from pipeline.geometry.rotations import (
     ORTHONORMALITY_TOLERANCE,
+    _rotation_failure,
     check_rotation_matrix,
     matrix_from_quaternion,
     matrix_from_rotvec,
@@ -29,9 +35,6 @@ from pipeline.geometry.rotations import (
     so3_left_jacobian,
     so3_left_jacobian_inverse,
 )
-# The validation helpers are shared so that both modules word their errors alike.
-from pipeline.checks import as_array as _as_array, first_index as _first_index, format_value as _format_value, label as _label
-from pipeline.geometry.rotations import _rotation_failure
 
 __all__ = [
     "check_affine_transform",

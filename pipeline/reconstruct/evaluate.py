@@ -355,9 +355,9 @@ def error_picture(source_points, source_error, recon_points, recon_error, T_worl
     source_spacing, recon_spacing : float, optional
         Typical distance between neighbouring points of each set (metres), to size the splats.
     """
+    import matplotlib
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
-    import matplotlib
 
     vmax = tau * MM
     cmap = matplotlib.colormaps["viridis"].with_extremes(bad=(1.0, 1.0, 1.0))

@@ -28,12 +28,12 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.geometry.camera import Intrinsics
 from pipeline.errors import CamloopError
-from pipeline.progress import progress_bar
 from pipeline.formats.io import atomic_write_bytes, atomic_write_text
 from pipeline.formats.ply import write_ply
 from pipeline.formats.sequence import FORMAT_NAME, Sequence, read_sequence
+from pipeline.geometry.camera import Intrinsics
+from pipeline.progress import progress_bar
 
 from .backproject import backproject_frames
 from .tsdf import DEFAULT_BLOCK_SIZE, DEFAULT_TRUNCATION_VOXELS, TSDFVolume, blocks_near_points

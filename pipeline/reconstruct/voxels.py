@@ -28,8 +28,8 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
-from pipeline.geometry.camera import Intrinsics
 from pipeline.formats.io import atomic_write_bytes
+from pipeline.geometry.camera import Intrinsics
 
 from .backproject import ray_grid
 

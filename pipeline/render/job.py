@@ -30,14 +30,14 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.geometry.camera import Intrinsics
 from pipeline.errors import CamloopError
 from pipeline.formats.io import atomic_write_text
 from pipeline.formats.sequence import SequenceWriter
+from pipeline.geometry.camera import Intrinsics
 from pipeline.progress import progress_bar
+from pipeline.render.noise import NOISE_MODELS
 from pipeline.render.renderer import DEFAULT_ZFAR, DEFAULT_ZNEAR
 from pipeline.scene.loader import Scene, load_scene
-from pipeline.render.noise import NOISE_MODELS
 from pipeline.scene.trajectory import Trajectory, trajectory_from_spec
 
 JOB_FILE = ".camloop-job.json"

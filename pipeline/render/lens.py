@@ -47,8 +47,15 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.geometry.camera import MAX_IMAGE_SIDE, Intrinsics, distort_normalized, pixel_grid, project_points_cam, unproject
 from pipeline.errors import CamloopError
+from pipeline.geometry.camera import (
+    MAX_IMAGE_SIDE,
+    Intrinsics,
+    distort_normalized,
+    pixel_grid,
+    project_points_cam,
+    unproject,
+)
 
 __all__ = [
     "LensResampler",

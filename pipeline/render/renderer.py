@@ -8,8 +8,8 @@ Conventions
 -----------
 - Poses are OpenCV camera poses ``T_world_cam`` (+X right, +Y down, +Z forward), world +Z up.
   The OpenGL boundary is crossed in one place, :meth:`Renderer._camera_node_pose` (and the
-  intrinsics in :meth:`Renderer.__init__`), through :func:`pipeline.geometry.camera.opengl_from_opencv`
-  and :func:`pipeline.geometry.camera.pyrender_camera_params` (principal point + 0.5: pyrender's pixel
+  intrinsics in :meth:`Renderer.__init__`), through :func:`pipeline.geometry.conventions.opengl_from_opencv`
+  and :func:`pipeline.geometry.conventions.pyrender_camera_params` (principal point + 0.5: pyrender's pixel
   origin is the image corner, ours the first pixel centre).
 - ``depth`` is z along the optical axis in metres (float32), 0 where nothing was hit. It comes
   from a 24-bit depth buffer: with near/far planes n, f the quantisation step at depth z is
@@ -41,16 +41,17 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 import trimesh
 
-from pipeline.geometry import camera as _camera
+from pipeline.geometry import conventions as _conventions
 from pipeline.geometry.camera import Intrinsics
-from pipeline.scene.loader import Scene, SceneLight
 from pipeline.geometry.transforms import check_rigid_transform
+from pipeline.scene.loader import Scene, SceneLight
 
 __all__ = ["Renderer", "RenderResult", "depth_resolution", "DEFAULT_ZNEAR", "DEFAULT_ZFAR"]
 
@@ -191,7 +192,7 @@ def _install_culling_switch(pyrender: Any) -> None:
 
     gl_enable = module.glEnable
 
-    def glEnable(cap):  # noqa: N802 - same name as the function it filters
+    def glEnable(cap):
         if cap != GL_CULL_FACE or _CULLING["allowed"]:
             gl_enable(cap)
 
@@ -340,7 +341,7 @@ class Renderer:
             raise ValueError(f"znear: must be > 0, got {znear}")
         if not (math.isfinite(zfar) and zfar > znear):
             raise ValueError(f"zfar: must be finite and > znear ({znear}), got {zfar}")
-        cam_params = _camera.pyrender_camera_params(intr)   # OpenCV -> pyrender principal point
+        cam_params = _conventions.pyrender_camera_params(intr)   # OpenCV -> pyrender principal point
 
         os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
         import pyrender  # lazy: OpenGL picks its platform at import (see module docstring)
@@ -411,7 +412,7 @@ class Renderer:
             raise ValueError(f"T_world_cam: must have shape (4, 4), got shape {T.shape}")
         if self._renderer is None:
             raise RuntimeError("Renderer: used after close()")
-        self._pr_scene.set_pose(self._camera_node, _camera.opengl_from_opencv(T))
+        self._pr_scene.set_pose(self._camera_node, _conventions.opengl_from_opencv(T))
         for node, T_cam_light in self._camera_lights:
             self._pr_scene.set_pose(node, T @ T_cam_light)   # lights have no camera-axis convention
         return T

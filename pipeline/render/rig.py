@@ -49,17 +49,18 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
 from pipeline.geometry.camera import Intrinsics, project_points_cam
-from pipeline.render.lens import LensResampler
-from pipeline.scene.loader import DepthSensor, Scene
-from pipeline.render.noise import NOISE_MODELS, apply_noise, normals_from_depth, pixel_rays
 from pipeline.geometry.transforms import check_rigid_transform, invert_transform
+from pipeline.render.lens import LensResampler
+from pipeline.render.noise import NOISE_MODELS, apply_noise, normals_from_depth, pixel_rays
+from pipeline.scene.loader import DepthSensor, Scene
 
 __all__ = [
     "DepthRig",

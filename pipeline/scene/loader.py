@@ -68,7 +68,7 @@ Keys (``*`` = required)
 
 Up axis
 -------
-The world is +Z up (../shared/CONVENTIONS.md). glTF files (.glb, .gltf) are +Y up by the glTF 2.0
+The world is +Z up (docs/CONVENTIONS.md). glTF files (.glb, .gltf) are +Y up by the glTF 2.0
 spec, so the loader rotates them +90 degrees about X (``(x, y, z) -> (x, -z, y)``: the file's +Y
 becomes +Z) unless the entry says ``up: z``. Other formats have no declared up axis and are taken
 as +Z up (``up: z``) unless the entry says ``up: y``. The mesh frame of a :class:`SceneMesh` is
@@ -83,22 +83,32 @@ from __future__ import annotations
 import difflib
 import math
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, Any, Literal, Sequence
+from typing import Annotated, Any, Literal
 
 import numpy as np
 import trimesh
 import yaml
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, Strict, ValidationError, field_validator, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    Strict,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 from pydantic_core import PydanticCustomError
 
-from pipeline.geometry.camera import Intrinsics, look_at_degeneracy
 from pipeline.errors import CamloopError
-from pipeline.render.lens import check_distortion_folds
+from pipeline.geometry.camera import Intrinsics, look_at_degeneracy
 from pipeline.geometry.rotations import matrix_from_quaternion
-from pipeline.render.noise import DEPTH_SENSOR_PRESETS, NOISE_MODELS, NOISE_PRESETS
 from pipeline.geometry.transforms import check_rigid_transform, transform_from
+from pipeline.render.lens import check_distortion_folds
+from pipeline.render.noise import DEPTH_SENSOR_PRESETS, NOISE_MODELS, NOISE_PRESETS
 
 __all__ = [
     "Scene",
@@ -928,7 +938,7 @@ def _colour(value: Any, name: str, sizes: tuple[int, ...], pad_alpha: bool = Fal
 class _UniqueKeyLoader(yaml.SafeLoader):
     """PyYAML's safe loader, but a key written twice in one mapping is an error, not last-wins."""
 
-    def construct_mapping(self, node, deep=False):  # noqa: D401 - PyYAML hook
+    def construct_mapping(self, node, deep=False):
         seen = set()
         for key_node, _ in node.value:
             key = self.construct_object(key_node, deep=deep)
@@ -955,7 +965,7 @@ def _read_yaml(path: Path, file: str) -> dict:
     except OSError as err:
         raise CamloopError(f"cannot read: {err.strerror}", file=file) from None
     try:
-        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
+        data = yaml.load(text, Loader=_UniqueKeyLoader)
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark is not None else ""
@@ -1060,7 +1070,7 @@ def _load_parts(path: Path, file: str, where: str) -> list[trimesh.Trimesh]:
     """The triangle geometries of a mesh file, each with its scene-graph transform applied."""
     try:
         loaded = trimesh.load(str(path), force="scene")
-    except Exception as err:  # noqa: BLE001 - any loader failure is the user's file
+    except Exception as err:
         detail = " ".join(str(err).split())[:200]
         raise CamloopError(f"cannot load {path} as a mesh ({type(err).__name__}: {detail})",
                            file=file, field=where) from None
@@ -1097,7 +1107,7 @@ def _concatenate(parts: list[trimesh.Trimesh]) -> trimesh.Trimesh:
     parts themselves). Visuals that cannot be merged are dropped from the merged copy only."""
     try:
         return trimesh.util.concatenate(parts)
-    except Exception:  # noqa: BLE001 - a visual trimesh cannot merge: keep the geometry
+    except Exception:
         return trimesh.util.concatenate([trimesh.Trimesh(p.vertices, p.faces, process=False) for p in parts])
 
 

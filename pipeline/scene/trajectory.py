@@ -4,7 +4,7 @@ Every sampler returns camera poses ``T_world_cam`` (camera-to-world, OpenCV came
 +Y down, +Z forward) as an ``(N, 4, 4)`` float64 array; :func:`trajectory_from_spec` turns the
 scene file's ``trajectory:`` section into a :class:`Trajectory` (poses plus timestamps
 ``t = t0 + i / fps``). World is +Z up, quaternions are Hamilton ``(w, x, y, z)``
-(../shared/CONVENTIONS.md).
+(docs/CONVENTIONS.md).
 
 Keyframe paths
     Frame ``i`` of ``N`` sits at the global parameter ``s_i = (K - 1) i / (N - 1)`` over ``K``
@@ -20,9 +20,10 @@ Random samplers draw from ``numpy.random.default_rng(seed)``: the same seed give
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from numbers import Integral, Real
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
