@@ -17,11 +17,11 @@ from scenes import write_small_room
 
 from pipeline.errors import CamloopError
 from pipeline.geometry.camera import Intrinsics, look_at, pixel_grid, project, unproject
+from pipeline.geometry.rig import DepthRig
 from pipeline.geometry.rotations import matrix_from_rotvec
 from pipeline.geometry.transforms import invert_transform, transform_from
 from pipeline.render.lens import LensResampler
 from pipeline.render.rig import (
-    DepthRig,
     align_depth_to_color,
     alignment_picture,
     fill_holes,
@@ -205,15 +205,13 @@ def test_alignment_honours_the_depth_cameras_distortion(meshes):
     assert np.mean(np.abs(wrong - z_color)[both_w] <= 1e-3) < 0.5     # ignoring it is visibly wrong
 
 
-def test_rig_poses_the_depth_camera_and_aligns_like_the_function():
+def test_rig_poses_the_depth_camera():
     scene_intr = Intrinsics(64, 48, 50, 50, 31.5, 23.5)
     rig = DepthRig(scene_intr, Intrinsics(32, 24, 25, 25, 15.5, 11.5), T_COLOR_DEPTH)
     T = look_at([1.0, 2.0, 0.5], [0, 0, 0])
     np.testing.assert_allclose(rig.T_world_depth(T), T @ T_COLOR_DEPTH)
     # The depth camera's centre is where T_color_depth puts it, seen from the colour camera.
     np.testing.assert_allclose(invert_transform(T) @ rig.T_world_depth(T)[:, 3], T_COLOR_DEPTH[:, 3], atol=1e-12)
-    depth = np.full((24, 32), 2.0)
-    np.testing.assert_array_equal(rig.align(depth), align_depth_to_color(depth, rig.depth, rig.color, T_COLOR_DEPTH))
     with pytest.raises(ValueError, match="rigid"):
         DepthRig(scene_intr, scene_intr, np.diag([1.0, 1.0, 1.1, 1.0]))
 

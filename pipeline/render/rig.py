@@ -57,13 +57,13 @@ from typing import Any
 import numpy as np
 
 from pipeline.geometry.camera import Intrinsics, project_points_cam
+from pipeline.geometry.rig import DepthRig
 from pipeline.geometry.transforms import check_rigid_transform, invert_transform
 from pipeline.render.lens import LensResampler
 from pipeline.render.noise import NOISE_MODELS, apply_noise, normals_from_depth, pixel_rays
 from pipeline.scene.loader import DepthSensor, Scene
 
 __all__ = [
-    "DepthRig",
     "SensorFrame",
     "SensorRenderer",
     "align_depth_to_color",
@@ -93,51 +93,6 @@ def _check_depth(depth: Any, intr: Intrinsics, name: str) -> np.ndarray:
         raise ValueError(f"{name}: must be a ({intr.height}, {intr.width}) float array of z in metres, "
                          f"got shape {arr.shape} dtype {arr.dtype}")
     return arr
-
-
-# ----------------------------------------------------------------------------- the rig
-
-@dataclass(frozen=True, eq=False)
-class DepthRig:
-    """A colour camera and a depth camera rigidly mounted together.
-
-    Attributes
-    ----------
-    color, depth : Intrinsics
-        The two cameras.
-    T_color_depth : (4, 4) float64
-        Rigid; ``p_color = T_color_depth p_depth``.
-    """
-
-    color: Intrinsics
-    depth: Intrinsics
-    T_color_depth: np.ndarray
-
-    def __post_init__(self) -> None:
-        _check_intrinsics(self.color, "color")
-        _check_intrinsics(self.depth, "depth")
-        T = check_rigid_transform(np.array(self.T_color_depth, dtype=np.float64), "T_color_depth")
-        if T.shape != (4, 4):
-            raise ValueError(f"T_color_depth: must have shape (4, 4), got shape {T.shape}")
-        object.__setattr__(self, "T_color_depth", T)
-
-    @classmethod
-    def from_scene(cls, scene: Scene, color: Intrinsics | None = None) -> DepthRig:
-        """The scene's rig (``scene.depth_sensor``); ``color`` overrides the colour camera (e.g.
-        resized by ``--width``). A scene without a depth sensor gives the colour camera twice."""
-        color = scene.camera if color is None else _check_intrinsics(color, "color")
-        sensor = scene.depth_sensor
-        if sensor is None:
-            return cls(color, color, np.eye(4))
-        return cls(color, sensor.intrinsics, sensor.T_color_depth)
-
-    def T_world_depth(self, T_world_cam: Any) -> np.ndarray:
-        """Depth camera pose(s) ``T_world_cam @ T_color_depth``: (4, 4) or (N, 4, 4)."""
-        return check_rigid_transform(T_world_cam, "T_world_cam") @ self.T_color_depth
-
-    def align(self, depth: Any, subpixel: bool = True) -> np.ndarray:
-        """:func:`align_depth_to_color` with this rig."""
-        return align_depth_to_color(depth, self.depth, self.color, self.T_color_depth, subpixel=subpixel)
 
 
 # ----------------------------------------------------------------------------- alignment
@@ -443,7 +398,8 @@ class SensorRenderer:
             raise ValueError(f"scene: must be a Scene, got {type(scene).__name__}")
         self.scene = scene
         self.color_intrinsics = scene.camera if color_intrinsics is None else _check_intrinsics(color_intrinsics, "color_intrinsics")
-        self.rig = DepthRig.from_scene(scene, self.color_intrinsics)
+        self.rig = scene.depth_rig.with_color(self.color_intrinsics) if scene.depth_rig else DepthRig(
+            self.color_intrinsics, self.color_intrinsics, np.eye(4))
         self.sensor: DepthSensor | None = scene.depth_sensor
         self.noise = scene.noise if noise_enabled(scene.noise) else None
         seed_ = self.noise.get("seed") if self.noise else None
@@ -490,7 +446,7 @@ class SensorRenderer:
         raw = np.asarray(raw, dtype=np.float32)
         if self.sensor is None:
             return SensorFrame(color=color, depth=raw, depth_gt=np.asarray(depth_gt, dtype=np.float32))
-        aligned = self.rig.align(raw)
+        aligned = align_depth_to_color(raw, self.rig.depth, self.rig.color, self.rig.T_color_depth)
         if self.sensor.hole_filling:
             aligned = fill_holes(aligned, **self.sensor.hole_filling)
         return SensorFrame(color=color, depth=aligned, depth_gt=np.asarray(depth_gt, dtype=np.float32),

@@ -105,6 +105,7 @@ from pydantic_core import PydanticCustomError
 
 from pipeline.errors import CamloopError
 from pipeline.geometry.camera import Intrinsics, look_at_degeneracy
+from pipeline.geometry.rig import DepthRig
 from pipeline.geometry.rotations import matrix_from_quaternion
 from pipeline.geometry.transforms import check_rigid_transform, transform_from
 from pipeline.render.lens import check_distortion_folds
@@ -900,6 +901,14 @@ class Scene:
         return cls(meshes=items, camera=camera, trajectory=spec,
                    lights=default_lights() if lights is None else list(lights),
                    background=background, ambient=ambient)
+
+    @property
+    def depth_rig(self) -> DepthRig | None:
+        """The colour camera and the depth camera as one :class:`~pipeline.geometry.rig.DepthRig`
+        (None when depth comes from the colour camera)."""
+        if self.depth_sensor is None:
+            return None
+        return DepthRig(self.camera, self.depth_sensor.intrinsics, self.depth_sensor.T_color_depth)
 
     def world_meshes(self) -> list[trimesh.Trimesh]:
         """Each mesh transformed into the world (copies, visuals kept), in scene order."""
