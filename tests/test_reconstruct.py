@@ -1,9 +1,14 @@
 """Back-projection, voxels, TSDF meshes and their evaluation, checked against independent oracles:
 OpenCV (projectPoints / undistortPoints), analytic distances to a box, brute-force point-triangle
-distances, trimesh (PLY reading, ray casting, mesh volume), and the real CLI."""
+distances, trimesh (PLY reading, ray casting, mesh volume), and the real CLI (in-process, and once as
+a subprocess)."""
 from __future__ import annotations
 
 import json
+import os
+import re
+import subprocess
+import sys
 from pathlib import Path
 
 import cv2
@@ -14,10 +19,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pipeline.cli.main import main
+from pipeline.errors import CamloopError
 from pipeline.formats.ply import read_ply, write_ply
-from pipeline.geometry.camera import Intrinsics, look_at
+from pipeline.geometry.camera import Intrinsics, distort_normalized, look_at
+from pipeline.geometry.conventions import pixel_rays
 from pipeline.reconstruct import (
     PointAccumulator,
+    ReconstructOptions,
     SurfaceDistance,
     TSDFVolume,
     backproject_depth,
@@ -26,13 +34,15 @@ from pipeline.reconstruct import (
     carve_free_space,
     estimate_normals,
     occupancy_from_points,
-    ray_grid,
     reconstruction_metrics,
     visible_from_frames,
     voxel_cubes_mesh,
     voxel_downsample,
 )
+from pipeline.reconstruct.tsdf import _distort_point
 from pipeline.reconstruct.voxels import voxel_indices
+
+REPO = Path(__file__).resolve().parents[1]
 
 DISTORTED = Intrinsics(64, 48, 60.0, 58.0, 31.2, 24.1, distortion=(-0.21, 0.05, 0.001, -0.002, 0.01))
 BOX_HALF = np.array([0.15, 0.10, 0.08])
@@ -58,8 +68,8 @@ def rodrigues(T_cam_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 # ----------------------------------------------------------------------------- back-projection
 
-def test_ray_grid_matches_opencv_undistort_points_for_a_distorted_camera():
-    rays = ray_grid(DISTORTED)
+def test_backprojection_rays_match_opencv_undistort_points_for_a_distorted_camera():
+    rays = pixel_rays(DISTORTED)
     uv = np.stack(np.meshgrid(np.arange(64.0), np.arange(48.0)), axis=-1).reshape(-1, 1, 2)
     xy = cv2.undistortPoints(uv, DISTORTED.K, np.asarray(DISTORTED.distortion),
                              criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-14)).reshape(-1, 2)
@@ -289,6 +299,20 @@ def test_tsdf_projects_voxels_through_the_lens_distortion():
     assert np.median(errors["ignored"]) > 10 * np.median(errors["distorted"])
 
 
+@pytest.mark.parametrize("n_coeffs", [4, 5, 8])
+def test_tsdf_distortion_kernel_equals_the_python_distortion_model(n_coeffs):
+    """The numba kernel the TSDF projects voxels with is the same polynomial as camera.distort_normalized."""
+    rng = np.random.default_rng(n_coeffs)
+    coeffs = rng.uniform(-0.25, 0.25, n_coeffs)
+    coeffs[2:4] *= 0.05  # tangential terms are small in real lenses
+    xy = rng.uniform(-0.7, 0.7, (400, 2))
+    k8 = np.r_[coeffs, np.zeros(8 - n_coeffs)]
+    got = np.array([_distort_point(x, y, *k8) for x, y in xy])
+    want = distort_normalized(xy, coeffs)
+    assert np.abs(want - xy).max() > 0.01  # the distortion is not negligible
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+
+
 # ----------------------------------------------------------------------------- evaluation
 
 def test_surface_distance_equals_brute_force_point_triangle_distance():
@@ -326,9 +350,102 @@ def test_fscore_is_the_harmonic_mean_of_precision_and_recall():
     acc = np.array([0.001, 0.002, 0.01, 0.03])  # 2 of 4 below tau
     comp = np.array([0.001, 0.001, 0.001, 0.05, 0.002])  # 4 of 5 below tau
     m = reconstruction_metrics(acc, comp, tau=0.005)
-    assert m["precision"] == 0.5 and m["recall"] == 0.8
-    assert m["fscore"] == pytest.approx(2 * 0.5 * 0.8 / 1.3)
-    assert m["chamfer_mm"] == pytest.approx((acc.mean() + comp.mean()) / 2 * 1000)
+    assert m.precision == 0.5 and m.recall == 0.8
+    assert m.fscore == pytest.approx(2 * 0.5 * 0.8 / 1.3)
+    assert m.chamfer_mm == pytest.approx((acc.mean() + comp.mean()) / 2 * 1000)
+
+
+# ----------------------------------------------------------------------------- options and metrics.json
+
+@pytest.mark.parametrize("changes, message", [
+    ({"voxel_size": 0.0}, "--voxel: must be a number > 0, got 0.0"),
+    ({"voxel_size": "abc"}, "--voxel: must be a number > 0, got 'abc'"),
+    ({"method": "mesh"}, "--method: must be one of tsdf, voxels, points, got 'mesh'"),
+    ({"truncation": -0.01}, "--truncation: must be a number > 0, got -0.01"),
+    ({"stride": 0}, "--stride: must be an integer >= 1, got 0"),
+    ({"stride": 1.5}, "--stride: must be an integer >= 1, got 1.5"),
+    ({"min_depth": -0.1}, "--min-depth: must be a number >= 0, got -0.1"),
+    ({"min_depth": 1.0, "max_depth": 0.5}, "--max-depth: must be > --min-depth (1.0), got 0.5"),
+    ({"tau": float("nan")}, "--tau: must be a number > 0, got nan"),
+    ({"layout": "octree"}, "--layout: must be auto, dense or sparse, got 'octree'"),
+])
+def test_options_refuse_bad_values_on_construction_naming_the_option(changes, message):
+    with pytest.raises(CamloopError) as err:
+        ReconstructOptions(**changes)
+    assert str(err.value) == message
+
+
+def test_options_are_frozen_and_resolve_their_defaults_in_voxels():
+    import dataclasses
+
+    options = ReconstructOptions(voxel_size=0.01)
+    assert options.truncation_m == pytest.approx(0.04) and options.tau_m == pytest.approx(0.02)
+    assert options.max_depth_m == np.inf
+    assert ReconstructOptions(voxel_size=0.01, truncation=0.05, tau=0.03, max_depth=2).truncation_m == 0.05
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        options.voxel_size = 0.02
+
+
+def test_every_reconstruct_option_of_the_cli_reaches_its_dataclass_field():
+    import dataclasses
+
+    from pipeline.cli.main import build_parser
+
+    parse = build_parser().parse_args
+    assert ReconstructOptions.from_namespace(parse(["reconstruct", "SEQ"])) == ReconstructOptions()
+    args = parse(["reconstruct", "SEQ", "--voxel", "0.01", "--method", "voxels", "--truncation", "0.05",
+                  "--stride", "2", "--min-depth", "0.1", "--max-depth", "3", "--intrinsics", "cam.json",
+                  "--scene", "s.yaml", "--no-eval", "--tau", "0.03", "--normals", "--free-space", "--cubes",
+                  "--obj", "--layout", "sparse", "--no-empty-is-free"])
+    options = ReconstructOptions.from_namespace(args)
+    assert options == ReconstructOptions(voxel_size=0.01, method="voxels", truncation=0.05, stride=2,
+                                         min_depth=0.1, max_depth=3.0, intrinsics=Path("cam.json"),
+                                         scene=Path("s.yaml"), evaluate=False, tau=0.03, normals=True,
+                                         free_space=True, cubes=True, obj=True, layout="sparse",
+                                         empty_is_free=False)
+    default = ReconstructOptions()
+    assert all(getattr(options, f.name) != getattr(default, f.name) for f in dataclasses.fields(options))
+
+
+def test_reconstruct_help_states_each_default_once_and_never_a_placeholder(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(["reconstruct", "--help"])
+    assert exit_.value.code == 0
+    text = capsys.readouterr().out
+    entries: list[str] = []
+    for line in text.split("options:", 1)[1].splitlines():
+        if re.match(r"^  -", line):
+            entries.append(line)
+        elif entries:
+            entries[-1] += " " + line
+    entries = [" ".join(e.split()) for e in entries]
+    assert len(entries) == 20
+    for entry in entries:
+        assert entry.count("(default:") <= 1, entry
+        assert not re.search(r"\(default: (None|True|False)\)", entry), entry
+    wanted = {"--voxel M": "(default: 0.004)", "--truncation M": "(default: 4 voxels)",
+              "--tau M": "(default: 2 voxels)", "--out DIR": "(default: SEQ_DIR/reconstruction)",
+              "--max-depth M": "(default: no limit)", "--layout": "(default: auto)"}
+    for option, default in wanted.items():
+        assert any(e.startswith(option) and default in e for e in entries), option
+    no_eval = next(e for e in entries if e.startswith("--no-eval"))
+    assert "default" not in no_eval
+
+
+def test_metrics_json_leaves_out_what_the_method_does_not_make():
+    from pipeline.reconstruct.metrics import DistanceFigures, Evaluation, SourceFigures, SurfaceFigures, to_json
+
+    source = SourceFigures(triangles=12, area_m2=0.2, samples=100, samples_seen=80, vertices=8, vertices_seen=8,
+                           visibility_frames=3, visibility_tolerance_m=0.01)
+    empty = DistanceFigures(count=0, mean_mm=None, median_mm=None, p90_mm=None, p99_mm=None, max_mm=None,
+                            fraction_below_tau=None)
+    cloud = SurfaceFigures(tau_mm=20.0, accuracy=empty, completeness=empty, chamfer_mm=None, precision=None,
+                           recall=None, fscore=float("nan"))
+    no_mesh = to_json(Evaluation(scene_file="s.yaml", source=source, cloud=cloud))
+    assert set(no_mesh) == {"scene_file", "source", "distance_method", "cloud"}
+    assert no_mesh["cloud"]["fscore"] is None and no_mesh["cloud"]["accuracy"]["count"] == 0
+    unmeasured = to_json(Evaluation(scene_file="s.yaml", source=source, mesh=None, mesh_skipped="no_surface"))
+    assert unmeasured["mesh"] is None and unmeasured["mesh_skipped"] == "no_surface"
 
 
 # ----------------------------------------------------------------------------- the CLI, end to end
@@ -365,6 +482,23 @@ def box_sequence(tmp_path_factory):
     return render(tmp, tmp / "box.ply")
 
 
+def assert_no_prose(metrics: dict) -> None:
+    """Every string in metrics.json is a path, a file name or a code: no sentences."""
+    def strings(value, key=""):
+        if isinstance(value, dict):
+            for k, v in value.items():
+                yield from strings(v, k)
+        elif isinstance(value, list):
+            for v in value:
+                yield from strings(v, key)
+        elif isinstance(value, str):
+            yield key, value
+
+    paths = {"sequence", "scene_file", "scene", "intrinsics"}
+    for key, value in strings(metrics):
+        assert key in paths or re.fullmatch(r"[a-z0-9_.]+", value), (key, value)
+
+
 def test_cli_writes_cloud_voxels_mesh_metrics_and_picture(box_sequence, capsys):
     assert main(["reconstruct", str(box_sequence), "--voxel", "0.01", "--normals", "--obj"]) == 0
     out = box_sequence / "reconstruction"
@@ -379,6 +513,9 @@ def test_cli_writes_cloud_voxels_mesh_metrics_and_picture(box_sequence, capsys):
         assert float(v["voxel_size"]) == 0.01 and v["occupancy"].sum() == len(cloud.points)
         np.testing.assert_allclose(v["origin"], v["offset"] * 0.01)
     metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["options"]["voxel_size"] == 0.01 and metrics["options"]["normals"] is True
+    assert metrics["options"]["obj"] is True and metrics["options"]["truncation"] is None
+    assert_no_prose(metrics)
     ev = metrics["evaluation"]["mesh"]
     assert ev["fscore"] > 0.98 and ev["tau_mm"] == pytest.approx(20.0)
     depth = metrics["evaluation"]["mesh_depth"]["summary"]
@@ -393,8 +530,8 @@ def test_real_mesh_reconstructs_with_99_percent_of_vertices_within_two_voxels(tm
     seq = render(tmp_path, shared_meshes / "stanford-bunny.obj", t=(0.017, 0.0, -0.11), q=Y_UP_TO_Z_UP, frames=16,
                  radius=0.35, height=0.15)
     h = 0.002
-    metrics = reconstruct_sequence(seq, h, evaluate=False)
-    mesh = trimesh.load(Path(metrics["out_dir"]) / "mesh.ply", process=False)
+    result = reconstruct_sequence(seq, ReconstructOptions(voxel_size=h, evaluate=False))
+    mesh = trimesh.load(result.out_dir / "mesh.ply", process=False)
     source = trimesh.load(shared_meshes / "stanford-bunny.obj", force="mesh")
     R = trimesh.transformations.quaternion_matrix(Y_UP_TO_Z_UP)  # trimesh: wxyz too
     R[:3, 3] = (0.017, 0.0, -0.11)
@@ -463,9 +600,9 @@ def test_skipping_blocks_by_depth_tiles_changes_no_voxel(box_views, monkeypatch)
     intr, poses, frames = box_views
     h = 0.02
     results = []
+    real = tsdf_module._depth_tiles
     for disable in (False, True):
         if disable:
-            real = tsdf_module._depth_tiles
 
             def never_cull(z):
                 tile_max, tile_empty = real(z)
@@ -480,3 +617,40 @@ def test_skipping_blocks_by_depth_tiles_changes_no_voxel(box_views, monkeypatch)
     for culled, full in zip(results[:2], results[2:]):
         for a, b in zip(culled, full):
             np.testing.assert_array_equal(a, b)
+
+
+def test_products_and_timings_follow_the_method(box_sequence, tmp_path, capsys):
+    voxels = tmp_path / "voxels"
+    assert main(["reconstruct", str(box_sequence), "--voxel", "0.02", "--method", "voxels", "--out", str(voxels)]) == 0
+    metrics = json.loads((voxels / "metrics.json").read_text())
+    assert {"cloud", "voxels"} <= set(metrics["evaluation"]) and "mesh" not in metrics["evaluation"]
+    assert "mesh_depth" not in metrics["evaluation"] and "marching_cubes_s" not in metrics["timings_s"]
+    assert metrics["sizes"]["mesh_vertices"] is None and metrics["sizes"]["occupied_voxels"] > 0
+    assert metrics["settings"]["tsdf_layout"] is None and not (voxels / "mesh.ply").exists()
+    assert_no_prose(metrics)
+
+    points = tmp_path / "points"
+    assert main(["reconstruct", str(box_sequence), "--voxel", "0.02", "--method", "points", "--no-eval",
+                 "--out", str(points)]) == 0
+    metrics = json.loads((points / "metrics.json").read_text())
+    assert metrics["evaluation"] is None and metrics["evaluation_skipped"] == "not_requested"
+    assert set(metrics["timings_s"]) == {"fusion_s", "tsdf_integration_s"}
+    assert metrics["sizes"]["occupied_voxels"] is None and metrics["files"] == {"cloud": "cloud.ply"}
+    assert metrics["options"]["method"] == "points" and metrics["options"]["evaluate"] is False
+    capsys.readouterr()
+
+
+def test_the_installed_command_line_runs_end_to_end_as_a_subprocess(box_sequence, tmp_path):
+    """One real process: argument parsing, the job, the exit codes and the one-line messages."""
+    env = dict(os.environ, PYOPENGL_PLATFORM="osmesa",
+               PYTHONPATH=os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")])))
+    out = tmp_path / "e2e"
+    command = [sys.executable, "-m", "pipeline", "reconstruct", str(box_sequence), "--voxel", "0.02", "--no-eval",
+               "--out", str(out)]
+    done = subprocess.run(command, capture_output=True, text=True, env=env)
+    assert done.returncode == 0, done.stderr
+    assert done.stderr.strip().splitlines()[-1] == f"camloop: wrote {out}"
+    assert {"cloud.ply", "voxels.npz", "mesh.ply", "metrics.json"} <= {p.name for p in out.iterdir()}
+    again = subprocess.run(command, capture_output=True, text=True, env=env)
+    assert again.returncode == 2
+    assert again.stderr.strip() == f"camloop: {out}: output folder is not empty; pass --overwrite to replace it"

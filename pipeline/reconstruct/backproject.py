@@ -3,8 +3,9 @@
 A pixel ``(u, v)`` with depth ``z`` (along the optical axis, CONVENTIONS.md) is the camera-frame point
 ``P_cam = z (x, y, 1)`` where ``(x, y)`` are its *undistorted* normalized coordinates
 (``K^-1 (u, v, 1)`` followed by the inverse of OpenCV's distortion). Those rays depend only on the
-intrinsics, so :func:`ray_grid` computes them once per camera (iterative undistortion included) and
-back-projection is a multiply by z plus the rigid motion ``P_world = R P_cam + t`` of ``T_world_cam``.
+intrinsics: :func:`pipeline.geometry.conventions.pixel_rays` is the one cached table of them
+(iterative undistortion included), and back-projection is a multiply by z plus the rigid motion
+``P_world = R P_cam + t`` of ``T_world_cam``.
 
 Pixels with depth 0 (no surface), below ``min_depth`` or beyond ``max_depth`` are dropped, as are
 pixels whose distortion cannot be inverted (NaN rays).
@@ -12,19 +13,19 @@ pixels whose distortion cannot be inverted (NaN rays).
 Why numba: the per-frame work is one pass over the pixels that filters, scales, rotates and
 compacts. numpy needs a mask, a nonzero, two gathers and a matrix product, each a full pass with a
 temporary; a compiled kernel does it in one pass, which is what it takes to match Open3D's
-``create_from_depth_image`` (~0.7 ms per VGA frame here; see benchmarks/bench_backproject.py).
+``create_from_depth_image`` (benchmarks/bench_backproject.py measures both).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numba
 import numpy as np
 
-from pipeline.geometry.camera import Intrinsics, pixel_grid, unproject
+from pipeline.geometry.camera import Intrinsics
+from pipeline.geometry.conventions import pixel_rays
 
-__all__ = ["BackProjection", "ray_grid", "backproject_depth", "backproject_frames", "camera_centres"]
+__all__ = ["BackProjection", "backproject_depth", "backproject_frames", "camera_centres"]
 
 
 @dataclass
@@ -52,35 +53,7 @@ class BackProjection:
         return self.points.shape[0]
 
 
-@lru_cache(maxsize=8)
-def _ray_grid_cached(intrinsics: Intrinsics) -> np.ndarray:
-    uv = pixel_grid(intrinsics.width, intrinsics.height)
-    rays = unproject(uv, 1.0, intrinsics)  # z = 1: (x, y, 1), undistorted; NaN where not invertible
-    rays.setflags(write=False)
-    return rays
-
-
-def ray_grid(intrinsics: Intrinsics) -> np.ndarray:
-    """Per-pixel rays ``(x, y, 1)`` of a camera, cached per intrinsics.
-
-    Parameters
-    ----------
-    intrinsics : Intrinsics
-        Pinhole + optional OpenCV distortion.
-
-    Returns
-    -------
-    rays : (H * W, 3) float64, read-only
-        Row-major (``rays[v * W + u]``) undistorted normalized coordinates with z = 1, so that
-        ``points_cam = depth.reshape(-1, 1) * rays``; NaN rows where the distortion has no inverse.
-    """
-    if not isinstance(intrinsics, Intrinsics):
-        raise ValueError(f"intrinsics: must be an Intrinsics, got {type(intrinsics).__name__}")
-    return _ray_grid_cached(intrinsics)
-
-
-# Serial kernels: a VGA frame takes about a millisecond, less than waking a thread team costs on a
-# busy machine (measured: 2 threads were 2-5x slower than 1 with other processes on both cores).
+# Serial kernels: a VGA frame is about a millisecond of work, too little to amortise a thread team.
 @numba.njit(cache=True, nogil=True)
 def _count_rows(depths, rays, zmin, zmax):
     """Valid pixels per (frame, row): depth in (zmin, zmax] and a finite ray."""
@@ -163,7 +136,8 @@ def backproject_frames(depths, intrinsics: Intrinsics, T_world_cam=None, colors=
     depths : (F, H, W) or (H, W) float
         z along the optical axis, metres; 0 = no surface.
     intrinsics : Intrinsics
-        Shared by all frames; distortion is honoured through :func:`ray_grid`.
+        Shared by all frames; distortion is honoured through the per-pixel rays
+        (:func:`pipeline.geometry.conventions.pixel_rays`).
     T_world_cam : (F, 4, 4) or (4, 4) float, optional
         Camera-to-world pose of each frame; identity (camera-frame points) when omitted.
     colors : (F, H, W, 3) or (H, W, 3) uint8, optional
@@ -204,7 +178,7 @@ def backproject_frames(depths, intrinsics: Intrinsics, T_world_cam=None, colors=
         col = np.ascontiguousarray(col)
     else:
         col = np.zeros((1, 1, 1, 3), np.uint8)
-    rays = ray_grid(intrinsics)
+    rays = pixel_rays(intrinsics)
     counts = _count_rows(depth_arr, rays, zmin, zmax)
     offsets = np.zeros_like(counts)
     np.cumsum(counts[:-1], out=offsets[1:])

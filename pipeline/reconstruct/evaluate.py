@@ -26,15 +26,18 @@ from __future__ import annotations
 
 import io
 import math
-from typing import Any
+from collections.abc import Iterable
 
 import numba
 import numpy as np
 import trimesh
+from numpy.typing import ArrayLike
 from scipy.spatial import cKDTree
 
 from pipeline.geometry.camera import Intrinsics, project
 from pipeline.geometry.transforms import invert_transform
+
+from .metrics import DepthFigures, DepthFrameFigures, DepthSummary, DistanceFigures, SurfaceFigures
 
 __all__ = [
     "SurfaceDistance",
@@ -229,48 +232,81 @@ def visible_from_frames(points, normals, T_world_cam, depth_frames, intrinsics: 
     return seen
 
 
-def distance_figures(distances, tau: float) -> dict[str, Any]:
-    """mean / median / p90 / p99 / max (mm) and the fraction below ``tau`` of a distance sample."""
+def distance_figures(distances: ArrayLike, tau: float) -> DistanceFigures:
+    """mean / median / p90 / p99 / max (mm) and the fraction below ``tau`` of a distance sample.
+
+    Parameters
+    ----------
+    distances : (N,) float
+        Metres.
+    tau : float
+        Threshold, metres.
+    """
     d = np.asarray(distances, dtype=np.float64)
     if d.size == 0:
-        return {"count": 0, "mean_mm": None, "median_mm": None, "p90_mm": None, "p99_mm": None,
-                "max_mm": None, "fraction_below_tau": None}
-    return {"count": int(d.size), "mean_mm": float(d.mean() * MM), "median_mm": float(np.median(d) * MM),
-            "p90_mm": float(np.percentile(d, 90) * MM), "p99_mm": float(np.percentile(d, 99) * MM),
-            "max_mm": float(d.max() * MM), "fraction_below_tau": float(np.mean(d < tau))}
+        return DistanceFigures(count=0, mean_mm=None, median_mm=None, p90_mm=None, p99_mm=None, max_mm=None,
+                               fraction_below_tau=None)
+    return DistanceFigures(count=int(d.size), mean_mm=float(d.mean() * MM), median_mm=float(np.median(d) * MM),
+                           p90_mm=float(np.percentile(d, 90) * MM), p99_mm=float(np.percentile(d, 99) * MM),
+                           max_mm=float(d.max() * MM), fraction_below_tau=float(np.mean(d < tau)))
 
 
-def reconstruction_metrics(accuracy, completeness, tau: float) -> dict[str, Any]:
+def reconstruction_metrics(accuracy: ArrayLike, completeness: ArrayLike, tau: float) -> SurfaceFigures:
     """Accuracy, completeness, Chamfer and F-score figures from the two distance samples (metres).
+
+    Parameters
+    ----------
+    accuracy : (N,) float
+        Distances from the reconstruction's points to the source surface.
+    completeness : (M,) float
+        Distances from the seen source samples to the reconstruction.
+    tau : float
+        F-score threshold, metres.
 
     Returns
     -------
-    dict
-        ``tau_mm``, ``accuracy`` and ``completeness`` (see :func:`distance_figures`), ``chamfer_mm``
+    SurfaceFigures
+        ``tau_mm``, ``accuracy`` and ``completeness`` (:func:`distance_figures`), ``chamfer_mm``
         ((mean accuracy + mean completeness) / 2), ``precision``, ``recall``, ``fscore``.
     """
     acc = distance_figures(accuracy, tau)
     comp = distance_figures(completeness, tau)
-    p, r = acc["fraction_below_tau"], comp["fraction_below_tau"]
-    chamfer = None if acc["mean_mm"] is None or comp["mean_mm"] is None else (acc["mean_mm"] + comp["mean_mm"]) / 2
+    p, r = acc.fraction_below_tau, comp.fraction_below_tau
+    chamfer = None if acc.mean_mm is None or comp.mean_mm is None else (acc.mean_mm + comp.mean_mm) / 2
     fscore = None if p is None or r is None else (0.0 if p + r == 0 else 2 * p * r / (p + r))
-    return {"tau_mm": float(tau * MM), "accuracy": acc, "completeness": comp, "chamfer_mm": chamfer,
-            "precision": p, "recall": r, "fscore": fscore}
+    return SurfaceFigures(tau_mm=float(tau * MM), accuracy=acc, completeness=comp, chamfer_mm=chamfer,
+                          precision=p, recall=r, fscore=fscore)
 
 
-def rerender_depth_figures(mesh: trimesh.Trimesh, intrinsics: Intrinsics, T_world_cam, depth_frames,
-                           frame_ids) -> dict[str, Any]:
+def _median_or_none(values: list[float]) -> float | None:
+    return float(np.median(values)) if values else None
+
+
+def rerender_depth_figures(mesh: trimesh.Trimesh, intrinsics: Intrinsics, T_world_cam: ArrayLike,
+                           depth_frames: Iterable[np.ndarray], frame_ids: Iterable[int]) -> DepthFigures:
     """Re-render ``mesh`` from the given poses and compare its depth with the frames' depth.
 
     Uses :class:`pipeline.render.Renderer` and the compare tool's figures
     (:func:`pipeline.compare.metrics.depth_statistics`, :func:`~pipeline.compare.metrics.silhouette_statistics`)
     with the original frame as the reference.
 
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        World metres.
+    intrinsics : Intrinsics
+        Pinhole (the renderer draws no distortion or skew).
+    T_world_cam : (F, 4, 4) float
+    depth_frames : iterable of (H, W) float
+        The frames' depth, in the order of ``T_world_cam``.
+    frame_ids : iterable of int
+        Their indices in the sequence (recorded per frame).
+
     Returns
     -------
-    dict
-        ``frames`` (per frame: index, median_mm, p99_mm, iou) and ``summary`` (median over frames of
-        the per-frame median and p99, mean IoU, worst IoU).
+    DepthFigures
+        ``frames`` (per frame: index, median_mm, p99_mm, iou, both_pixels) and ``summary`` (median over
+        frames of the per-frame median and p99, mean IoU, worst IoU).
     """
     from pipeline.compare.metrics import depth_statistics, silhouette_statistics
     from pipeline.render.renderer import Renderer
@@ -281,17 +317,15 @@ def rerender_depth_figures(mesh: trimesh.Trimesh, intrinsics: Intrinsics, T_worl
             z_mesh = renderer.render_depth(T)
             ds = depth_statistics(depth, z_mesh)
             ss = silhouette_statistics(depth, z_mesh)
-            per_frame.append({"frame": int(i), "median_mm": ds["median_mm"], "p99_mm": ds["p99_mm"],
-                              "iou": ss["iou_all"], "both_pixels": ds["count"]})
-    med = [f["median_mm"] for f in per_frame if f["median_mm"] is not None]
-    p99 = [f["p99_mm"] for f in per_frame if f["p99_mm"] is not None]
-    ious = [f["iou"] for f in per_frame]
-    summary = {"frames": len(per_frame),
-               "median_mm": float(np.median(med)) if med else None,
-               "p99_mm": float(np.median(p99)) if p99 else None,
-               "iou_mean": float(np.mean(ious)) if ious else None,
-               "iou_min": float(np.min(ious)) if ious else None}
-    return {"summary": summary, "frames": per_frame}
+            per_frame.append(DepthFrameFigures(frame=int(i), median_mm=ds["median_mm"], p99_mm=ds["p99_mm"],
+                                               iou=ss["iou_all"], both_pixels=ds["count"]))
+    ious = [f.iou for f in per_frame]
+    summary = DepthSummary(frames=len(per_frame),
+                           median_mm=_median_or_none([f.median_mm for f in per_frame if f.median_mm is not None]),
+                           p99_mm=_median_or_none([f.p99_mm for f in per_frame if f.p99_mm is not None]),
+                           iou_mean=float(np.mean(ious)) if ious else None,
+                           iou_min=float(np.min(ious)) if ious else None)
+    return DepthFigures(summary=summary, frames=tuple(per_frame))
 
 
 # ----------------------------------------------------------------------------- picture

@@ -28,10 +28,10 @@ Extraction
 
 Why numba: each frame touches every voxel of the volume (16.8 M at 256^3, 134 M at 512^3) with a
 projection, a depth lookup and a read-modify-write. Vectorised numpy needs a dozen full-slab
-temporaries per step and manages 0.6 frames/s into 256^3 here (nearest pixel, no colour); the
-compiled loop, parallel over blocks, does it in one pass without temporaries and skips whole blocks
-that see no surface or lie hidden behind it: 31 frames/s, against Open3D's 17 on the same frames
-(benchmarks/bench_tsdf.py).
+temporaries per step and is more than an order of magnitude slower even without colour and with the
+nearest pixel; the compiled loop, parallel over blocks, does it in one pass without temporaries and
+skips whole blocks that see no surface or lie hidden behind it, which makes it faster than Open3D's
+``UniformTSDFVolume`` on the same frames (benchmarks/bench_tsdf.py measures all three).
 """
 from __future__ import annotations
 
@@ -44,8 +44,8 @@ import trimesh
 from skimage.measure import marching_cubes
 
 from pipeline.geometry.camera import Intrinsics
+from pipeline.geometry.conventions import pixel_rays
 
-from .backproject import ray_grid
 from .voxels import check_voxel_size, pack_keys, unpack_keys
 
 __all__ = ["TSDFVolume", "blocks_near_points", "tsdf_bytes_per_voxel", "DEFAULT_TRUNCATION_VOXELS"]
@@ -71,7 +71,7 @@ def _normalized_bounds(intrinsics: Intrinsics) -> np.ndarray:
     Voxels projecting outside are skipped before distortion is applied, which also keeps them off the
     far branch where the radial polynomial folds back into the image.
     """
-    rays = ray_grid(intrinsics)
+    rays = pixel_rays(intrinsics)
     margin_x = 0.5 / intrinsics.fx
     margin_y = 0.5 / intrinsics.fy
     return np.array([np.nanmin(rays[:, 0]) - margin_x, np.nanmax(rays[:, 0]) + margin_x,
@@ -99,6 +99,20 @@ def _lookup_images(depth: np.ndarray, min_depth: float, max_depth: float) -> tup
     inv = code.copy()
     np.divide(np.float32(1), depth, out=inv, where=valid)
     return z, inv
+
+
+@numba.njit(cache=True, fastmath=True, inline="always")
+def _distort_point(x, y, k1, k2, p1, p2, k3, k4, k5, k6):
+    """OpenCV's distortion (Brown-Conrady: rational radial + tangential) of one normalized point.
+
+    The kernel twin of :func:`pipeline.geometry.camera.distort_normalized` (the tests hold them
+    together); zero coefficients pad the 4- and 5-coefficient models. Returns ``(xd, yd)``.
+    """
+    r2 = x * x + y * y
+    g = (1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))) / (1.0 + r2 * (k4 + r2 * (k5 + r2 * k6)))
+    xd = x * g + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
+    yd = y * g + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+    return xd, yd
 
 
 @numba.njit(parallel=True, cache=True, fastmath=True, nogil=True)
@@ -186,11 +200,8 @@ def _integrate(tsdf, weight, color, color_weight, blocks, h, R, t, cam, dist, ha
                         continue
                     xd = x
                     yd = y
-                    if has_dist:  # OpenCV Brown-Conrady (rational radial + tangential)
-                        r2 = x * x + y * y
-                        g = (1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))) / (1.0 + r2 * (k4 + r2 * (k5 + r2 * k6)))
-                        xd = x * g + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
-                        yd = y * g + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+                    if has_dist:
+                        xd, yd = _distort_point(x, y, k1, k2, p1, p2, k3, k4, k5, k6)
                     u = fx * xd + skew * yd + cx
                     v = fy * yd + cy
                     if u < -0.5 or v < -0.5:
@@ -428,8 +439,9 @@ class TSDFVolume:
         if intrinsics.distortion is not None:
             dist[:len(intrinsics.distortion)] = intrinsics.distortion
         gap = 0.5 * self.truncation if self.interpolate_depth else 0.0
+        bounds = _normalized_bounds(intrinsics)
         _integrate(self.tsdf, self.weight, self.color, self.color_weight, self.blocks, self.voxel_size, R, t,
-                   cam, dist, intrinsics.distortion is not None, _normalized_bounds(intrinsics), z, inv, tile_max, tile_empty, rgb,
+                   cam, dist, intrinsics.distortion is not None, bounds, z, inv, tile_max, tile_empty, rgb,
                    use_rgb, self.truncation, zfar, self.max_weight, gap, self.empty_is_free)
         self.frames_integrated += 1
 

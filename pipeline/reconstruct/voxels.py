@@ -30,8 +30,7 @@ from scipy.spatial import cKDTree
 
 from pipeline.formats.io import atomic_write_bytes
 from pipeline.geometry.camera import Intrinsics
-
-from .backproject import ray_grid
+from pipeline.geometry.conventions import pixel_rays
 
 __all__ = [
     "check_voxel_size",
@@ -403,7 +402,7 @@ def carve_free_space(grid: VoxelGrid, depth, intrinsics: Intrinsics, T_world_cam
     depth = np.ascontiguousarray(depth, dtype=np.float32)
     T = np.asarray(T_world_cam, dtype=np.float64)
     _carve(grid.free, grid.occupancy, grid.offset.astype(np.float64), grid.voxel_size, depth,
-           ray_grid(intrinsics), np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]),
+           pixel_rays(intrinsics), np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]),
            float(min_depth), float(max_depth), int(pixel_stride))
 
 

@@ -1,0 +1,307 @@
+"""Planning a reconstruction: everything that can be wrong is found here, before anything is written.
+
+The sequence (empty, unreadable), the output folder, the scene to evaluate against, the depth (all
+zero or out of range in every frame used) and the memory the grids would need: two scans of the depth
+frames size the occupancy grid, the TSDF (dense box or sparse blocks) and the cloud, and a job that
+needs more than the memory available is refused with the estimate in GB.
+"""
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline.errors import CamloopError
+from pipeline.formats.sequence import FORMAT_NAME, Sequence, read_sequence
+from pipeline.geometry.camera import Intrinsics
+from pipeline.progress import progress_bar
+
+from .backproject import backproject_frames
+from .metrics import GB, SKIP_NO_SCENE_FILE, SKIP_NOT_REQUESTED, SKIP_SCENE_FILE_MISSING, MemoryEstimate
+from .options import ReconstructOptions
+from .tsdf import DEFAULT_BLOCK_SIZE, blocks_near_points, tsdf_bytes_per_voxel
+from .voxels import grid_bytes, pack_keys, unpack_keys
+
+__all__ = ["OUT_NAME", "DepthExtent", "ReconstructPlan", "plan_reconstruction", "available_memory_bytes"]
+
+OUT_NAME = "reconstruction"
+_DENSE_BUDGET = 2 << 30  # a dense TSDF up to 2 GiB (and a quarter of the free memory); sparse blocks above
+_ACC_BYTES_PER_ROW = 160  # PointAccumulator row (88 B) + np.unique / bincount temporaries
+_PIXEL_BYTES = 96  # per-pixel working set of one frame (depth, colour, points, keys)
+_KEY_BATCH = 16  # frames of block keys merged per np.unique
+
+
+def available_memory_bytes() -> int:
+    """Memory the process can use now: MemAvailable of /proc/meminfo, else total physical memory."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return int(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+
+
+@dataclass(frozen=True)
+class DepthExtent:
+    """World bounding box of the valid depth of the frames used.
+
+    Attributes
+    ----------
+    lo, hi : (3,) float64
+        Min and max corner, metres.
+    valid_points : int
+        Pixels with depth in the valid range, over all frames used.
+    """
+
+    lo: np.ndarray
+    hi: np.ndarray
+    valid_points: int
+
+
+@dataclass(frozen=True)
+class ReconstructPlan:
+    """A validated reconstruction job (nothing on disk touched yet).
+
+    Attributes
+    ----------
+    options : ReconstructOptions
+    seq : Sequence
+    frames : (F,) int64
+        Indices of the frames used.
+    out_dir : Path
+    overwrite : bool
+        Replace a non-empty ``out_dir``.
+    empty_is_free : bool
+        ``options.empty_is_free`` resolved for this sequence.
+    scene_path : Path or None
+        The scene to evaluate against; None with ``evaluation_skipped`` naming why.
+    evaluation_skipped : str or None
+        A reason code (``metrics.SKIP_*``).
+    extent : DepthExtent
+    grid_offset : (3,) int64
+        Occupancy grid's min voxel on the lattice.
+    grid_shape : tuple of 3 ints
+    tsdf_layout : {"dense", "sparse"} or None
+        None when the method makes no TSDF.
+    tsdf_blocks : (M, 3) int64 or None
+        The sparse layout's blocks.
+    estimate : MemoryEstimate
+    """
+
+    options: ReconstructOptions
+    seq: Sequence
+    frames: np.ndarray
+    out_dir: Path
+    overwrite: bool
+    empty_is_free: bool
+    scene_path: Path | None
+    evaluation_skipped: str | None
+    extent: DepthExtent
+    grid_offset: np.ndarray
+    grid_shape: tuple
+    tsdf_layout: str | None
+    tsdf_blocks: np.ndarray | None
+    estimate: MemoryEstimate
+
+    @property
+    def voxel_size(self) -> float:
+        return self.options.voxel_size
+
+
+def plan_reconstruction(seq_dir: str | os.PathLike, options: ReconstructOptions, *,
+                        out_dir: str | os.PathLike | None = None, overwrite: bool = False, progress: bool = False,
+                        memory_limit: int | None = None) -> ReconstructPlan:
+    """Validate a reconstruction job and size its grids (reads the depth frames; writes nothing).
+
+    Parameters
+    ----------
+    seq_dir : path
+        A sequence folder (docs/CONVENTIONS.md layout, or TUM's with ``options.intrinsics``).
+    options : ReconstructOptions
+    out_dir : path, optional
+        Default ``SEQ_DIR/reconstruction``.
+    overwrite : bool
+        Replace a non-empty output folder.
+    progress : bool
+        tqdm bars on a terminal.
+    memory_limit : int, optional
+        Bytes to plan against instead of the machine's available memory.
+
+    Raises CamloopError (one line) for bad input.
+    """
+    seq = _read_input(seq_dir, options.intrinsics)
+    frames = np.arange(0, len(seq), options.stride)
+    out = _output_folder(seq, out_dir, overwrite)
+    empty_is_free = options.empty_is_free
+    if empty_is_free is None:
+        # camloop renders write 0 where nothing was hit (a free ray); other sources write 0 for "no reading".
+        empty_is_free = bool(seq.manifest and seq.manifest.get("format") == FORMAT_NAME)
+    scene_path, skipped = _scene_to_evaluate(seq, options)
+    extent = scan_depth_extent(seq, frames, options, progress)
+
+    h = options.voxel_size
+    avail = available_memory_bytes() if memory_limit is None else int(memory_limit)
+    grid_offset = np.floor(extent.lo / h).astype(np.int64)
+    shape_f = np.floor(extent.hi / h) - grid_offset + 1
+    grid_shape = tuple(int(s) for s in shape_f) if np.all(shape_f < 2 ** 40) else tuple(shape_f)
+    estimate = MemoryEstimate(frame=float(seq.intrinsics.width * seq.intrinsics.height * _PIXEL_BYTES))
+    if options.method != "points":
+        estimate = replace(estimate, voxel_grid=float(grid_bytes(shape_f, options.free_space)))
+    _refuse_if_too_big(estimate, avail, h, seq)
+    tsdf_layout, tsdf_blocks, estimate = _size_tsdf_and_cloud(seq, frames, options, extent, estimate, avail,
+                                                              progress)
+    return ReconstructPlan(options=options, seq=seq, frames=frames, out_dir=out, overwrite=overwrite,
+                           empty_is_free=empty_is_free, scene_path=scene_path, evaluation_skipped=skipped,
+                           extent=extent, grid_offset=grid_offset, grid_shape=grid_shape, tsdf_layout=tsdf_layout,
+                           tsdf_blocks=tsdf_blocks, estimate=replace(estimate, available=float(avail)))
+
+
+def _read_input(seq_dir: Any, intrinsics: Path | Intrinsics | None) -> Sequence:
+    if intrinsics is not None and not isinstance(intrinsics, Intrinsics):
+        intrinsics = _read_intrinsics(intrinsics)
+    seq = read_sequence(seq_dir, intrinsics=intrinsics)
+    if len(seq) == 0:
+        raise CamloopError("empty sequence: no frames to reconstruct", file=str(seq.root))
+    return seq
+
+
+def _read_intrinsics(path: Path) -> Intrinsics:
+    """A camera.json-style file (width, height, fx, fy, cx, cy[, distortion, skew]) -> Intrinsics."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise CamloopError("file not found", file=str(path), field="--intrinsics") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise CamloopError(f"not valid JSON ({err})", file=str(path)) from None
+    try:
+        return Intrinsics.from_dict(data)
+    except CamloopError as err:
+        raise CamloopError(err.message, file=str(path), field=err.field) from None
+
+
+def _output_folder(seq: Sequence, out_dir: Any, overwrite: bool) -> Path:
+    out = Path(out_dir) if out_dir is not None else seq.root / OUT_NAME
+    if out.exists() and not out.is_dir():
+        raise CamloopError("exists and is not a folder", file=str(out))
+    if out.is_dir() and any(out.iterdir()) and not overwrite:
+        raise CamloopError("output folder is not empty; pass --overwrite to replace it", file=str(out))
+    return out
+
+
+def _scene_to_evaluate(seq: Sequence, options: ReconstructOptions) -> tuple[Path | None, str | None]:
+    """(scene file, None), or (None, reason code) when there is nothing to evaluate against."""
+    if not options.evaluate:
+        return None, SKIP_NOT_REQUESTED
+    if options.scene is not None:
+        scene_path = options.scene
+        if not scene_path.is_file():
+            raise CamloopError("scene file not found", file=str(scene_path), field="--scene")
+    elif seq.scene_file is not None and Path(seq.scene_file).is_file():
+        scene_path = Path(seq.scene_file)
+    else:
+        return None, SKIP_NO_SCENE_FILE if seq.scene_file is None else SKIP_SCENE_FILE_MISSING
+    from pipeline.scene.loader import load_scene
+
+    load_scene(scene_path)  # fail now (CamloopError naming the key), not after writing
+    return scene_path, None
+
+
+def _frame_points(seq: Sequence, i: int, options: ReconstructOptions) -> np.ndarray:
+    """(N, 3) world points of frame ``i``'s valid depth."""
+    return backproject_frames(seq.load_depth(i), seq.intrinsics, seq.T_world_cam[i], min_depth=options.min_depth,
+                              max_depth=options.max_depth_m).points
+
+
+def scan_depth_extent(seq: Sequence, frames: np.ndarray, options: ReconstructOptions,
+                      progress: bool = False) -> DepthExtent:
+    """Scan 1: the extent of the valid depth (bounds the occupancy grid and a dense TSDF).
+
+    Raises CamloopError when no frame used has valid depth.
+    """
+    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    n_valid = 0
+    bar = progress_bar(len(frames), "scan", progress, leave=False)
+    for i in frames:
+        pts = _frame_points(seq, i, options)
+        bar.update()
+        if pts.shape[0]:
+            n_valid += pts.shape[0]
+            lo = np.minimum(lo, pts.min(axis=0))
+            hi = np.maximum(hi, pts.max(axis=0))
+    bar.close()
+    if n_valid == 0:
+        rng = f"({options.min_depth:g}, {options.max_depth_m:g}] m"
+        raise CamloopError(f"all depth is zero or outside the depth range {rng} in the {len(frames)} frames used; "
+                           f"nothing to reconstruct", file=str(seq.root))
+    return DepthExtent(lo=lo, hi=hi, valid_points=n_valid)
+
+
+def _size_tsdf_and_cloud(seq: Sequence, frames: np.ndarray, options: ReconstructOptions, extent: DepthExtent,
+                         estimate: MemoryEstimate, avail: int,
+                         progress: bool) -> tuple[str | None, np.ndarray | None, MemoryEstimate]:
+    """(TSDF layout, sparse blocks or None, estimate with the TSDF and cloud); refuses what does not fit."""
+    h, trunc, B = options.voxel_size, options.truncation_m, DEFAULT_BLOCK_SIZE
+    pad = trunc + h
+    side = B * h
+    block_bytes = B ** 3 * tsdf_bytes_per_voxel(color=True)
+    dense_blocks = float(np.prod(np.floor((extent.hi + pad) / side) - np.floor((extent.lo - pad) / side) + 1))
+    dense_bytes = dense_blocks * block_bytes
+    too_big_for_dense = dense_bytes > min(_DENSE_BUDGET, avail / 4)
+    is_tsdf = options.method == "tsdf"
+    sparse = is_tsdf and (options.layout == "sparse" or (options.layout == "auto" and too_big_for_dense))
+    if is_tsdf and options.layout == "dense":
+        estimate = replace(estimate, tsdf=dense_bytes)
+        _refuse_if_too_big(estimate, avail, h, seq)
+    _check_lattice(extent.lo - pad, extent.hi + pad, side, h)
+    blocks = scan_blocks(seq, frames, options, progress)
+    estimate = replace(estimate, cloud=float(blocks.shape[0]) * B * B * _ACC_BYTES_PER_ROW)
+    layout, tsdf_blocks = None, None
+    if sparse:
+        layout, tsdf_blocks = "sparse", blocks
+        estimate = replace(estimate, tsdf=float(blocks.shape[0]) * block_bytes)
+    elif is_tsdf:
+        layout = "dense"
+        estimate = replace(estimate, tsdf=dense_bytes)
+    _refuse_if_too_big(estimate, avail, h, seq)
+    return layout, tsdf_blocks, estimate
+
+
+def scan_blocks(seq: Sequence, frames: np.ndarray, options: ReconstructOptions, progress: bool = False) -> np.ndarray:
+    """Scan 2: (M, 3) int64 TSDF blocks within the truncation band of any valid depth point (sorted by key).
+
+    They are the sparse layout's blocks and size the cloud.
+    """
+    h, trunc = options.voxel_size, options.truncation_m
+    keys = np.zeros(0, np.int64)
+    bar = progress_bar(len(frames), "blocks", progress, leave=False)
+    pending = []
+    for n, i in enumerate(frames):
+        pending.append(pack_keys(blocks_near_points(_frame_points(seq, i, options), h, trunc, DEFAULT_BLOCK_SIZE)))
+        bar.update()
+        if len(pending) >= _KEY_BATCH or n == len(frames) - 1:
+            keys = np.unique(np.concatenate([keys] + pending))
+            pending = []
+    bar.close()
+    return unpack_keys(keys)
+
+
+def _check_lattice(lo: np.ndarray, hi: np.ndarray, side: float, h: float) -> None:
+    if np.max(np.abs(np.r_[lo, hi])) / side >= 2 ** 20:
+        raise CamloopError(f"voxel size {h:g} m is too small for a scene this far from the origin "
+                           f"(lattice indices beyond 2^20 per axis)", field="--voxel")
+
+
+def _refuse_if_too_big(estimate: MemoryEstimate, avail: int, h: float, seq: Sequence) -> None:
+    total = estimate.needed
+    if total > avail:
+        parts = ", ".join(f"{name} {v / GB:.3g} GB" for name, v in estimate.parts() if v > 0.01 * GB)
+        raise CamloopError(f"at voxel size {h:g} m the reconstruction needs about {total / GB:.3g} GB ({parts}), "
+                           f"more than the {avail / GB:.3g} GB of memory available; use a larger --voxel or a "
+                           f"smaller --max-depth", file=str(seq.root))
