@@ -1,6 +1,6 @@
 """Back-projection of a VGA depth frame to world points: camloop against Open3D's
 ``PointCloud.create_from_depth_image`` (same float32 depth in metres, same intrinsics and pose), plus a
-plain-numpy version of the same maths (cached ray grid, mask, multiply, rotate) to show what the
+plain-numpy version of the same maths (cached per-pixel rays, mask, multiply, rotate) to show what the
 compiled kernel buys.
 
 The frame is the Stanford bunny (1 m) rendered at 640x480 (about a third of the pixels hit it), and a
@@ -24,7 +24,8 @@ os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
 import numpy as np
 
 from pipeline.geometry.camera import Intrinsics
-from pipeline.reconstruct import backproject_depth, backproject_frames, ray_grid
+from pipeline.geometry.conventions import pixel_rays
+from pipeline.reconstruct import backproject_depth, backproject_frames
 from pipeline.render.renderer import Renderer
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -44,7 +45,8 @@ def rate(fn, seconds: float = 1.5, repeats: int = 3) -> float:
     return best
 
 
-def numpy_backproject(depth, rays, T):
+def numpy_backproject(depth: np.ndarray, rays: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """(N, 3) world points of the valid pixels of ``depth`` (H, W), in plain numpy."""
     z = depth.reshape(-1)
     keep = np.flatnonzero(z > 0)
     points_cam = rays[keep] * z[keep, None]
@@ -62,34 +64,38 @@ def main() -> None:
     with Renderer([bunny_1m()], intr) as renderer:
         bunny = renderer.render_depth(T)
     wall = np.full((480, 640), 1.5, np.float32)
-    rays = ray_grid(intr)
+    rays = pixel_rays(intr)
     print(f"640x480, {os.cpu_count()} CPUs")
     for name, depth in (("bunny", bunny), ("wall", wall)):
-        n_valid = int((depth > 0).sum())
-        ours = rate(lambda: backproject_depth(depth, intr, T))
-        batch = np.stack([depth] * 16)
-        poses = np.stack([T] * 16)
-        ours_batch = 16 * rate(lambda: backproject_frames(batch, intr, poses), seconds=1.0)
-        plain = rate(lambda: numpy_backproject(depth, rays, T))
-        check = backproject_depth(depth, intr, T)
-        assert np.allclose(check, numpy_backproject(depth, rays, T))
-        line = (f"{name} ({n_valid} valid px): camloop {ours:6.0f} frames/s (batch of 16: {ours_batch:6.0f}), "
-                f"numpy {plain:5.0f}")
-        if o3d is not None:
-            pin = o3d.camera.PinholeCameraIntrinsic(640, 480, 525.0, 525.0, 319.5, 239.5)
-            image = o3d.geometry.Image(np.ascontiguousarray(depth))
-            extrinsic = np.linalg.inv(T)
+        print(measure(name, depth, intr, T, rays, o3d), flush=True)
 
-            def o3d_fn():
-                return o3d.geometry.PointCloud.create_from_depth_image(image, pin, extrinsic, depth_scale=1.0,
-                                                                       depth_trunc=1e6)
 
-            theirs = rate(o3d_fn)
-            pts = np.asarray(o3d_fn().points)
-            agree = np.abs(np.sort(pts, axis=0) - np.sort(check, axis=0)).max()
-            line += (f" | Open3D {theirs:6.0f} frames/s | ratio camloop/Open3D {ours / theirs:.2f} "
-                     f"(points agree to {agree:.1e} m)")
-        print(line, flush=True)
+def measure(name: str, depth: np.ndarray, intr: Intrinsics, T: np.ndarray, rays: np.ndarray, o3d) -> str:
+    """One result line: camloop (single and batched), plain numpy and (when installed) Open3D."""
+    n_valid = int((depth > 0).sum())
+    ours = rate(lambda: backproject_depth(depth, intr, T))
+    batch = np.stack([depth] * 16)
+    poses = np.stack([T] * 16)
+    ours_batch = 16 * rate(lambda: backproject_frames(batch, intr, poses), seconds=1.0)
+    plain = rate(lambda: numpy_backproject(depth, rays, T))
+    check = backproject_depth(depth, intr, T)
+    assert np.allclose(check, numpy_backproject(depth, rays, T))
+    line = (f"{name} ({n_valid} valid px): camloop {ours:6.0f} frames/s (batch of 16: {ours_batch:6.0f}), "
+            f"numpy {plain:5.0f}")
+    if o3d is None:
+        return line
+    pin = o3d.camera.PinholeCameraIntrinsic(intr.width, intr.height, intr.fx, intr.fy, intr.cx, intr.cy)
+    image = o3d.geometry.Image(np.ascontiguousarray(depth))
+    extrinsic = np.linalg.inv(T)
+
+    def o3d_fn():
+        return o3d.geometry.PointCloud.create_from_depth_image(image, pin, extrinsic, depth_scale=1.0, depth_trunc=1e6)
+
+    theirs = rate(o3d_fn)
+    pts = np.asarray(o3d_fn().points)
+    agree = np.abs(np.sort(pts, axis=0) - np.sort(check, axis=0)).max()
+    return line + (f" | Open3D {theirs:6.0f} frames/s | ratio camloop/Open3D {ours / theirs:.2f} "
+                   f"(points agree to {agree:.1e} m)")
 
 
 if __name__ == "__main__":

@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import os
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
@@ -53,10 +54,24 @@ def sphere_poses(n: int, radius: float, seed: int = 0) -> np.ndarray:
     return np.stack([look_at(e, np.zeros(3)) for e in eyes])
 
 
-def run_camloop(frames, intr, poses, origin, length, res, trunc, repeat):
+@dataclass(frozen=True)
+class Grid:
+    """A cube of ``res^3`` voxels of edge ``length / res`` from ``origin`` (3,), truncation ``trunc`` metres."""
+
+    origin: np.ndarray
+    length: float
+    res: int
+    trunc: float
+
+    @property
+    def voxel(self) -> float:
+        return self.length / self.res
+
+
+def run_camloop(frames, intr, poses, grid: Grid, repeat: int):
     """Best frames/s over ``repeat`` fresh integrations, and the last one's mesh."""
-    h = length / res
-    lo = origin + 0.5 * h  # first voxel centre; the lattice puts voxel i's centre at (i + 0.5) h
+    h, res, trunc = grid.voxel, grid.res, grid.trunc
+    lo = grid.origin + 0.5 * h  # first voxel centre; the lattice puts voxel i's centre at (i + 0.5) h
     warm = TSDFVolume.dense(lo, lo, h, truncation=trunc, color=True)
     warm.integrate(frames[0][1], intr, poses[0], frames[0][0])  # numba: load or compile the kernel
     best = 0.0
@@ -71,10 +86,10 @@ def run_camloop(frames, intr, poses, origin, length, res, trunc, repeat):
     return best, vol.extract_mesh()
 
 
-def run_camloop_sparse(frames, intr, poses, length, res, trunc, repeat):
+def run_camloop_sparse(frames, intr, poses, grid: Grid, repeat: int):
     """The same voxels, but only the blocks within the truncation band of the depth (camloop's layout
     for large grids): the free space far from the surface is neither stored nor visited."""
-    h = length / res
+    h, trunc = grid.voxel, grid.trunc
     points = backproject_frames(np.stack([d for _, d in frames]), intr, poses).points
     blocks = blocks_near_points(points, h, trunc)
     best = 0.0
@@ -88,10 +103,10 @@ def run_camloop_sparse(frames, intr, poses, length, res, trunc, repeat):
     return best, vol.extract_mesh(), vol.n_voxels
 
 
-def run_numpy(frames, intr, poses, origin, length, res, trunc, n_frames=5, slab=1 << 20):
+def run_numpy(frames, intr, poses, grid: Grid, n_frames: int = 5, slab: int = 1 << 20) -> float:
     """Frames/s of the same dense integration in plain vectorised numpy (nearest-pixel depth, no
     colour: a lower bound on what numpy costs), processed in slabs of ``slab`` voxels."""
-    h = length / res
+    origin, res, trunc, h = grid.origin, grid.res, grid.trunc, grid.voxel
     n = res ** 3
     tsdf = np.zeros(n, np.float32)
     weight = np.zeros(n, np.float32)
@@ -119,7 +134,7 @@ def run_numpy(frames, intr, poses, origin, length, res, trunc, n_frames=5, slab=
     return n_frames / (time.perf_counter() - t)
 
 
-def run_open3d(o3d, frames, intr, poses, origin, length, res, trunc, repeat):
+def run_open3d(o3d, frames, intr, poses, grid: Grid, repeat: int):
     pin = o3d.camera.PinholeCameraIntrinsic(intr.width, intr.height, intr.fx, intr.fy, intr.cx, intr.cy)
     rgbds = [o3d.geometry.RGBDImage.create_from_color_and_depth(
         o3d.geometry.Image(np.ascontiguousarray(c)), o3d.geometry.Image(np.ascontiguousarray(d)),
@@ -128,8 +143,8 @@ def run_open3d(o3d, frames, intr, poses, origin, length, res, trunc, repeat):
     for _ in range(repeat):
         volume = None
         volume = o3d.pipelines.integration.UniformTSDFVolume(
-            length=length, resolution=res, sdf_trunc=trunc,
-            color_type=o3d.pipelines.integration.TSDFVolumeColorType.RGB8, origin=origin)
+            length=grid.length, resolution=grid.res, sdf_trunc=grid.trunc,
+            color_type=o3d.pipelines.integration.TSDFVolumeColorType.RGB8, origin=grid.origin)
         t = time.perf_counter()
         for rgbd, T in zip(rgbds, poses):
             volume.integrate(rgbd, pin, np.linalg.inv(T))  # Open3D takes the extrinsic T_cam_world
@@ -146,8 +161,8 @@ def main() -> None:
     ap.add_argument("--numpy", action="store_true", help="also time a plain-numpy integration (5 frames)")
     ap.add_argument("--no-sparse", dest="sparse", action="store_false",
                     help="skip the line for camloop's sparse-block layout")
-    ap.add_argument("--repeat", type=int, default=3, help="integrations per grid; the best is reported "
-                                                            "(the machine is shared: best-of filters others' load)")
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="integrations per grid; the best is reported (filters out other processes' load)")
     args = ap.parse_args()
     try:
         import open3d as o3d
@@ -168,12 +183,13 @@ def main() -> None:
     for res in args.resolutions:
         h = length / res
         trunc = args.truncation_voxels * h
-        fps_ours, mesh_ours = run_camloop(frames, intr, poses, origin, length, res, trunc, args.repeat)
+        grid = Grid(origin=origin, length=length, res=res, trunc=trunc)
+        fps_ours, mesh_ours = run_camloop(frames, intr, poses, grid, args.repeat)
         e_ours = dist(mesh_ours.vertices) * 1000
         line = (f"{res}^3 (voxel {h * 1000:.2f} mm, trunc {trunc * 1000:.1f} mm): camloop {fps_ours:6.2f} frames/s, "
                 f"median error {np.median(e_ours):.3f} mm (p90 {np.percentile(e_ours, 90):.3f})")
         if o3d is not None:
-            fps_o3d, mesh_o3d = run_open3d(o3d, frames, intr, poses, origin, length, res, trunc, args.repeat)
+            fps_o3d, mesh_o3d = run_open3d(o3d, frames, intr, poses, grid, args.repeat)
             e_o3d = dist(mesh_o3d.vertices) * 1000
             line += (f" | Open3D {fps_o3d:6.2f} frames/s, median error {np.median(e_o3d):.3f} mm "
                      f"(p90 {np.percentile(e_o3d, 90):.3f}) | throughput ratio camloop/Open3D "
@@ -181,9 +197,9 @@ def main() -> None:
         print(line, flush=True)
         if args.numpy:
             print(f"    plain numpy (nearest pixel, no colour, 5 frames): "
-                  f"{run_numpy(frames, intr, poses, origin, length, res, trunc):6.2f} frames/s", flush=True)
+                  f"{run_numpy(frames, intr, poses, grid):6.2f} frames/s", flush=True)
         if args.sparse:
-            fps_sp, mesh_sp, n_sp = run_camloop_sparse(frames, intr, poses, length, res, trunc, args.repeat)
+            fps_sp, mesh_sp, n_sp = run_camloop_sparse(frames, intr, poses, grid, args.repeat)
             e_sp = dist(mesh_sp.vertices) * 1000
             print(f"    camloop sparse blocks ({n_sp / res ** 3:.1%} of the voxels): {fps_sp:6.2f} frames/s, "
                   f"median error {np.median(e_sp):.3f} mm", flush=True)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from .backproject import BackProjection, backproject_depth, backproject_frames, camera_centres
 from .evaluate import (
+    PointErrors,
     SurfaceDistance,
     error_picture,
     reconstruction_metrics,
@@ -43,7 +44,7 @@ __all__ = [
     "PointAccumulator", "VoxelGrid", "carve_free_space", "estimate_normals", "load_voxels",
     "occupancy_from_points", "save_voxels", "voxel_cubes_mesh", "voxel_downsample",
     "DEFAULT_TRUNCATION_VOXELS", "TSDFVolume", "blocks_near_points",
-    "SurfaceDistance", "error_picture", "reconstruction_metrics", "rerender_depth_figures",
+    "PointErrors", "SurfaceDistance", "error_picture", "reconstruction_metrics", "rerender_depth_figures",
     "sample_surface", "visible_from_frames",
     "ReconstructOptions",
 ]

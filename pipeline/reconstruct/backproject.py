@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
+from numpy.typing import ArrayLike
 
 from pipeline.geometry.camera import Intrinsics
 from pipeline.geometry.conventions import pixel_rays
@@ -127,7 +128,8 @@ def _check_depth_range(min_depth: float, max_depth: float) -> tuple[float, float
     return min_depth, max_depth
 
 
-def backproject_frames(depths, intrinsics: Intrinsics, T_world_cam=None, colors=None, *,
+def backproject_frames(depths: ArrayLike, intrinsics: Intrinsics, T_world_cam: ArrayLike | None = None,
+                       colors: ArrayLike | None = None, *,
                        min_depth: float = 0.0, max_depth: float = np.inf) -> BackProjection:
     """Back-project a batch of depth frames (one compiled pass over all pixels of all frames).
 
@@ -192,7 +194,8 @@ def backproject_frames(depths, intrinsics: Intrinsics, T_world_cam=None, colors=
     return BackProjection(points, out_colors if use_colors else None, frame_index, pixel_index)
 
 
-def backproject_depth(depth, intrinsics: Intrinsics, T_world_cam=None, *, min_depth: float = 0.0,
+def backproject_depth(depth: ArrayLike, intrinsics: Intrinsics, T_world_cam: ArrayLike | None = None, *,
+                      min_depth: float = 0.0,
                       max_depth: float = np.inf) -> np.ndarray:
     """Back-project one depth image to points (world frame when a pose is given).
 
@@ -217,7 +220,7 @@ def backproject_depth(depth, intrinsics: Intrinsics, T_world_cam=None, *, min_de
     return backproject_frames(depth, intrinsics, T_world_cam, min_depth=min_depth, max_depth=max_depth).points
 
 
-def camera_centres(T_world_cam) -> np.ndarray:
+def camera_centres(T_world_cam: ArrayLike) -> np.ndarray:
     """Camera centres in the world: the translation column of each ``T_world_cam``.
 
     Parameters

@@ -27,6 +27,7 @@ from __future__ import annotations
 import io
 import math
 from collections.abc import Iterable
+from dataclasses import dataclass
 
 import numba
 import numpy as np
@@ -46,6 +47,7 @@ __all__ = [
     "distance_figures",
     "reconstruction_metrics",
     "rerender_depth_figures",
+    "PointErrors",
     "error_picture",
 ]
 
@@ -173,7 +175,7 @@ class SurfaceDistance:
         self.tree = cKDTree(self.samples)
         self.k = int(min(k, self.samples.shape[0]))
 
-    def __call__(self, points, chunk: int = 1 << 17) -> np.ndarray:
+    def __call__(self, points: ArrayLike, chunk: int = 1 << 17) -> np.ndarray:
         """Distances (N,) float64 from ``points`` (N, 3) to the surface."""
         points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         out = np.empty(points.shape[0])
@@ -186,7 +188,8 @@ class SurfaceDistance:
         return out
 
 
-def visible_from_frames(points, normals, T_world_cam, depth_frames, intrinsics: Intrinsics, tol: float, *,
+def visible_from_frames(points: ArrayLike, normals: ArrayLike | None, T_world_cam: ArrayLike,
+                        depth_frames: Iterable[ArrayLike], intrinsics: Intrinsics, tol: float, *,
                         min_depth: float = 0.0, max_depth: float = np.inf) -> np.ndarray:
     """Which surface points some depth frame saw (z-test against the frame's depth).
 
@@ -362,23 +365,37 @@ def _splat(points, values, T_world_cam, intrinsics: Intrinsics, spacing: float |
     return image.reshape(H, W)
 
 
-def error_picture(source_points, source_error, recon_points, recon_error, T_world_cam, intrinsics: Intrinsics,
-                  tau: float, title: str = "", source_spacing: float | None = None,
-                  recon_spacing: float | None = None) -> bytes:
+@dataclass(frozen=True)
+class PointErrors:
+    """Points to draw coloured by an error.
+
+    Attributes
+    ----------
+    points : (N, 3) float64
+        World points.
+    error : (N,) float64
+        Metres; NaN for points no frame saw (drawn grey).
+    spacing : float or None
+        Typical distance between neighbouring points (metres), to size the splats.
+    """
+
+    points: np.ndarray
+    error: np.ndarray
+    spacing: float | None = None
+
+
+def error_picture(source: PointErrors, recon: PointErrors, T_world_cam: ArrayLike, intrinsics: Intrinsics,
+                  tau: float, title: str = "") -> bytes:
     """PNG bytes: the source (coloured by distance to the reconstruction; grey = never seen) beside the
     reconstruction (coloured by distance to the source), seen from ``T_world_cam``, one colour scale
     0 .. tau in mm.
 
     Parameters
     ----------
-    source_points : (N, 3) float
-        Source surface samples.
-    source_error : (N,) float
-        Distance to the reconstruction in metres; NaN for samples no frame saw.
-    recon_points : (M, 3) float
-        Reconstructed points (mesh surface samples or cloud points).
-    recon_error : (M,) float
-        Distance to the source surface, metres.
+    source : PointErrors
+        Source surface samples and their distance to the reconstruction.
+    recon : PointErrors
+        Reconstructed points (mesh vertices or cloud points) and their distance to the source surface.
     T_world_cam : (4, 4) float
         The viewpoint.
     intrinsics : Intrinsics
@@ -386,8 +403,6 @@ def error_picture(source_points, source_error, recon_points, recon_error, T_worl
     tau : float
         F-score threshold, metres.
     title : str
-    source_spacing, recon_spacing : float, optional
-        Typical distance between neighbouring points of each set (metres), to size the splats.
     """
     import matplotlib
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -395,9 +410,9 @@ def error_picture(source_points, source_error, recon_points, recon_error, T_worl
 
     vmax = tau * MM
     cmap = matplotlib.colormaps["viridis"].with_extremes(bad=(1.0, 1.0, 1.0))
-    src_all = _splat(source_points, np.where(np.isfinite(source_error), source_error * MM, -1.0), T_world_cam,
-                     intrinsics, source_spacing)
-    rec = _splat(recon_points, np.asarray(recon_error) * MM, T_world_cam, intrinsics, recon_spacing)
+    src_all = _splat(source.points, np.where(np.isfinite(source.error), source.error * MM, -1.0), T_world_cam,
+                     intrinsics, source.spacing)
+    rec = _splat(recon.points, np.asarray(recon.error) * MM, T_world_cam, intrinsics, recon.spacing)
     unseen = src_all < 0
     src = np.where(unseen, np.nan, src_all)
     fig = Figure(figsize=(11, 4.6), dpi=100, layout="constrained")

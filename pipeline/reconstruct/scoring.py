@@ -14,6 +14,7 @@ import trimesh
 from scipy.spatial import cKDTree
 
 from .evaluate import (
+    PointErrors,
     SurfaceDistance,
     error_picture,
     reconstruction_metrics,
@@ -214,7 +215,7 @@ def _picture(plan: ReconstructPlan, mesh: trimesh.Trimesh | None, source: Source
         title = (f"{seq.root.name}: frame {view_index}; median accuracy {best.accuracy.median_mm:.3g} mm, "
                  f"F-score {best.fscore:.3f} at tau = {tau * 1000:.3g} mm")
     area = mesh.area if mesh is not None and len(mesh.faces) else source.mesh.area
-    return error_picture(source.samples, view.source_error, view.points, view.error, seq.T_world_cam[view_index],
-                         pic_intr, tau, title=title,
-                         source_spacing=float(np.sqrt(source.mesh.area / len(source.samples))),
-                         recon_spacing=float(np.sqrt(area / len(view.points))))
+    source_errors = PointErrors(source.samples, view.source_error,
+                                spacing=float(np.sqrt(source.mesh.area / len(source.samples))))
+    recon_errors = PointErrors(view.points, view.error, spacing=float(np.sqrt(area / len(view.points))))
+    return error_picture(source_errors, recon_errors, seq.T_world_cam[view_index], pic_intr, tau, title=title)

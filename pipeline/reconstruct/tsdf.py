@@ -37,10 +37,12 @@ from __future__ import annotations
 
 import math
 from functools import lru_cache
+from typing import Any
 
 import numba
 import numpy as np
 import trimesh
+from numpy.typing import ArrayLike
 from skimage.measure import marching_cubes
 
 from pipeline.geometry.camera import Intrinsics
@@ -115,6 +117,63 @@ def _distort_point(x, y, k1, k2, p1, p2, k3, k4, k5, k6):
     return xd, yd
 
 
+@numba.njit(cache=True, fastmath=True, inline="always")
+def _hidden_by_tiles(X, Y, Z, radius, cam, tile_max, tile_empty, trunc, empty_is_free):
+    """True when every pixel a block can project to has no surface, or one more than ``trunc`` in front.
+
+    The block is the sphere of ``radius`` around ``(X, Y, Z)`` (camera frame, ``Z > radius``, pinhole
+    ``cam = (fx, fy, cx, cy, skew)``); its pixels are a conservative box (+1 pixel for the bilinear
+    neighbours), read through the per-tile depth maxima of :func:`_depth_tiles`.
+    """
+    fx, fy, cx, cy, skew = cam[0], cam[1], cam[2], cam[3], cam[4]
+    zn, zf = Z - radius, Z + radius
+    bx0 = (X - radius) / (zn if X - radius < 0.0 else zf)
+    bx1 = (X + radius) / (zn if X + radius > 0.0 else zf)
+    by0 = (Y - radius) / (zn if Y - radius < 0.0 else zf)
+    by1 = (Y + radius) / (zn if Y + radius > 0.0 else zf)
+    u0 = fx * bx0 + min(skew * by0, skew * by1) + cx - 1.5
+    u1 = fx * bx1 + max(skew * by0, skew * by1) + cx + 1.5
+    v0 = fy * by0 + cy - 1.5
+    v1 = fy * by1 + cy + 1.5
+    tu0 = max(0, int(math.floor(u0)) // _TILE)
+    tu1 = min(tile_max.shape[1] - 1, int(math.floor(u1)) // _TILE)
+    tv0 = max(0, int(math.floor(v0)) // _TILE)
+    tv1 = min(tile_max.shape[0] - 1, int(math.floor(v1)) // _TILE)
+    dmax = 0.0
+    empty = False
+    for a in range(tv0, tv1 + 1):
+        for b in range(tu0, tu1 + 1):
+            dmax = max(dmax, tile_max[a, b])
+            empty = empty or tile_empty[a, b]
+    # nothing there, or all of it hidden behind the surface
+    return not (empty and empty_is_free) and (dmax <= 0.0 or zn > dmax + trunc)
+
+
+@numba.njit(cache=True, fastmath=True, inline="always")
+def _smooth_inverse_depth(inv_depth, u, v, interp_gap):
+    """Bilinear inverse depth at pixel position (u, v) where its 2x2 patch is smooth, else 0.
+
+    Smooth: all four pixels valid (``inv_depth > 0``) and their depths within ``interp_gap``.
+    """
+    height, width = inv_depth.shape
+    u0 = int(math.floor(u))
+    v0 = int(math.floor(v))
+    if u0 < 0 or v0 < 0 or u0 + 1 >= width or v0 + 1 >= height:
+        return 0.0
+    q00 = inv_depth[v0, u0]
+    q01 = inv_depth[v0, u0 + 1]
+    q10 = inv_depth[v0 + 1, u0]
+    q11 = inv_depth[v0 + 1, u0 + 1]
+    qlo = min(min(q00, q01), min(q10, q11))
+    qhi = max(max(q00, q01), max(q10, q11))
+    # depth spread 1/qlo - 1/qhi < gap, without dividing
+    if not (qlo > 0.0 and qhi - qlo < interp_gap * qlo * qhi):
+        return 0.0
+    fu = u - u0
+    fv = v - v0
+    return (q00 * (1.0 - fu) + q01 * fu) * (1.0 - fv) + (q10 * (1.0 - fu) + q11 * fu) * fv
+
+
 @numba.njit(parallel=True, cache=True, fastmath=True, nogil=True)
 def _integrate(tsdf, weight, color, color_weight, blocks, h, R, t, cam, dist, has_dist, bounds,
                depth, inv_depth, tile_max, tile_empty, rgb, use_rgb, trunc, zfar, max_weight, interp_gap,
@@ -157,30 +216,9 @@ def _integrate(tsdf, weight, color, color_weight, blocks, h, R, t, cam, dist, ha
             continue
         if (Y - yhi * Z) * nyh > radius or (ylo * Z - Y) * nyl > radius:
             continue
-        if not has_dist and Z - radius > 1e-6:
-            # The pixels the block's bounding sphere can project to (a conservative box, +1 pixel for
-            # the bilinear neighbours), read through the per-tile depth maxima.
-            zn, zf = Z - radius, Z + radius
-            bx0 = (X - radius) / (zn if X - radius < 0.0 else zf)
-            bx1 = (X + radius) / (zn if X + radius > 0.0 else zf)
-            by0 = (Y - radius) / (zn if Y - radius < 0.0 else zf)
-            by1 = (Y + radius) / (zn if Y + radius > 0.0 else zf)
-            u0 = fx * bx0 + min(skew * by0, skew * by1) + cx - 1.5
-            u1 = fx * bx1 + max(skew * by0, skew * by1) + cx + 1.5
-            v0 = fy * by0 + cy - 1.5
-            v1 = fy * by1 + cy + 1.5
-            tu0 = max(0, int(math.floor(u0)) // _TILE)
-            tu1 = min(tile_max.shape[1] - 1, int(math.floor(u1)) // _TILE)
-            tv0 = max(0, int(math.floor(v0)) // _TILE)
-            tv1 = min(tile_max.shape[0] - 1, int(math.floor(v1)) // _TILE)
-            dmax = 0.0
-            empty = False
-            for a in range(tv0, tv1 + 1):
-                for b in range(tu0, tu1 + 1):
-                    dmax = max(dmax, tile_max[a, b])
-                    empty = empty or tile_empty[a, b]
-            if not (empty and empty_is_free) and (dmax <= 0.0 or zn > dmax + trunc):
-                continue  # nothing there, or all of it hidden behind the surface
+        if not has_dist and Z - radius > 1e-6 and _hidden_by_tiles(X, Y, Z, radius, cam, tile_max, tile_empty,
+                                                                   trunc, empty_is_free):
+            continue
         for i in range(B):
             wx = (blocks[m, 0] * B + i + 0.5) * h
             for j in range(B):
@@ -224,21 +262,9 @@ def _integrate(tsdf, weight, color, color_weight, blocks, h, R, t, cam, dist, ha
                         sdf = _FAR
                     else:
                         if interp_gap > 0.0:
-                            u0 = int(math.floor(u))
-                            v0 = int(math.floor(v))
-                            if u0 >= 0 and v0 >= 0 and u0 + 1 < width and v0 + 1 < height:
-                                q00 = inv_depth[v0, u0]
-                                q01 = inv_depth[v0, u0 + 1]
-                                q10 = inv_depth[v0 + 1, u0]
-                                q11 = inv_depth[v0 + 1, u0 + 1]
-                                qlo = min(min(q00, q01), min(q10, q11))
-                                qhi = max(max(q00, q01), max(q10, q11))
-                                # depth spread 1/qlo - 1/qhi < gap, without dividing
-                                if qlo > 0.0 and qhi - qlo < interp_gap * qlo * qhi:
-                                    fu = u - u0
-                                    fv = v - v0
-                                    qb = (q00 * (1.0 - fu) + q01 * fu) * (1.0 - fv) + (q10 * (1.0 - fu) + q11 * fu) * fv
-                                    dz = 1.0 / qb - Zc
+                            qb = _smooth_inverse_depth(inv_depth, u, v, interp_gap)
+                            if qb > 0.0:
+                                dz = 1.0 / qb - Zc
                         # KinectFusion's signed distance along the ray, not along z.
                         sdf = dz * math.sqrt(1.0 + x * x + y * y)
                         if sdf < -trunc:
@@ -254,8 +280,8 @@ def _integrate(tsdf, weight, color, color_weight, blocks, h, R, t, cam, dist, ha
                         color_weight[m, i, j, k] = min(cw + 1.0, max_weight)
 
 
-def blocks_near_points(points, voxel_size: float, truncation: float, block_size: int = DEFAULT_BLOCK_SIZE,
-                       ) -> np.ndarray:
+def blocks_near_points(points: ArrayLike, voxel_size: float, truncation: float,
+                       block_size: int = DEFAULT_BLOCK_SIZE) -> np.ndarray:
     """Block coordinates of every block with a voxel centre within ``truncation`` of a point.
 
     Parameters
@@ -327,9 +353,9 @@ class TSDFVolume:
         "no measurement", which says nothing about the ray.
     """
 
-    def __init__(self, voxel_size: float, blocks, truncation: float | None = None, *, color: bool = True,
+    def __init__(self, voxel_size: float, blocks: ArrayLike, truncation: float | None = None, *, color: bool = True,
                  max_weight: float = np.inf, block_size: int = DEFAULT_BLOCK_SIZE,
-                 interpolate_depth: bool = True, empty_is_free: bool = False):
+                 interpolate_depth: bool = True, empty_is_free: bool = False) -> None:
         self.voxel_size = check_voxel_size(voxel_size)
         if truncation is None:
             truncation = DEFAULT_TRUNCATION_VOXELS * self.voxel_size
@@ -367,7 +393,7 @@ class TSDFVolume:
 
     # -- construction helpers
     @classmethod
-    def dense(cls, lo, hi, voxel_size: float, **kwargs) -> TSDFVolume:
+    def dense(cls, lo: ArrayLike, hi: ArrayLike, voxel_size: float, **kwargs: Any) -> TSDFVolume:
         """Every block of the box ``[lo, hi]`` (world metres, (3,) each)."""
         h = check_voxel_size(voxel_size)
         B = int(kwargs.get("block_size", DEFAULT_BLOCK_SIZE))
@@ -394,8 +420,8 @@ class TSDFVolume:
         return n + (self.color.nbytes + self.color_weight.nbytes if self.has_color else 0)
 
     # -- integration
-    def integrate(self, depth, intrinsics: Intrinsics, T_world_cam, color=None, *, min_depth: float = 0.0,
-                  max_depth: float = np.inf) -> None:
+    def integrate(self, depth: ArrayLike, intrinsics: Intrinsics, T_world_cam: ArrayLike,
+                  color: ArrayLike | None = None, *, min_depth: float = 0.0, max_depth: float = np.inf) -> None:
         """Fuse one RGB-D frame.
 
         Parameters
@@ -455,7 +481,7 @@ class TSDFVolume:
         ok = (self.keys[pos] == keys) if found else np.zeros(keys.shape, bool)
         return np.where(ok, pos, -1)
 
-    def values_at(self, ijk) -> tuple[np.ndarray, np.ndarray]:
+    def values_at(self, ijk: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """(tsdf, weight) at lattice voxels ``ijk`` (M, 3); unallocated voxels give (1, 0)."""
         ijk = np.asarray(ijk, dtype=np.int64).reshape(-1, 3)
         B = self.block_size

@@ -26,6 +26,7 @@ from pathlib import Path
 import numba
 import numpy as np
 import trimesh
+from numpy.typing import ArrayLike
 from scipy.spatial import cKDTree
 
 from pipeline.formats.io import atomic_write_bytes
@@ -55,7 +56,7 @@ _KEY_BIAS = 1 << (_KEY_BITS - 1)  # voxel indices in [-2^20, 2^20) per axis: +-1
 _KEY_MASK = (1 << _KEY_BITS) - 1
 
 
-def check_voxel_size(voxel_size, name: str = "voxel_size") -> float:
+def check_voxel_size(voxel_size: float, name: str = "voxel_size") -> float:
     """A voxel edge in metres: finite and > 0 (ValueError naming ``name`` otherwise)."""
     try:
         h = float(voxel_size)
@@ -66,7 +67,7 @@ def check_voxel_size(voxel_size, name: str = "voxel_size") -> float:
     return h
 
 
-def voxel_indices(points, voxel_size: float) -> np.ndarray:
+def voxel_indices(points: ArrayLike, voxel_size: float) -> np.ndarray:
     """Lattice indices ``floor(p / h)`` of points.
 
     Parameters
@@ -100,7 +101,7 @@ def unpack_keys(keys: np.ndarray) -> np.ndarray:
     return out - _KEY_BIAS
 
 
-def voxel_keys(points, voxel_size: float) -> np.ndarray:
+def voxel_keys(points: ArrayLike, voxel_size: float) -> np.ndarray:
     """Packed lattice keys of points (see :func:`pack_keys`): (N,) int64."""
     return pack_keys(voxel_indices(points, voxel_size))
 
@@ -120,7 +121,7 @@ class PointAccumulator:
         distance from the world origin) must fit the 21 bits per axis of :func:`pack_keys`.
     """
 
-    def __init__(self, voxel_size: float, offset=None):
+    def __init__(self, voxel_size: float, offset: ArrayLike | None = None) -> None:
         self.voxel_size = check_voxel_size(voxel_size)
         self.offset = np.zeros(3, np.int64) if offset is None else np.asarray(offset, dtype=np.int64).reshape(3)
         self.keys = np.zeros(0, np.int64)
@@ -132,7 +133,7 @@ class PointAccumulator:
     def __len__(self) -> int:
         return self.keys.size
 
-    def add(self, points, colors=None, view_dirs=None) -> None:
+    def add(self, points: ArrayLike, colors: ArrayLike | None = None, view_dirs: ArrayLike | None = None) -> None:
         """Add points (world), optional colours (N, 3) uint8 and unit directions towards their camera."""
         points = np.asarray(points, dtype=np.float64)
         if points.shape[0] == 0:
@@ -186,7 +187,8 @@ class PointAccumulator:
         return unpack_keys(self.keys) + self.offset
 
 
-def voxel_downsample(points, voxel_size: float, colors=None):
+def voxel_downsample(points: ArrayLike, voxel_size: float,
+                     colors: ArrayLike | None = None) -> tuple[np.ndarray, np.ndarray | None]:
     """Average the points in each voxel (deterministic: output sorted by voxel key).
 
     Parameters
@@ -208,7 +210,7 @@ def voxel_downsample(points, voxel_size: float, colors=None):
     return acc.points, (acc.colors if colors is not None else None)
 
 
-def estimate_normals(points, k: int = 16, view_dirs=None) -> np.ndarray:
+def estimate_normals(points: ArrayLike, k: int = 16, view_dirs: ArrayLike | None = None) -> np.ndarray:
     """Unit normals by PCA over the k nearest neighbours (scipy cKDTree).
 
     Parameters
@@ -282,18 +284,19 @@ class VoxelGrid:
     def shape(self) -> tuple[int, int, int]:
         return self.occupancy.shape
 
-    def centres(self, mask=None) -> np.ndarray:
+    def centres(self, mask: np.ndarray | None = None) -> np.ndarray:
         """(M, 3) float64 world centres of the voxels of ``mask`` (default: occupied)."""
         ijk = np.argwhere(self.occupancy if mask is None else mask)
         return (ijk + self.offset + 0.5) * self.voxel_size
 
 
-def grid_bytes(shape, free: bool = False) -> int:
+def grid_bytes(shape: ArrayLike, free: bool = False) -> int:
     """Bytes of a dense occupancy grid (1 byte per voxel, twice with free space)."""
     return int(np.prod(np.asarray(shape, dtype=np.float64))) * (2 if free else 1)
 
 
-def occupancy_from_points(ijk, voxel_size: float, colors=None, offset=None, shape=None) -> VoxelGrid:
+def occupancy_from_points(ijk: ArrayLike, voxel_size: float, colors: ArrayLike | None = None,
+                          offset: ArrayLike | None = None, shape: tuple[int, ...] | None = None) -> VoxelGrid:
     """Occupancy grid of occupied lattice voxels.
 
     Parameters
@@ -381,8 +384,8 @@ def _carve(free, occupancy, lo, h, depth, rays, R, t, zmin, zmax, stride):
                 s += half
 
 
-def carve_free_space(grid: VoxelGrid, depth, intrinsics: Intrinsics, T_world_cam, *, min_depth: float = 0.0,
-                     max_depth: float = np.inf, pixel_stride: int = 1) -> None:
+def carve_free_space(grid: VoxelGrid, depth: ArrayLike, intrinsics: Intrinsics, T_world_cam: ArrayLike, *,
+                     min_depth: float = 0.0, max_depth: float = np.inf, pixel_stride: int = 1) -> None:
     """Mark the free voxels of ``grid`` seen by one depth frame (in place; allocates ``grid.free``).
 
     Parameters
@@ -417,7 +420,7 @@ _FACES = (
 )
 
 
-def voxel_cubes_mesh(grid: VoxelGrid, mask=None) -> trimesh.Trimesh:
+def voxel_cubes_mesh(grid: VoxelGrid, mask: np.ndarray | None = None) -> trimesh.Trimesh:
     """A mesh of the voxels' cubes: only faces between a voxel of ``mask`` and one outside it.
 
     Parameters
