@@ -646,11 +646,13 @@ def test_the_installed_command_line_runs_end_to_end_as_a_subprocess(box_sequence
                PYTHONPATH=os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")])))
     out = tmp_path / "e2e"
     command = [sys.executable, "-m", "pipeline", "reconstruct", str(box_sequence), "--voxel", "0.02", "--no-eval",
-               "--out", str(out)]
+               "--layout", "sparse", "--out", str(out)]
     done = subprocess.run(command, capture_output=True, text=True, env=env)
     assert done.returncode == 0, done.stderr
     assert done.stderr.strip().splitlines()[-1] == f"camloop: wrote {out}"
     assert {"cloud.ply", "voxels.npz", "mesh.ply", "metrics.json"} <= {p.name for p in out.iterdir()}
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["settings"]["tsdf_layout"] == "sparse" and metrics["sizes"]["mesh_faces"] > 0
     again = subprocess.run(command, capture_output=True, text=True, env=env)
     assert again.returncode == 2
     assert again.stderr.strip() == f"camloop: {out}: output folder is not empty; pass --overwrite to replace it"

@@ -151,7 +151,7 @@ def _source(plan: ReconstructPlan, mesh: trimesh.Trimesh) -> Source:
                             samples_seen=int(seen.sum()), vertices=int(len(mesh.vertices)),
                             vertices_seen=int(seen_vertices.sum()), visibility_frames=int(len(vis_frames)),
                             visibility_tolerance_m=vis_tol)
-    # candidate index: one sample per voxel area is plenty
+    # SurfaceDistance's candidate samples at voxel spacing: one per voxel area is plenty
     return Source(mesh=mesh, samples=samples, seen=seen, seen_vertices=seen_vertices,
                   distance=SurfaceDistance(mesh, h), figures=figures)
 
