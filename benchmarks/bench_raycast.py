@@ -42,7 +42,7 @@ def _best_of(fn, repeat: int) -> float:
 
 
 def _meshes() -> list[tuple[str, trimesh.Trimesh, np.ndarray]]:
-    from pipeline.scene.loader import load_scene
+    from pipeline.scene import load_scene
 
     out = []
     default = REPO / "assets" / "default" / "scene.yaml"

@@ -47,8 +47,7 @@ def bare_pyrender_fps(scene_path: Path, frames: int) -> float:
     import pyrender
 
     from pipeline.geometry.conventions import opengl_from_opencv, pyrender_camera_params
-    from pipeline.scene.loader import load_scene
-    from pipeline.scene.trajectory import trajectory_from_spec
+    from pipeline.scene import load_scene, trajectory_from_spec
 
     scene = load_scene(scene_path)
     poses = trajectory_from_spec(scene.trajectory, frames=frames).T_world_cam

@@ -48,7 +48,7 @@ def _render(scene_path: Path, out: Path, poses: np.ndarray, intrinsics: Intrinsi
             render_intrinsics: Intrinsics | None = None, pose_fn=None, depth_fn=None) -> Path:
     """Render poses into a sequence folder; the keyword hooks inject one bug each."""
     from pipeline.render.renderer import Renderer
-    from pipeline.scene.loader import load_scene
+    from pipeline.scene import load_scene
 
     scene = load_scene(scene_path)
     writer = SequenceWriter(out, intrinsics)
@@ -138,7 +138,7 @@ trajectory:
     poses = np.stack([look_at([0.35, -0.2, 0.2], [0, 0, 0.07]), look_at([-0.2, -0.35, 0.25], [0, 0, 0.07])])
     intr = Intrinsics(120, 90, 110.0, 110.0, 59.5, 44.5)
     seq = _render(scene, tmp_path / "seq", poses, intr)
-    from pipeline.scene.loader import load_scene
+    from pipeline.scene import load_scene
 
     bunny_only = DepthCaster(load_scene(scene).meshes[0].world_mesh(), intr).cast(poses[0])
     assert (bunny_only > 0).sum() > 500                            # the bunny fills part of the frame
@@ -213,7 +213,7 @@ trajectory: {frames: 1, keyframes: [{position: [1.2, 0.4, 0.6], look_at: [0, 0, 
 def _render_distorted(scene_path: Path, out: Path, poses, intr: Intrinsics, supersample: int) -> Path:
     """CONVENTIONS.md's distorted image: a wider pinhole render, remapped (nearest for depth)."""
     from pipeline.render.renderer import Renderer
-    from pipeline.scene.loader import load_scene
+    from pipeline.scene import load_scene
 
     dirs = unproject(pixel_grid(intr.width, intr.height), 1.0, intr)       # undistorted rays
     f = supersample * intr.fx

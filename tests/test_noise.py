@@ -2,6 +2,7 @@
 seeding; presets; bad parameters refused with the key named."""
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import subprocess
@@ -15,14 +16,24 @@ from scipy import stats
 from pipeline.errors import CamloopError
 from pipeline.geometry.camera import Intrinsics, look_at, pixel_grid, unproject
 from pipeline.render.noise import (
-    NOISE_PRESETS,
     apply_noise,
     axial_sigma,
     disparity_levels,
     noise_rng,
     viewing_angles,
 )
-from pipeline.scene.loader import load_scene, validate_noise
+from pipeline.scene import (
+    AxialNoise,
+    DarkDropout,
+    GrazingDropout,
+    LateralNoise,
+    NoiseSpec,
+    QuantizationNoise,
+    RangeDropout,
+    load_scene,
+    validate_noise,
+)
+from pipeline.scene.presets import NOISE_PRESETS
 
 INTR = Intrinsics(160, 120, 130, 130, 79.5, 59.5)
 
@@ -57,7 +68,7 @@ def test_axial_sigma_of_rendered_planes_matches_the_model_at_several_depths(pres
     for k, z in enumerate((0.8, 1.6, 2.4, 3.2)):
         clean = render(*wall(z))
         assert np.abs(clean - z).max() < 1e-4                      # the plane is where we put it
-        noisy = apply_noise(clean, {"axial": p}, INTR, seed=11, frame=k).astype(np.float64)
+        noisy = apply_noise(clean, NoiseSpec(axial=AxialNoise(**p)), INTR, seed=11, frame=k).astype(np.float64)
         residual = noisy - clean
         sigma = axial_sigma(clean, p["a"], p["b"], p["z0"], p["c"], theta)
         # Nguyen et al.'s / Intel's formula, evaluated independently here:
@@ -78,7 +89,7 @@ def test_quantised_depth_takes_only_the_models_levels_and_its_steps_grow_with_z_
     clean = render([floor], look_at([0, 0, 1.0], [4.0, 0, 0.0]))
     assert clean[clean > 0].min() < 1.6 and clean.max() > 3.5       # a slanted floor: many depths
     f, b, s = INTR.fx, 0.075, 0.125
-    q = apply_noise(clean, {"quantization": {"baseline": b, "subpixel": s, "focal": None}}, INTR,
+    q = apply_noise(clean, NoiseSpec(quantization=QuantizationNoise(baseline=b, subpixel=s, focal=None)), INTR,
                     seed=0, frame=0).astype(np.float64)
     levels = disparity_levels(f, b, s, 0.5, 20.0)
     values = np.unique(q[q > 0])
@@ -99,7 +110,7 @@ def test_quantised_depth_takes_only_the_models_levels_and_its_steps_grow_with_z_
 
 # ----------------------------------------------------------------------------- seeding
 
-def kinect_spec() -> dict:
+def kinect_spec() -> NoiseSpec:
     return validate_noise({"preset": "kinect_v1", "range": False})
 
 
@@ -114,8 +125,8 @@ def test_same_seed_and_frame_give_the_same_noise_and_any_change_gives_other_nois
     assert not np.array_equal(a, apply_noise(clean, spec, INTR, seed=4, frame=5))
     assert not np.array_equal(a, apply_noise(clean, spec, INTR, seed=3, frame=6))
     # Each model has its own stream: turning lateral off leaves the axial noise of the same frame.
-    axial_only = apply_noise(clean, {"axial": spec["axial"]}, INTR, seed=3, frame=5)
-    no_lateral = apply_noise(clean, {**spec, "lateral": None, "quantization": None}, INTR, seed=3, frame=5)
+    axial_only = apply_noise(clean, NoiseSpec(axial=spec.axial), INTR, seed=3, frame=5)
+    no_lateral = apply_noise(clean, dataclasses.replace(spec, lateral=None, quantization=None), INTR, seed=3, frame=5)
     np.testing.assert_array_equal(axial_only[no_lateral > 0], no_lateral[no_lateral > 0])
     # The streams are numpy's default_rng([seed, frame, k]).
     np.testing.assert_array_equal(noise_rng(3, 5, "axial").standard_normal(4),
@@ -129,7 +140,7 @@ def test_lateral_noise_moves_a_depth_edge_by_the_models_sigma():
     intr = Intrinsics(200, 2000, 20000, 20000, 99.5, 999.5)
     clean = np.where(np.arange(200)[None, :] < 100, 1.0, 2.0) * np.ones((2000, 1))
     sigma_px = 0.8
-    noisy = apply_noise(clean, {"lateral": {"a_px": sigma_px, "b_px": 0.035, "edge_ratio": 0.05}}, intr,
+    noisy = apply_noise(clean, NoiseSpec(lateral=LateralNoise(a_px=sigma_px, b_px=0.035, edge_ratio=0.05)), intr,
                         seed=1, frame=0)
     # A pixel at distance d (pixels) from the edge line switches side iff its jitter exceeds d:
     # P = 1 - Phi(d / sigma) (the edge at u = 99.5; rounding to the nearest pixel).
@@ -153,7 +164,7 @@ def test_grazing_dropout_removes_exactly_the_pixels_seen_beyond_the_angle():
     normal_cam = T[:3, :3].T @ np.array([0.0, 0.0, 1.0])
     theta = np.degrees(analytic_angle(INTR, normal_cam))
     assert theta[clean > 0].min() < 60 < theta[clean > 0].max()
-    out = apply_noise(clean, {"grazing": {"max_angle_deg": 70.0}}, INTR, seed=0, frame=0)
+    out = apply_noise(clean, NoiseSpec(grazing=GrazingDropout(70.0)), INTR, seed=0, frame=0)
     seen = clean > 0
     clear = seen & (np.abs(theta - 70.0) > 0.5)
     assert np.mean((out[clear] == 0) == (theta[clear] > 70.0)) > 0.995
@@ -164,14 +175,17 @@ def test_grazing_dropout_removes_exactly_the_pixels_seen_beyond_the_angle():
 
 def test_range_and_dark_dropouts():
     z = np.linspace(0.1, 6.0, 160 * 120).reshape(120, 160)
-    out = apply_noise(z, {"range": {"min": 0.8, "max": 4.0}}, INTR, seed=0, frame=0)
+    out = apply_noise(z, NoiseSpec(range=RangeDropout(min=0.8, max=4.0)), INTR, seed=0, frame=0)
     np.testing.assert_array_equal(out == 0, (z < 0.8) | (z > 4.0))
     color = np.full((120, 160, 3), 220, np.uint8)
     color[:, :40] = (8, 10, 6)                                  # a dark stripe (any luma definition)
-    out = apply_noise(np.full((120, 160), 2.0), {"dark": {"threshold": 0.2}}, INTR, seed=0, frame=0, color=color)
+    dark = NoiseSpec(dark=DarkDropout(threshold=0.2))
+    out = apply_noise(np.full((120, 160), 2.0), dark, INTR, seed=0, frame=0, color=color)
     assert (out[:, :40] == 0).all() and (out[:, 40:] == 2.0).all()
     with pytest.raises(ValueError, match="color"):
-        apply_noise(np.full((120, 160), 2.0), {"dark": {"threshold": 0.2}}, INTR, seed=0, frame=0)
+        apply_noise(np.full((120, 160), 2.0), dark, INTR, seed=0, frame=0)
+    with pytest.raises(ValueError, match="spec: must be a NoiseSpec"):
+        apply_noise(np.full((120, 160), 2.0), {"dark": {"threshold": 0.2}}, INTR, seed=0, frame=0, color=color)
 
 
 def test_the_kinect_preset_on_a_rendered_room_drops_and_perturbs_like_its_parts():
@@ -191,11 +205,13 @@ def test_the_kinect_preset_on_a_rendered_room_drops_and_perturbs_like_its_parts(
 
 def test_presets_expand_and_keys_override_or_switch_models_off():
     spec = validate_noise({"preset": "kinect_v1", "axial": {"b": 0.003}, "lateral": False, "seed": 4})
-    assert spec["axial"] == {**NOISE_PRESETS["kinect_v1"]["axial"], "b": 0.003}
-    assert spec["lateral"] is None and spec["seed"] == 4 and spec["dark"] is None
-    assert spec["quantization"]["focal"] is None                 # the depth sensor's fx
+    assert dataclasses.asdict(spec.axial) == {**NOISE_PRESETS["kinect_v1"]["axial"], "b": 0.003}
+    assert spec.lateral is None and spec.seed == 4 and spec.dark is None
+    assert spec.quantization.focal is None                       # the depth sensor's fx
+    assert list(spec.models()) == ["axial", "quantization", "grazing", "range"] and spec.enabled
     own = validate_noise({"axial": {"a": 0.001, "b": 0.002}})
-    assert own["axial"] == {"a": 0.001, "b": 0.002, "z0": 0.0, "c": 0.0} and own["range"] is None
+    assert own.axial == AxialNoise(a=0.001, b=0.002, z0=0.0, c=0.0) and own.range is None
+    assert not validate_noise({"preset": "kinect_v1", **{m: False for m in NOISE_PRESETS["kinect_v1"]}}).enabled
 
 
 @pytest.mark.parametrize("section, message", [

@@ -21,7 +21,7 @@ from pipeline.geometry import conventions
 from pipeline.geometry.camera import Intrinsics, look_at, pixel_grid, project, unproject
 from pipeline.geometry.transforms import invert_transform, transform_points
 from pipeline.render.renderer import Renderer, depth_resolution
-from pipeline.scene.loader import Scene, SceneLight, load_scene
+from pipeline.scene import Scene, SceneLight, load_scene
 
 REPO = Path(__file__).resolve().parents[1]
 INTR = Intrinsics(160, 120, 150.0, 150.0, 79.5, 59.5)
@@ -277,7 +277,7 @@ def test_real_textured_mesh_renders_texture_colours_and_ray_cast_depth(shared_me
 
 
 def test_default_scene_every_frame_sees_geometry_with_texture():
-    from pipeline.scene.trajectory import trajectory_from_spec
+    from pipeline.scene import trajectory_from_spec
 
     scene = load_scene(REPO / "assets" / "default" / "scene.yaml")
     poses = trajectory_from_spec(scene.trajectory).T_world_cam
@@ -377,7 +377,7 @@ import hashlib
 import numpy as np, trimesh
 from pipeline.geometry.camera import Intrinsics, look_at
 from pipeline.render.renderer import Renderer
-from pipeline.scene.loader import Scene, SceneLight
+from pipeline.scene import Scene, SceneLight
 rng = np.random.default_rng(7)
 meshes = [trimesh.creation.icosphere(subdivisions=3, radius=0.5), trimesh.creation.box(extents=(3, 3, 0.1))]
 meshes[1].apply_translation([0, 0, -0.6])

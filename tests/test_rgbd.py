@@ -28,7 +28,7 @@ from pipeline.render.rig import (
     occlusion_mask,
     save_alignment_picture,
 )
-from pipeline.scene.loader import load_scene
+from pipeline.scene import load_scene
 
 COLOR = Intrinsics(320, 240, 260, 260, 159.5, 119.5)
 T_WORLD_CAM = look_at([2.2, -1.2, 1.4], [0, 0.1, 0.5])
@@ -310,10 +310,11 @@ def test_depth_sensor_presets_fill_the_section_and_rescale_exactly(tmp_path):
     small_room(tmp_path)
     scene = tmp_path / "scene.yaml"
     scene.write_text(BASE_YAML + "depth_sensor: {preset: kinect_v1, width: 320, height: 240}\n")
-    sensor = load_scene(scene).depth_sensor
+    loaded = load_scene(scene)
+    rig, sensor = loaded.depth_rig, loaded.depth_sensor
     full = Intrinsics(640, 480, 591.1, 590.1, 331.0, 234.0)
-    assert (sensor.intrinsics.fx, sensor.intrinsics.cx) == (full.resized(320, 240).fx, full.resized(320, 240).cx)
-    np.testing.assert_allclose(sensor.T_color_depth[:3, 3], [-0.025, 0, 0])
+    assert (rig.depth.fx, rig.depth.cx) == (full.resized(320, 240).fx, full.resized(320, 240).cx)
+    np.testing.assert_allclose(rig.T_color_depth[:3, 3], [-0.025, 0, 0])
     assert sensor.preset == "kinect_v1"
 
 
@@ -391,5 +392,5 @@ def test_kinect_room_example_scene_loads_with_its_presets():
     if not path.is_file():
         pytest.skip("assets/kinect_room.yaml is not present")
     scene = load_scene(path)
-    assert scene.depth_sensor.preset == "kinect_v1" and scene.noise["preset"] == "kinect_v1"
+    assert scene.depth_sensor.preset == "kinect_v1" and scene.noise.preset == "kinect_v1"
     assert scene.camera.has_distortion

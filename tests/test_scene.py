@@ -1,4 +1,4 @@
-"""pipeline.scene.loader: the YAML scene file -> Scene, with errors that name the file and the key path.
+"""pipeline.scene: the YAML scene file -> Scene and typed specs, with errors that name the file and the key path.
 
 Oracles: scipy's Rotation (mesh poses), trimesh's own export/load (glTF Y-up files), the
 trajectory module (the validated spec must be what it consumes), the generator script (the
@@ -7,6 +7,7 @@ committed default scene is what it makes).
 from __future__ import annotations
 
 import copy
+import dataclasses
 import importlib.util
 import os
 from pathlib import Path
@@ -21,12 +22,17 @@ from scipy.spatial.transform import Rotation
 
 from pipeline.errors import CamloopError
 from pipeline.geometry.camera import Intrinsics
-from pipeline.scene.loader import (
-    TRAJECTORY_DEFAULTS,
+from pipeline.scene import (
+    TRAJECTORY_TYPES,
+    KeyframesTrajectory,
+    NoiseSpec,
+    OrbitTrajectory,
     Scene,
     SceneLight,
+    SphereTrajectory,
     default_lights,
     load_scene,
+    trajectory_from_spec,
     validate_trajectory,
 )
 
@@ -83,10 +89,11 @@ def test_valid_scene_loads_meshes_camera_trajectory_and_default_lights(folder):
     assert scene.path == (folder / "scene.yaml").resolve()
     assert [m.name for m in scene.meshes] == ["box", "tall"]
     assert scene.camera == Intrinsics(640, 480, 525.0, 525.0, 319.5, 239.5)
-    assert scene.trajectory["type"] == "keyframes" and scene.trajectory["frames"] == 10
+    assert isinstance(scene.trajectory, KeyframesTrajectory) and scene.trajectory.frames == 10
     assert len(scene.lights) == len(default_lights()) and scene.raw == BASE
     np.testing.assert_array_equal(scene.background, [0, 0, 0, 1])
-    assert scene.depth_sensor is None and scene.noise is None
+    assert scene.depth_rig is None and scene.depth_sensor is None
+    assert scene.noise == NoiseSpec() and not scene.noise.enabled
 
 
 def test_gltf_is_turned_from_y_up_to_z_up_unless_the_entry_says_up_z(folder):
@@ -188,7 +195,8 @@ def test_lights_section_is_parsed_into_scene_lights(folder):
 def test_depth_sensor_and_noise_sections_are_validated(folder):
     data = {**BASE, "depth_sensor": {"width": 64, "height": 48, "fx": 50}, "noise": {"preset": "kinect_v1"}}
     scene = load_scene(_write(folder, data))
-    assert scene.depth_sensor.intrinsics.width == 64 and scene.noise["preset"] == "kinect_v1"
+    assert scene.depth_rig.depth.width == 64 and scene.depth_rig.color == scene.camera
+    assert scene.depth_sensor.preset is None and scene.noise.preset == "kinect_v1" and scene.noise.enabled
     with pytest.raises(CamloopError, match="depth_sensor.anything: unknown key"):
         load_scene(_write(folder, {**BASE, "depth_sensor": {"width": 64, "height": 48, "fx": 50, "anything": 1}}))
 
@@ -211,22 +219,44 @@ TRAJECTORIES = [
 ]
 
 
+def _plain(value):
+    """A spec as the plain YAML values it came from: dataclasses -> dicts, tuples -> lists."""
+    if dataclasses.is_dataclass(value):
+        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)
+                if getattr(value, f.name) is not None}
+    if isinstance(value, tuple):
+        return [_plain(v) for v in value]
+    return value
+
+
 @pytest.mark.parametrize("spec", TRAJECTORIES, ids=lambda s: s["type"])
 def test_validated_trajectory_is_what_trajectory_from_spec_consumes(spec):
-    from pipeline.scene.trajectory import trajectory_from_spec
-
     out = validate_trajectory(spec)
-    assert all(out[key] == value for key, value in spec.items())     # given values kept as given
+    assert type(out) is TRAJECTORY_TYPES[spec["type"]] and dataclasses.is_dataclass(out)
+    plain = _plain(out)
+    assert all(plain[key] == value for key, value in spec.items() if key != "type")   # given values kept as given
     trajectory = trajectory_from_spec(out, seed=1)
     assert trajectory.T_world_cam.shape == (spec["frames"], 4, 4)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        out.frames = 3                                              # immutable once validated
 
 
-def test_trajectory_defaults_agree_with_trajectory_module():
-    from pipeline.scene.trajectory import SPEC_DEFAULTS
-
-    for key, value in TRAJECTORY_DEFAULTS.items():
-        expected = SPEC_DEFAULTS[key]
-        assert (list(expected) if isinstance(expected, tuple) else expected) == value, key
+def test_trajectory_defaults_are_filled_in_from_the_one_table():
+    orbit = validate_trajectory({"type": "orbit", "radius": 2.0})
+    assert orbit == OrbitTrajectory(frames=60, fps=30.0, t0=0.0, up=(0.0, 0.0, 1.0), radius=2.0,
+                                    center=(0.0, 0.0, 0.0), height=0.5, turns=1.0, start_angle_deg=0.0,
+                                    look_at=None)
+    sphere = validate_trajectory({"type": "sphere", "radius_min": 1.5, "radius_max": 2.5})
+    assert (sphere.min_elevation_deg, sphere.max_elevation_deg, sphere.radius_distribution) == (-90.0, 90.0, "volume")
+    assert isinstance(sphere, SphereTrajectory)
+    keys = validate_trajectory({"keyframes": [{"position": [1, 0, 0], "look_at": [0, 0, 0]}]})
+    assert (keys.path, keys.alpha, keys.constant_speed, keys.keyframes[0].rotation_wxyz) == ("catmull_rom", 0.5,
+                                                                                              False, None)
+    # The defaults are what the samplers then use: timestamps at 30 fps from t0 = 0, orbit height 0.5.
+    T = trajectory_from_spec(orbit)
+    np.testing.assert_allclose(T.timestamps, np.arange(60) / 30.0, rtol=0, atol=0)
+    np.testing.assert_allclose(T.T_world_cam[:, 2, 3], 0.5, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(T.T_world_cam[:, :2, 3], axis=1), 2.0, atol=1e-12)
 
 
 # ----------------------------------------------------------------------------- errors
@@ -351,7 +381,8 @@ def test_from_meshes_and_world_mesh_label_faces_by_mesh():
     b.apply_translation([3.0, 0.0, 0.0])
     scene = Scene.from_meshes([a, b], Intrinsics(64, 48, 50.0, 50.0, 31.5, 23.5), names=["a", "b"],
                               trajectory={"type": "orbit", "radius": 2.0, "frames": 3})
-    assert [m.name for m in scene.meshes] == ["a", "b"] and scene.trajectory["type"] == "orbit"
+    assert [m.name for m in scene.meshes] == ["a", "b"] and isinstance(scene.trajectory, OrbitTrajectory)
+    assert Scene.from_meshes([a], scene.camera, trajectory=scene.trajectory).trajectory is scene.trajectory
     merged = scene.world_mesh()
     assert len(merged.faces) == len(a.faces) + len(b.faces)
     labels = merged.metadata["face_instance"]
@@ -389,8 +420,8 @@ def test_default_scene_is_what_the_generator_makes_and_is_deterministic(tmp_path
 def test_default_scene_loads_with_textured_z_up_room_and_agreed_camera():
     scene = load_scene(REPO / "assets" / "default" / "scene.yaml")
     assert scene.camera == Intrinsics(640, 480, 525.0, 525.0, 319.5, 239.5)
-    assert scene.trajectory["frames"] == 60 and scene.trajectory["fps"] == 30.0
-    assert 4 <= len(scene.trajectory["keyframes"]) <= 6
+    assert scene.trajectory.frames == 60 and scene.trajectory.fps == 30.0
+    assert 4 <= len(scene.trajectory.keyframes) <= 6
     room = scene.meshes[0]
     np.testing.assert_allclose(room.world_mesh().bounds, [[-2.5, -2.0, 0.0], [2.5, 2.0, 2.6]], atol=1e-6)
     assert all(part.visual.kind == "texture" for part in room.parts)

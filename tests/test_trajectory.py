@@ -13,6 +13,8 @@ from hypothesis import strategies as st
 from scipy import stats
 from scipy.spatial.transform import Rotation, Slerp
 
+from pipeline.errors import CamloopError
+from pipeline.scene import validate_trajectory
 from pipeline.scene.trajectory import (
     Trajectory,
     catmull_rom,
@@ -334,6 +336,11 @@ def test_random_rotations_are_seeded():
 # ----------------------------------------------------------------------------- from the scene spec
 
 
+def poses_of(section: dict, **overrides) -> Trajectory:
+    """A ``trajectory:`` section through the scene schema (defaults filled in) and then the samplers."""
+    return trajectory_from_spec(validate_trajectory(section), **overrides)
+
+
 KEYFRAME_SPEC = {
     "keyframes": [
         {"position": [1.5, 0, 0.5], "look_at": [0, 0, 0]},
@@ -344,7 +351,7 @@ KEYFRAME_SPEC = {
 
 
 def test_spec_keyframes_use_documented_defaults_and_timestamps():
-    traj = trajectory_from_spec(KEYFRAME_SPEC)
+    traj = poses_of(KEYFRAME_SPEC)
     assert isinstance(traj, Trajectory) and len(traj) == 60
     np.testing.assert_allclose(traj.timestamps, np.arange(60) / 30.0, rtol=0, atol=0)
     T = traj.T_world_cam
@@ -362,46 +369,68 @@ def test_spec_keyframes_use_documented_defaults_and_timestamps():
 
 def test_spec_overrides_frames_fps_and_t0():
     spec = dict(KEYFRAME_SPEC, frames=10, fps=10.0, t0=2.0, path="linear")
-    traj = trajectory_from_spec(spec, frames=5, fps=4.0)
+    traj = poses_of(spec, frames=5, fps=4.0)
     assert len(traj) == 5
     np.testing.assert_allclose(traj.timestamps, 2.0 + np.arange(5) / 4.0)
-    assert len(trajectory_from_spec(spec)) == 10
-    np.testing.assert_allclose(trajectory_from_spec(spec).timestamps, 2.0 + np.arange(10) / 10.0)
+    assert len(poses_of(spec)) == 10
+    np.testing.assert_allclose(poses_of(spec).timestamps, 2.0 + np.arange(10) / 10.0)
 
 
 def test_spec_orbit_sphere_and_random_rotation():
-    orb = trajectory_from_spec({"type": "orbit", "turns": 2.0}, frames=41).T_world_cam
+    # The scene file requires an orbit's radius and a sphere's radii (no defaults for them).
+    orb = poses_of({"type": "orbit", "radius": 2.0, "turns": 2.0}, frames=41).T_world_cam
     assert np.degrees(relative_angles(orb[:, :3, :3]).sum()) == pytest.approx(720.0, abs=1e-9)
-    np.testing.assert_allclose(np.linalg.norm(orb[:, :2, 3], axis=1), 2.0, atol=1e-12)  # default radius
+    np.testing.assert_allclose(np.linalg.norm(orb[:, :2, 3], axis=1), 2.0, atol=1e-12)  # the radius
     np.testing.assert_allclose(orb[:, 2, 3], 0.5, atol=1e-12)  # default height
-    sph = trajectory_from_spec({"type": "sphere"}, frames=30, seed=4).T_world_cam
-    assert np.array_equal(sph, trajectory_from_spec({"type": "sphere"}, frames=30, seed=4).T_world_cam)
-    assert not np.allclose(sph, trajectory_from_spec({"type": "sphere"}, frames=30, seed=5).T_world_cam)
+    shell = {"type": "sphere", "radius_min": 1.5, "radius_max": 2.5}
+    sph = poses_of(shell, frames=30, seed=4).T_world_cam
+    assert np.array_equal(sph, poses_of(shell, frames=30, seed=4).T_world_cam)
+    assert not np.allclose(sph, poses_of(shell, frames=30, seed=5).T_world_cam)
     r = np.linalg.norm(sph[:, :3, 3], axis=1)
     assert r.min() >= 1.5 - 1e-12 and r.max() <= 2.5 + 1e-12
     spec = {"type": "random_rotation", "position": [1, 2, 3]}
-    rnd = trajectory_from_spec(spec, frames=8, seed=1).T_world_cam
+    rnd = poses_of(spec, frames=8, seed=1).T_world_cam
     assert np.array_equal(rnd[:, :3, 3], np.tile([1.0, 2.0, 3.0], (8, 1)))
     expected = scipy_rotation(random_rotations(8, np.random.default_rng(1))).as_matrix()
     np.testing.assert_allclose(rnd[:, :3, :3], expected, atol=1e-12)
 
 
 def test_spec_errors_name_the_key():
+    # The section is checked once, where it enters (the schema); its errors name the key.
     bad = {"keyframes": [{"position": [0, 0, 0], "look_at": [1, 0, 0]},
                          {"position": [0, 0, 1], "look_at": [0, 0, 1]}]}
     message = r"^trajectory\.keyframes\[1\]\.look_at: equals position \[0, 0, 1\]$"
-    with pytest.raises(ValueError, match=message):
-        trajectory_from_spec(bad)
+    with pytest.raises(CamloopError, match=message):
+        validate_trajectory(bad)
     up = {"keyframes": [{"position": [0, 0, 2], "look_at": [0, 0, 0]}]}
-    with pytest.raises(ValueError, match=r"^trajectory\.keyframes\[0\]\.look_at: .*parallel to up"):
-        trajectory_from_spec(up)
+    with pytest.raises(CamloopError, match=r"^trajectory\.keyframes\[0\]\.look_at: .*parallel to up"):
+        validate_trajectory(up)
     with pytest.raises(ValueError, match=r"frames: must be an integer >= 1, got 0"):
-        trajectory_from_spec(KEYFRAME_SPEC, frames=0)
-    with pytest.raises(ValueError, match=r"^trajectory\.frames: .*got 0"):
-        trajectory_from_spec(dict(KEYFRAME_SPEC, frames=0))
-    with pytest.raises(ValueError, match=r"^trajectory\.type: "):
-        trajectory_from_spec({"type": "spiral"})
-    with pytest.raises(ValueError, match=r"^trajectory\.radius: must be > 0"):
-        trajectory_from_spec({"type": "orbit", "radius": 0.0})
-    with pytest.raises(ValueError, match=r"^trajectory\.fps: must be > 0"):
-        trajectory_from_spec(dict(KEYFRAME_SPEC, fps=0.0))
+        poses_of(KEYFRAME_SPEC, frames=0)
+    with pytest.raises(CamloopError, match=r"^trajectory\.frames: .*got 0"):
+        validate_trajectory(dict(KEYFRAME_SPEC, frames=0))
+    with pytest.raises(CamloopError, match=r"^trajectory\.type: "):
+        validate_trajectory({"type": "spiral"})
+    with pytest.raises(CamloopError, match=r"^trajectory\.radius: must be > 0"):
+        validate_trajectory({"type": "orbit", "radius": 0.0})
+    with pytest.raises(CamloopError, match=r"^trajectory\.fps: must be > 0"):
+        validate_trajectory(dict(KEYFRAME_SPEC, fps=0.0))
+    with pytest.raises(ValueError, match=r"^fps: must be > 0, got 0"):
+        poses_of(KEYFRAME_SPEC, fps=0)
+
+
+def test_poses_the_section_cannot_give_name_the_key_of_the_section():
+    # A camera of the orbit lands on the target only for some frame counts: known after --frames.
+    ring = validate_trajectory({"type": "orbit", "radius": 1.0, "height": 0.0, "look_at": [1, 0, 0], "frames": 4})
+    with pytest.raises(ValueError, match=r"^trajectory\.look_at: \[1, 0, 0\] equals camera position \[1, 0, 0\]"):
+        trajectory_from_spec(ring)
+    turn = {"constant_speed": True, "keyframes": [{"position": [0, 0, 0], "look_at": [1, 0, 0]},
+                                                  {"position": [0, 0, 0], "look_at": [0, 1, 0]},
+                                                  {"position": [1, 0, 0], "look_at": [2, 1, 0]}]}
+    with pytest.raises(ValueError, match=r"^trajectory\.constant_speed: keyframes 0 and 1 share position"):
+        poses_of(turn)
+
+
+def test_trajectory_from_spec_takes_only_validated_specs():
+    with pytest.raises(ValueError, match=r"^spec: must be a trajectory spec .*got dict"):
+        trajectory_from_spec(dict(KEYFRAME_SPEC))

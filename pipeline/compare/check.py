@@ -592,7 +592,7 @@ _MODEL_CAUSES = ("axis_flip", "ray_distance", "depth_scale", "distortion_missing
 # --------------------------------------------------------------------------------------------- sequence
 
 def _load_scene_mesh(seq, scene_path: str | Path | None):
-    from pipeline.scene.loader import load_scene
+    from pipeline.scene import load_scene
 
     if scene_path is None:
         if seq.scene_file is None:

@@ -170,7 +170,7 @@ def plan_reconstruction(seq_dir, voxel_size, *, method: str = "tsdf", truncation
             scene_note = ("the sequence names no scene file" if seq.scene_file is None
                           else f"the scene file {seq.scene_file} is missing")
         if scene_path is not None:
-            from pipeline.scene.loader import load_scene
+            from pipeline.scene import load_scene
 
             load_scene(scene_path)  # fail now (CamloopError naming the key), not after writing
 
@@ -492,7 +492,7 @@ def _evaluate(plan: ReconstructPlan, mesh, cloud_points, grid: VoxelGrid | None,
     """Accuracy / completeness / F-score of each product, re-rendered depth, and the error picture."""
     from scipy.spatial import cKDTree
 
-    from pipeline.scene.loader import load_scene
+    from pipeline.scene import load_scene
 
     from .evaluate import (
         SurfaceDistance,

@@ -25,7 +25,7 @@ import json
 import os
 import shutil
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -35,10 +35,8 @@ from pipeline.formats.io import atomic_write_text
 from pipeline.formats.sequence import SequenceWriter
 from pipeline.geometry.camera import Intrinsics
 from pipeline.progress import progress_bar
-from pipeline.render.noise import NOISE_MODELS
 from pipeline.render.renderer import DEFAULT_ZFAR, DEFAULT_ZNEAR
-from pipeline.scene.loader import Scene, load_scene
-from pipeline.scene.trajectory import Trajectory, trajectory_from_spec
+from pipeline.scene import NOISE_MODELS, Scene, Trajectory, load_scene, trajectory_from_spec
 
 JOB_FILE = ".camloop-job.json"
 VIDEO_NAME = "flythrough.mp4"
@@ -97,13 +95,9 @@ def plan_render(scene_path, out_dir, *, frames=None, fps=None, width=None, heigh
     _check_out_dir(out_dir, job, overwrite=overwrite, resume=resume)
     plan = RenderPlan(scene_path.resolve(), Path(root).resolve() if root else None, out_dir, intrinsics,
                       trajectory, int(seed), bool(video), job, sensor=sensor,
-                      depth_sensor=scene.depth_sensor.intrinsics if scene.depth_sensor else None,
+                      depth_sensor=scene.depth_rig.depth if scene.depth_rig else None,
                       camera_extra=camera_extra, cull_back_faces=bool(cull_back_faces))
     return plan, scene
-
-
-def _noise_on(noise) -> bool:
-    return bool(noise) and any(noise.get(name) for name in NOISE_MODELS)
 
 
 def _sensor_plan(scene: Scene, intrinsics: Intrinsics, seed: int, file: str) -> tuple[bool, dict | None]:
@@ -114,8 +108,8 @@ def _sensor_plan(scene: Scene, intrinsics: Intrinsics, seed: int, file: str) -> 
     """
     from pipeline.render.lens import render_intrinsics
 
-    ds, noise_on = scene.depth_sensor, _noise_on(scene.noise)
-    for key, intr in (("camera", intrinsics), ("depth_sensor", ds.intrinsics if ds else None)):
+    ds, noise_on = scene.depth_rig, scene.noise.enabled
+    for key, intr in (("camera", intrinsics), ("depth_sensor", ds.depth if ds else None)):
         if intr is not None and intr.distortion is not None:
             try:
                 render_intrinsics(intr)
@@ -128,13 +122,14 @@ def _sensor_plan(scene: Scene, intrinsics: Intrinsics, seed: int, file: str) -> 
         return sensor, None
     extra: dict = {"depth_gt_dir": "depth_gt"}
     if ds is not None:
-        block = ds.intrinsics.to_dict()
+        block = ds.depth.to_dict()
+        hole_filling = scene.depth_sensor.hole_filling
         block.update({
-            "K": (ds.intrinsics.K + 0.0).tolist(),
+            "K": (ds.depth.K + 0.0).tolist(),
             "T_color_depth": (np.asarray(ds.T_color_depth) + 0.0).tolist(),
             "depth_raw_dir": "depth_raw",
-            "preset": ds.preset,
-            "hole_filling": ds.hole_filling,
+            "preset": scene.depth_sensor.preset,
+            "hole_filling": None if hole_filling is None else asdict(hole_filling),
             "alignment": "depth pixels back-projected (depth intrinsics), moved by T_color_depth, projected "
                          "(colour intrinsics), surfel-splatted (each colour pixel takes the depth pixel whose "
                          "plane its ray meets inside that pixel), z-buffered (nearest surface wins); pixels no "
@@ -142,13 +137,12 @@ def _sensor_plan(scene: Scene, intrinsics: Intrinsics, seed: int, file: str) -> 
         })
         extra["depth_sensor"] = block
     if noise_on:
-        noise = scene.noise
-        order = [name for name in NOISE_MODELS if noise.get(name)]
+        noise, models = scene.noise, scene.noise.models()
         extra["noise"] = {
-            "seed": seed if noise.get("seed") is None else int(noise["seed"]),
-            "preset": noise.get("preset"),
-            "models": {name: dict(noise[name]) for name in order},
-            "order": order,
+            "seed": seed if noise.seed is None else int(noise.seed),
+            "preset": noise.preset,
+            "models": {name: asdict(params) for name, params in models.items()},
+            "order": list(models),
             "random_streams": "numpy.random.default_rng([seed, frame, k]), k = 1 + index in ("
                               + ", ".join(NOISE_MODELS) + ")",
         }

@@ -1,11 +1,12 @@
-"""Depth-sensor noise models and sensor presets: what a real RGB-D camera does to a clean depth image.
+"""Depth-sensor noise models: what a real RGB-D camera does to a clean depth image.
 
 Each model is a small pure function of a depth image (z along the optical axis in metres, 0 = no
 surface, CONVENTIONS.md); :func:`apply_noise` runs the enabled ones of a validated ``noise:`` section
-(``pipeline.scene.loader``) in this order, each from its own random stream
-``numpy.random.default_rng([seed, frame, k])`` (k = the model's place in :data:`NOISE_MODELS`, from 1),
-so a frame's noise depends only on (seed, frame index) -- resumed and parallel renders match -- and
-switching one model on or off leaves the others' noise unchanged:
+(a :class:`pipeline.scene.specs.NoiseSpec`) in this order, each from its own random stream
+``numpy.random.default_rng([seed, frame, k])`` (k = the model's place in
+:data:`pipeline.scene.specs.NOISE_MODELS`, from 1), so a frame's noise depends only on (seed, frame
+index) -- resumed and parallel renders match -- and switching one model on or off leaves the others'
+noise unchanged:
 
 ``lateral``  edges jitter sideways (Nguyen et al. 2012): pixels within 3 sigma of a depth edge take the
              depth of the pixel at ``round(p + delta)``, ``delta ~ N(0, sigma_L^2 I)`` pixels with
@@ -27,48 +28,22 @@ switching one model on or off leaves the others' noise unchanged:
 theta is the angle between the surface normal (from depth gradients, :func:`normals_from_depth`) and
 the ray back to the camera: 0 facing the camera, pi/2 grazing.
 
-Sources of the presets (:data:`NOISE_PRESETS`, :data:`DEPTH_SENSOR_PRESETS`)
----------------------------------------------------------------------------
-``kinect_v1`` (Microsoft Kinect for Xbox 360 / PrimeSense structured light)
-    axial and lateral: C. V. Nguyen, S. Izadi, D. Lovell, "Modeling Kinect Sensor Noise for Improved 3D
-    Reconstruction and Tracking", 3DIMPVT 2012 (sigma_z and sigma_L above). Quantization: disparity in
-    1/8 pixel units, IR projector-camera baseline about 7.5 cm (K. Konolige, P. Mihelich, "Technical
-    description of Kinect calibration", wiki.ros.org/kinect_calibration/technical; K. Khoshelham,
-    S. O. Elberink, "Accuracy and Resolution of Kinect Depth Data", Sensors 12(2), 2012: the step is
-    about 7 cm at 5 m). Range 0.8-4.0 m: the Kinect for Windows SDK's default range. Grazing cut-off
-    80 degrees: a modelling choice (Nguyen et al. measure up to about 80 degrees, where sigma_L and
-    sigma_z diverge). Depth camera: the TUM RGB-D benchmark's calibration of its Freiburg 1 IR camera
-    (fx 591.1, fy 590.1, cx 331.0, cy 234.0, d = -0.0410 0.3286 0.0087 0.0051 -0.5643; TUM file formats
-    page, "Intrinsic Camera Calibration of the Kinect"), 2.5 cm beside the colour camera (the IR camera
-    sits on the device's left of the RGB camera, ROS openni_launch's camera_depth_frame -> camera_rgb_frame).
-``realsense_d435`` (Intel RealSense D435 active stereo)
-    axial: Intel's depth RMS law ``RMS = z^2 subpixel_rms / (f B)`` with subpixel_rms = 0.08 px, f = 430 px
-    (848x480) and B = 50 mm ("Tuning depth cameras for best performance", Intel RealSense white paper;
-    D400 datasheet: baseline 50 mm) -> b = 0.08 / (430 * 0.05) = 0.00372 per metre. Quantization:
-    librealsense's disparity has 5 fractional bits (1/32 pixel, src/proc/disparity-transform.cpp).
-    Range 0.2-10 m (datasheet: min-Z about 0.2 m at 848x480, ideal range to 3 m, usable beyond).
-    Depth camera: 848x480, fx = fy = 430 (HFOV 89.2 x VFOV 58.3 degrees, inside the datasheet's
-    87 +- 3 x 58 +- 1), no distortion (the D4 ASIC outputs rectified depth); the RGB camera is about
-    15 mm from the left imager (the depth origin), so ``T_color_depth`` translates by +15 mm in x.
-    No lateral model (no published figure): enable ``lateral`` yourself.
-Presets are nominal figures, not a calibration of your device: override any key in the scene file.
+The sensor presets that turn these models on (``noise: {preset: kinect_v1}``) and their sources:
+:mod:`pipeline.scene.presets`.
 """
 from __future__ import annotations
 
-import functools
 import math
-from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
-from pipeline.geometry.camera import Intrinsics, pixel_grid, unproject
+from pipeline.checks import check_depth_image, check_intrinsics, check_nonnegative
+from pipeline.geometry.camera import Intrinsics
+from pipeline.geometry.conventions import pixel_rays
+from pipeline.scene.specs import NOISE_MODELS, NoiseSpec
 
 __all__ = [
-    "NOISE_MODELS",
-    "NOISE_PRESETS",
-    "DEPTH_SENSOR_PRESETS",
-    "pixel_rays",
     "normals_from_depth",
     "viewing_angles",
     "depth_edges",
@@ -85,74 +60,20 @@ __all__ = [
     "noise_rng",
 ]
 
-NOISE_MODELS = ("lateral", "axial", "quantization", "grazing", "range", "dark")
-"""The noise models, in the order :func:`apply_noise` runs them (k = index + 1 names the stream)."""
-
-NOISE_PRESETS: dict[str, dict[str, dict[str, float] | None]] = {
-    "kinect_v1": {
-        "lateral": {"a_px": 0.8, "b_px": 0.035, "edge_ratio": 0.05},
-        "axial": {"a": 0.0012, "b": 0.0019, "z0": 0.4, "c": 0.0001},
-        "quantization": {"baseline": 0.075, "subpixel": 0.125},
-        "grazing": {"max_angle_deg": 80.0},
-        "range": {"min": 0.8, "max": 4.0},
-        "dark": None,
-    },
-    "realsense_d435": {
-        "lateral": None,
-        "axial": {"a": 0.0, "b": 0.08 / (430.0 * 0.05), "z0": 0.0, "c": 0.0},
-        "quantization": {"baseline": 0.05, "subpixel": 1.0 / 32.0},
-        "grazing": {"max_angle_deg": 80.0},
-        "range": {"min": 0.2, "max": 10.0},
-        "dark": None,
-    },
-}
-"""Noise parameters per sensor (sources: the module docstring); None = that model off."""
-
-DEPTH_SENSOR_PRESETS: dict[str, dict[str, Any]] = {
-    "kinect_v1": {
-        "width": 640, "height": 480, "fx": 591.1, "fy": 590.1, "cx": 331.0, "cy": 234.0,
-        "distortion": [-0.0410, 0.3286, 0.0087, 0.0051, -0.5643],
-        "T_color_depth": {"translation": [-0.025, 0.0, 0.0], "rotation_wxyz": [1.0, 0.0, 0.0, 0.0]},
-    },
-    "realsense_d435": {
-        "width": 848, "height": 480, "fx": 430.0, "fy": 430.0, "cx": 423.5, "cy": 239.5,
-        "T_color_depth": {"translation": [0.015, 0.0, 0.0], "rotation_wxyz": [1.0, 0.0, 0.0, 0.0]},
-    },
-}
-"""Depth camera intrinsics and pose in the colour frame per sensor (sources: the module docstring)."""
-
 _MODEL_STREAM = {name: k + 1 for k, name in enumerate(NOISE_MODELS)}
 _MAX_ANGLE = math.pi / 2 - 1e-3            # theta is clipped below pi/2: the models diverge there
 _MAX_LATERAL_PX = 10.0                     # lateral sigma cap (pixels): beyond it an edge is noise
 _LUMA = np.array([0.2126, 0.7152, 0.0722]) / 255.0
 
 
-# ----------------------------------------------------------------------------- validation helpers
+# ----------------------------------------------------------------------------- argument checks
 
-def _check_depth(depth: Any, name: str = "depth") -> np.ndarray:
-    arr = np.asarray(depth)
-    if arr.ndim != 2 or not np.issubdtype(arr.dtype, np.floating) or arr.size == 0:
-        raise ValueError(f"{name}: must be an (H, W) float array of z in metres, got shape {arr.shape} "
-                         f"dtype {arr.dtype}")
-    return arr
-
-
-def _check_intrinsics(intrinsics: Any, depth: np.ndarray) -> Intrinsics:
-    if not isinstance(intrinsics, Intrinsics):
-        raise ValueError(f"intrinsics: must be an Intrinsics, got {type(intrinsics).__name__}")
-    if depth.shape != (intrinsics.height, intrinsics.width):
-        raise ValueError(f"depth: shape {depth.shape} differs from the intrinsics' "
-                         f"({intrinsics.height}, {intrinsics.width})")
-    return intrinsics
-
-
-def _nonneg(value: Any, name: str, positive: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name}: must be a number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v) or v < 0 or (positive and v == 0):
-        raise ValueError(f"{name}: must be {'> 0' if positive else '>= 0'}, got {value!r}")
-    return v
+def _camera_of(depth: np.ndarray, intrinsics: Any) -> Intrinsics:
+    """The intrinsics of a depth image: an Intrinsics of the image's size."""
+    intr = check_intrinsics(intrinsics)
+    if depth.shape != (intr.height, intr.width):
+        raise ValueError(f"depth: shape {depth.shape} differs from the intrinsics' ({intr.height}, {intr.width})")
+    return intr
 
 
 def _valid(depth: np.ndarray) -> np.ndarray:
@@ -161,20 +82,9 @@ def _valid(depth: np.ndarray) -> np.ndarray:
 
 # ----------------------------------------------------------------------------- geometry from depth
 
-@functools.lru_cache(maxsize=8)
-def pixel_rays(intrinsics: Intrinsics) -> np.ndarray:
-    """(H, W, 3) float64 rays ``(x, y, 1)`` through the pixel centres, distortion undone (read-only,
-    cached per camera): a pixel with depth z sees the camera-frame point ``z * rays[v, u]``."""
-    intr = intrinsics
-    rays = unproject(pixel_grid(intr.width, intr.height), 1.0, intr).reshape(intr.height, intr.width, 3)
-    rays.setflags(write=False)
-    return rays
-
-
 def _rays(intr: Intrinsics) -> np.ndarray:
-    if not isinstance(intr, Intrinsics):
-        raise ValueError(f"intrinsics: must be an Intrinsics, got {type(intr).__name__}")
-    return pixel_rays(intr)
+    """(H, W, 3) rays ``(x, y, 1)`` of :func:`pipeline.geometry.conventions.pixel_rays` as an image."""
+    return pixel_rays(intr).reshape(intr.height, intr.width, 3)
 
 
 _STRAIGHT_COS = math.cos(math.radians(10.0))     # consecutive differences within 10 degrees: one face
@@ -238,8 +148,8 @@ def normals_from_depth(depth: Any, intrinsics: Intrinsics, strict: bool = False)
     normals_cam : (H, W, 3) float64
         NaN where the pixel or both its neighbours along an axis have no depth.
     """
-    z = _check_depth(depth).astype(np.float64)
-    intr = _check_intrinsics(intrinsics, z)
+    z = check_depth_image(depth).astype(np.float64)
+    intr = _camera_of(z, intrinsics)
     z = np.where(_valid(z), z, np.nan)
     P = _rays(intr) * z[..., None]
     du, straight_u = _one_sided(P, axis=1)
@@ -262,8 +172,8 @@ def viewing_angles(depth: Any, intrinsics: Intrinsics, normals: np.ndarray | Non
     theta : (H, W) float64
         0 facing the camera, pi/2 grazing; NaN where the normal is unknown.
     """
-    z = _check_depth(depth).astype(np.float64)
-    intr = _check_intrinsics(intrinsics, z)
+    z = check_depth_image(depth).astype(np.float64)
+    intr = _camera_of(z, intrinsics)
     n = normals_from_depth(z, intr) if normals is None else np.asarray(normals, dtype=np.float64)
     rays = _rays(intr)
     rays = rays / np.linalg.norm(rays, axis=-1, keepdims=True)
@@ -279,8 +189,8 @@ def depth_edges(depth: Any, edge_ratio: float = 0.05) -> np.ndarray:
     -------
     edges : (H, W) bool
     """
-    z = _check_depth(depth).astype(np.float64)
-    ratio = _nonneg(edge_ratio, "edge_ratio")
+    z = check_depth_image(depth).astype(np.float64)
+    ratio = check_nonnegative(edge_ratio, "edge_ratio")
     valid = _valid(z)
     edges = np.zeros(z.shape, dtype=bool)
     for axis in (0, 1):
@@ -302,7 +212,9 @@ def depth_edges(depth: Any, edge_ratio: float = 0.05) -> np.ndarray:
 # ----------------------------------------------------------------------------- the models
 
 def axial_sigma(z: Any, a: float, b: float, z0: float = 0.0, c: float = 0.0, theta: Any = None) -> np.ndarray:
-    """Axial (along z) noise standard deviation in metres: ``a + b (z - z0)^2 + c / sqrt(z) theta^2 / (pi/2 - theta)^2``.
+    """Axial (along z) noise standard deviation in metres.
+
+    ``sigma_z = a + b (z - z0)^2 + c / sqrt(z) theta^2 / (pi/2 - theta)^2``.
 
     Parameters
     ----------
@@ -312,7 +224,7 @@ def axial_sigma(z: Any, a: float, b: float, z0: float = 0.0, c: float = 0.0, the
     theta : array like ``z`` or None
         Viewing angle (radians); None or NaN = the angle term is 0.
     """
-    a, b, z0, c = (_nonneg(v, n) for v, n in ((a, "a"), (b, "b"), (z0, "z0"), (c, "c")))
+    a, b, z0, c = (check_nonnegative(v, n) for v, n in ((a, "a"), (b, "b"), (z0, "z0"), (c, "c")))
     z = np.asarray(z, dtype=np.float64)
     sigma = a + b * (z - z0) ** 2
     if c and theta is not None:
@@ -328,7 +240,7 @@ def lateral_sigma_px(theta: Any, a_px: float, b_px: float = 0.0) -> np.ndarray:
     Nguyen et al. 2012 for the Kinect v1: a_px = 0.8, b_px = 0.035. NaN theta counts as 0; the
     result is capped at 10 pixels (theta near pi/2).
     """
-    a_px, b_px = _nonneg(a_px, "a_px"), _nonneg(b_px, "b_px")
+    a_px, b_px = check_nonnegative(a_px, "a_px"), check_nonnegative(b_px, "b_px")
     th = np.clip(np.nan_to_num(np.asarray(theta, dtype=np.float64), nan=0.0), 0.0, _MAX_ANGLE)
     return np.minimum(a_px + b_px * th / (np.pi / 2 - th), _MAX_LATERAL_PX)
 
@@ -346,8 +258,9 @@ def disparity_levels(focal: float, baseline: float, subpixel: float, z_min: floa
     subpixel : float, pixels (> 0): the disparity step
     z_min, z_max : float, metres (0 < z_min <= z_max)
     """
-    f, B, s = _nonneg(focal, "focal", True), _nonneg(baseline, "baseline", True), _nonneg(subpixel, "subpixel", True)
-    z_min, z_max = _nonneg(z_min, "z_min", True), _nonneg(z_max, "z_max", True)
+    f, B, s = (check_nonnegative(v, name, positive=True)
+               for v, name in ((focal, "focal"), (baseline, "baseline"), (subpixel, "subpixel")))
+    z_min, z_max = check_nonnegative(z_min, "z_min", positive=True), check_nonnegative(z_max, "z_max", positive=True)
     if z_min > z_max:
         raise ValueError(f"z_min: must be <= z_max ({z_max}), got {z_min}")
     c = f * B / s
@@ -366,8 +279,9 @@ def quantize_disparity(depth: Any, focal: float, baseline: float, subpixel: floa
     depth : (H, W) float64
         0 where there was no surface or the disparity rounds to 0 (beyond the farthest level).
     """
-    z = _check_depth(depth).astype(np.float64)
-    f, B, s = _nonneg(focal, "focal", True), _nonneg(baseline, "baseline", True), _nonneg(subpixel, "subpixel", True)
+    z = check_depth_image(depth).astype(np.float64)
+    f, B, s = (check_nonnegative(v, name, positive=True)
+               for v, name in ((focal, "focal"), (baseline, "baseline"), (subpixel, "subpixel")))
     c = f * B / s
     valid = _valid(z)
     out = np.zeros_like(z)
@@ -380,7 +294,7 @@ def add_axial_noise(depth: Any, rng: np.random.Generator, a: float, b: float, z0
                     theta: Any = None) -> np.ndarray:
     """``z + sigma_z(z, theta) N(0, 1)`` on pixels with a surface (one normal draw per pixel of the
     image, so a pixel's noise does not depend on which others have depth). Results <= 0 read 0."""
-    z = _check_depth(depth).astype(np.float64)
+    z = check_depth_image(depth).astype(np.float64)
     noise = rng.standard_normal(z.shape)
     valid = _valid(z)
     out = np.zeros_like(z)
@@ -398,7 +312,7 @@ def add_lateral_noise(depth: Any, rng: np.random.Generator, a_px: float, b_px: f
     (two normals each, row-major) and used within ``ceil(3 sigma_max)`` pixels of a
     :func:`depth_edges` pixel; elsewhere the depth is unchanged.
     """
-    z = _check_depth(depth).astype(np.float64)
+    z = check_depth_image(depth).astype(np.float64)
     h, w = z.shape
     delta = rng.standard_normal((h, w, 2))
     theta_arr = np.zeros(z.shape) if theta is None else np.asarray(theta, dtype=np.float64)
@@ -423,8 +337,8 @@ def add_lateral_noise(depth: Any, rng: np.random.Generator, a_px: float, b_px: f
 
 def drop_grazing(depth: Any, theta: Any, max_angle_deg: float) -> np.ndarray:
     """0 where the viewing angle exceeds ``max_angle_deg`` (NaN angles are kept)."""
-    z = _check_depth(depth).astype(np.float64)
-    limit = math.radians(_nonneg(max_angle_deg, "max_angle_deg"))
+    z = check_depth_image(depth).astype(np.float64)
+    limit = math.radians(check_nonnegative(max_angle_deg, "max_angle_deg"))
     with np.errstate(invalid="ignore"):
         out = np.where(np.asarray(theta) > limit, 0.0, z)
     return out
@@ -432,8 +346,8 @@ def drop_grazing(depth: Any, theta: Any, max_angle_deg: float) -> np.ndarray:
 
 def drop_out_of_range(depth: Any, min_m: float = 0.0, max_m: float = math.inf) -> np.ndarray:
     """0 where z < ``min_m`` or z > ``max_m`` (metres)."""
-    z = _check_depth(depth).astype(np.float64)
-    lo = _nonneg(min_m, "min")
+    z = check_depth_image(depth).astype(np.float64)
+    lo = check_nonnegative(min_m, "min")
     hi = float(max_m)
     if not hi > lo:
         raise ValueError(f"max: must be > min ({lo}), got {max_m!r}")
@@ -442,12 +356,12 @@ def drop_out_of_range(depth: Any, min_m: float = 0.0, max_m: float = math.inf) -
 
 def drop_dark(depth: Any, color: Any, threshold: float) -> np.ndarray:
     """0 where the Rec. 709 luma of the (H, W, 3) uint8 colour, in [0, 1], is below ``threshold``."""
-    z = _check_depth(depth).astype(np.float64)
+    z = check_depth_image(depth).astype(np.float64)
     rgb = np.asarray(color)
     if rgb.shape != z.shape + (3,) or rgb.dtype != np.uint8:
         raise ValueError(f"color: must be {z.shape + (3,)} uint8 like depth, got shape {rgb.shape} dtype {rgb.dtype}")
     luma = rgb.astype(np.float64) @ _LUMA
-    return np.where(luma < _nonneg(threshold, "threshold"), 0.0, z)
+    return np.where(luma < check_nonnegative(threshold, "threshold"), 0.0, z)
 
 
 # ----------------------------------------------------------------------------- the chain
@@ -462,7 +376,7 @@ def noise_rng(seed: int, frame: int, model: str) -> np.random.Generator:
     return np.random.default_rng([int(seed), int(frame), _MODEL_STREAM[model]])
 
 
-def apply_noise(depth: Any, spec: Mapping[str, Any], intrinsics: Intrinsics, *, seed: int, frame: int,
+def apply_noise(depth: Any, spec: NoiseSpec, intrinsics: Intrinsics, *, seed: int, frame: int,
                 color: Any = None) -> np.ndarray:
     """Run the enabled models of a validated ``noise:`` section on one clean depth image.
 
@@ -470,10 +384,9 @@ def apply_noise(depth: Any, spec: Mapping[str, Any], intrinsics: Intrinsics, *, 
     ----------
     depth : (H, W) float
         Clean z in metres from the depth sensor (0 = no surface).
-    spec : mapping
-        ``Scene.noise`` (``pipeline.scene.loader`` validates it and expands presets): for each name of
-        :data:`NOISE_MODELS`, a dict of parameters or None (off). Other keys (preset, seed) are
-        ignored here.
+    spec : NoiseSpec
+        ``Scene.noise`` (:func:`pipeline.scene.validate_noise` expands its preset): each model's
+        parameters, or None (off). ``spec.seed`` and ``spec.preset`` are not used here.
     intrinsics : Intrinsics
         The depth image's camera (normals, viewing angles, the quantization focal).
     seed, frame : int
@@ -486,36 +399,26 @@ def apply_noise(depth: Any, spec: Mapping[str, Any], intrinsics: Intrinsics, *, 
     depth_noisy : (H, W) float32
         0 where a dropout model removed the measurement.
     """
-    z = _check_depth(depth).astype(np.float64)
-    intr = _check_intrinsics(intrinsics, z)
-    if not isinstance(spec, Mapping):
-        raise ValueError(f"spec: must be a mapping of noise models, got {type(spec).__name__}")
-    unknown = sorted(set(spec) - set(NOISE_MODELS) - {"preset", "seed"})
-    if unknown:
-        raise ValueError(f"spec: unknown noise models {unknown} (known: {', '.join(NOISE_MODELS)})")
-    on = {name: spec.get(name) for name in NOISE_MODELS if spec.get(name)}
+    z = check_depth_image(depth).astype(np.float64)
+    intr = _camera_of(z, intrinsics)
+    if not isinstance(spec, NoiseSpec):
+        raise ValueError(f"spec: must be a NoiseSpec (pipeline.scene.validate_noise), got {type(spec).__name__}")
     theta = None
-    if {"lateral", "axial", "grazing"} & set(on):
+    if spec.lateral or spec.axial or spec.grazing:
         theta = viewing_angles(z, intr)          # from the clean geometry: what the sensor faces
     out = z
-    if "lateral" in on:
-        p = on["lateral"]
-        out = add_lateral_noise(out, noise_rng(seed, frame, "lateral"), p["a_px"], p.get("b_px", 0.0),
-                                p.get("edge_ratio", 0.05), theta)
-    if "axial" in on:
-        p = on["axial"]
-        out = add_axial_noise(out, noise_rng(seed, frame, "axial"), p["a"], p["b"], p.get("z0", 0.0),
-                              p.get("c", 0.0), theta)
-    if "quantization" in on:
-        p = on["quantization"]
-        out = quantize_disparity(out, p.get("focal") or intr.fx, p["baseline"], p["subpixel"])
-    if "grazing" in on:
-        out = drop_grazing(out, theta, on["grazing"]["max_angle_deg"])
-    if "range" in on:
-        p = on["range"]
-        out = drop_out_of_range(out, p.get("min", 0.0) or 0.0, math.inf if p.get("max") is None else p["max"])
-    if "dark" in on:
+    if (p := spec.lateral) is not None:
+        out = add_lateral_noise(out, noise_rng(seed, frame, "lateral"), p.a_px, p.b_px, p.edge_ratio, theta)
+    if (p := spec.axial) is not None:
+        out = add_axial_noise(out, noise_rng(seed, frame, "axial"), p.a, p.b, p.z0, p.c, theta)
+    if (p := spec.quantization) is not None:
+        out = quantize_disparity(out, p.focal or intr.fx, p.baseline, p.subpixel)
+    if spec.grazing is not None:
+        out = drop_grazing(out, theta, spec.grazing.max_angle_deg)
+    if (p := spec.range) is not None:
+        out = drop_out_of_range(out, p.min, math.inf if p.max is None else p.max)
+    if spec.dark is not None:
         if color is None:
             raise ValueError("color: the dark model needs the depth sensor's colour image")
-        out = drop_dark(out, color, on["dark"]["threshold"])
+        out = drop_dark(out, color, spec.dark.threshold)
     return out.astype(np.float32)

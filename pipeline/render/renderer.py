@@ -51,7 +51,7 @@ import trimesh
 from pipeline.geometry import conventions as _conventions
 from pipeline.geometry.camera import Intrinsics
 from pipeline.geometry.transforms import check_rigid_transform
-from pipeline.scene.loader import Scene, SceneLight
+from pipeline.scene import Scene, SceneLight
 
 __all__ = ["Renderer", "RenderResult", "depth_resolution", "DEFAULT_ZNEAR", "DEFAULT_ZFAR"]
 

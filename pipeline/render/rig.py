@@ -47,9 +47,7 @@ from the colour camera, depth from the depth camera, lens distortion by resampli
 """
 from __future__ import annotations
 
-import functools
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -57,11 +55,12 @@ from typing import Any
 import numpy as np
 
 from pipeline.geometry.camera import Intrinsics, project_points_cam
+from pipeline.geometry.conventions import pixel_rays
 from pipeline.geometry.rig import DepthRig
 from pipeline.geometry.transforms import check_rigid_transform, invert_transform
 from pipeline.render.lens import LensResampler
-from pipeline.render.noise import NOISE_MODELS, apply_noise, normals_from_depth, pixel_rays
-from pipeline.scene.loader import DepthSensor, Scene
+from pipeline.render.noise import apply_noise, normals_from_depth
+from pipeline.scene import DepthSensorSpec, Scene
 
 __all__ = [
     "SensorFrame",
@@ -71,7 +70,6 @@ __all__ = [
     "occlusion_mask",
     "alignment_picture",
     "save_alignment_picture",
-    "noise_enabled",
     "HOLE_FILLING_MODES",
 ]
 
@@ -96,13 +94,6 @@ def _check_depth(depth: Any, intr: Intrinsics, name: str) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- alignment
-
-@functools.lru_cache(maxsize=8)
-def _flat_rays(intr: Intrinsics) -> np.ndarray:
-    rays = np.ascontiguousarray(pixel_rays(intr).reshape(-1, 3))
-    rays.setflags(write=False)
-    return rays
-
 
 def _pixel_uv(flat_index: np.ndarray, width: int) -> np.ndarray:
     return np.stack([flat_index % width, flat_index // width], axis=1).astype(np.float64)
@@ -142,7 +133,7 @@ def align_depth_to_color(depth: Any, depth_intrinsics: Intrinsics, color_intrins
     # 1-3: back-project, move into the colour frame, project.
     z_flat = z.reshape(-1)
     valid = np.flatnonzero(np.isfinite(z_flat) & (z_flat > 0))
-    P_c = (_flat_rays(d_intr)[valid] * z_flat[valid, None]) @ R.T + t
+    P_c = (pixel_rays(d_intr)[valid] * z_flat[valid, None]) @ R.T + t
     finite = np.isfinite(P_c).all(axis=1)
     uv, z_c = project_points_cam(np.where(finite[:, None], P_c, 0.0), c_intr)
     ok = finite & (z_c > 0) & np.isfinite(uv).all(axis=1)
@@ -170,7 +161,7 @@ def align_depth_to_color(depth: Any, depth_intrinsics: Intrinsics, color_intrins
         src = _pixel_uv(valid[has_normal], d_intr.width)
         base = np.floor(uv[has_normal])
         passed = np.zeros(has_normal.size, dtype=bool)
-        rays_c = _flat_rays(c_intr)
+        rays_c = pixel_rays(c_intr)
         n_dot_p = np.einsum("ij,ij->i", n_c[has_normal], P_c[has_normal])
         for dx, dy in ((0, 0), (1, 0), (0, 1), (1, 1)):
             col, row = base[:, 0] + dx, base[:, 1] + dy
@@ -284,7 +275,7 @@ def occlusion_mask(depth_color: Any, color_intrinsics: Intrinsics, depth_sensor_
     zd = _check_depth(depth_sensor_depth, d_intr, "depth_sensor_depth").astype(np.float64)
     T_depth_color = invert_transform(check_rigid_transform(T_color_depth, "T_color_depth"))
     seen = np.flatnonzero(zc > 0)
-    P_d = (_flat_rays(c_intr)[seen] * zc[seen, None]) @ T_depth_color[:3, :3].T + T_depth_color[:3, 3]
+    P_d = (pixel_rays(c_intr)[seen] * zc[seen, None]) @ T_depth_color[:3, :3].T + T_depth_color[:3, 3]
     uv, z_d = project_points_cam(P_d, d_intr)
     col, row = np.rint(uv[:, 0]), np.rint(uv[:, 1])
     inside = np.isfinite(uv).all(axis=1) & (col >= 0) & (col < d_intr.width) & (row >= 0) & (row < d_intr.height)
@@ -370,18 +361,13 @@ class SensorFrame:
     depth_raw: np.ndarray | None = None
 
 
-def noise_enabled(noise: Mapping[str, Any] | None) -> bool:
-    """True when a validated ``noise:`` section turns on at least one model."""
-    return bool(noise) and any(noise.get(name) for name in NOISE_MODELS)
-
-
 class SensorRenderer:
     """Render RGB-D frames as the scene's sensor sees them (distortion, depth camera, noise, alignment).
 
     Parameters
     ----------
     scene : Scene
-        Its ``depth_sensor`` (or None: depth from the colour camera) and ``noise`` (or None).
+        Its ``depth_rig`` and ``depth_sensor`` (or None: depth from the colour camera) and ``noise``.
     color_intrinsics : Intrinsics, optional
         The colour camera (default ``scene.camera``).
     seed : int
@@ -400,9 +386,9 @@ class SensorRenderer:
         self.color_intrinsics = scene.camera if color_intrinsics is None else _check_intrinsics(color_intrinsics, "color_intrinsics")
         self.rig = scene.depth_rig.with_color(self.color_intrinsics) if scene.depth_rig else DepthRig(
             self.color_intrinsics, self.color_intrinsics, np.eye(4))
-        self.sensor: DepthSensor | None = scene.depth_sensor
-        self.noise = scene.noise if noise_enabled(scene.noise) else None
-        seed_ = self.noise.get("seed") if self.noise else None
+        self.sensor: DepthSensorSpec | None = scene.depth_sensor
+        self.noise = scene.noise if scene.noise.enabled else None
+        seed_ = self.noise.seed if self.noise else None
         self.seed = int(seed if seed_ is None else seed_)
         self._color_lens = _lens_for(self.color_intrinsics)
         self._renderers = []
@@ -410,7 +396,7 @@ class SensorRenderer:
         self._renderers.append(self._color_r)
         self._depth_lens = None
         self._depth_r = None
-        self._depth_needs_color = bool(self.noise and self.noise.get("dark"))
+        self._depth_needs_color = bool(self.noise and self.noise.dark)
         if self.sensor is not None:
             self._depth_lens = _lens_for(self.rig.depth)
             self._depth_r = Renderer(scene, self._depth_lens.render if self._depth_lens else self.rig.depth)
@@ -447,8 +433,8 @@ class SensorRenderer:
         if self.sensor is None:
             return SensorFrame(color=color, depth=raw, depth_gt=np.asarray(depth_gt, dtype=np.float32))
         aligned = align_depth_to_color(raw, self.rig.depth, self.rig.color, self.rig.T_color_depth)
-        if self.sensor.hole_filling:
-            aligned = fill_holes(aligned, **self.sensor.hole_filling)
+        if (hf := self.sensor.hole_filling) is not None:
+            aligned = fill_holes(aligned, hf.mode, hf.size, hf.iterations)
         return SensorFrame(color=color, depth=aligned, depth_gt=np.asarray(depth_gt, dtype=np.float32),
                            depth_raw=raw)
 

@@ -27,15 +27,21 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.checks import format_literal
 from pipeline.geometry.camera import look_at as _look_at
 from pipeline.geometry.camera import look_at_degeneracy
 from pipeline.geometry.rotations import canonical_quaternion, matrix_from_quaternion, quaternion_from_matrix, slerp
 from pipeline.geometry.transforms import transform_from
+from pipeline.scene.specs import (
+    KeyframesTrajectory,
+    OrbitTrajectory,
+    RandomRotationTrajectory,
+    SphereTrajectory,
+    TrajectorySpec,
+)
 
 __all__ = [
     "Trajectory",
-    "SPEC_DEFAULTS",
-    "TRAJECTORY_TYPES",
     "PATHS",
     "keyframe_trajectory",
     "catmull_rom",
@@ -45,32 +51,7 @@ __all__ = [
     "trajectory_from_spec",
 ]
 
-TRAJECTORY_TYPES = ("keyframes", "orbit", "sphere", "random_rotation")
 PATHS = ("linear", "catmull_rom")
-
-# Defaults of the scene file's `trajectory:` section (docs/ARCHITECTURE.md), applied where a key is
-# missing. `alpha` (Catmull-Rom knot exponent) and `radius_distribution` (sphere) are extensions.
-SPEC_DEFAULTS: dict[str, Any] = {
-    "type": "keyframes",
-    "frames": 60,
-    "fps": 30.0,
-    "t0": 0.0,
-    "path": "catmull_rom",
-    "alpha": 0.5,
-    "constant_speed": False,
-    "up": (0.0, 0.0, 1.0),
-    "center": (0.0, 0.0, 0.0),
-    "radius": 2.0,
-    "height": 0.5,
-    "turns": 1.0,
-    "start_angle_deg": 0.0,
-    "radius_min": 1.5,
-    "radius_max": 2.5,
-    "min_elevation_deg": -90.0,
-    "max_elevation_deg": 90.0,
-    "radius_distribution": "volume",
-    "position": (0.0, 0.0, 0.0),
-}
 
 # Knot intervals below this are treated as a keyframe repeated in place (Catmull-Rom stays put).
 _TINY_KNOT = 1e-12
@@ -115,12 +96,6 @@ class Trajectory:
 # ----------------------------------------------------------------------------- validation helpers
 
 
-def _fmt(values: Any) -> str:
-    """A vector as the scene file would write it: ``[0, 0, 1]``."""
-    flat = np.atleast_1d(np.asarray(values, dtype=np.float64)).ravel()
-    return "[" + ", ".join(f"{v:.6g}" for v in flat) + "]"
-
-
 def _check_frames(frames: Any, name: str = "frames") -> int:
     if isinstance(frames, bool) or not isinstance(frames, Integral) or frames < 1:
         raise ValueError(f"{name}: must be an integer >= 1, got {frames!r}")
@@ -147,7 +122,7 @@ def _check_up(up: Any, name: str = "up") -> np.ndarray:
     up = _check_vector(up, 3, name)
     norm = np.linalg.norm(up)
     if norm == 0.0:
-        raise ValueError(f"{name}: must be non-zero, got {_fmt(up)}")
+        raise ValueError(f"{name}: must be non-zero, got {format_literal(up)}")
     return up / norm
 
 
@@ -300,7 +275,7 @@ def _check_unit_quaternions(rotations: Any, name: str) -> np.ndarray:
     norms = np.linalg.norm(quats, axis=-1)
     if np.any(norms < 1e-12):
         k = int(np.argmax(norms < 1e-12))
-        raise ValueError(f"{name}[{k}]: quaternion has zero norm, got {_fmt(quats[k])}")
+        raise ValueError(f"{name}[{k}]: quaternion has zero norm, got {format_literal(quats[k])}")
     return quats / norms[:, None]
 
 
@@ -368,7 +343,7 @@ def keyframe_trajectory(
         raise ValueError(f"alpha: must be in [0, 1], got {alpha!r}")
     if constant_speed and (k := _still_turning_segment(positions, quats)) is not None:
         raise ValueError(
-            f"constant_speed: keyframes {k} and {k + 1} share position {_fmt(positions[k])} but differ in "
+            f"constant_speed: keyframes {k} and {k + 1} share position {format_literal(positions[k])} but differ in "
             "rotation; arc length gives that turn no frames (use constant_speed=False)"
         )
 
@@ -471,7 +446,7 @@ def orbit(
     if np.any(coincident | parallel):
         i = int(np.argmax(coincident | parallel))
         what = "equals camera position" if coincident[i] else "lies straight along up from camera position"
-        raise ValueError(f"look_at: {_fmt(target)} {what} {_fmt(eyes[i])} (frame {i})")
+        raise ValueError(f"look_at: {format_literal(target)} {what} {format_literal(eyes[i])} (frame {i})")
     return _look_at_many(eyes, targets, up)
 
 
@@ -589,84 +564,39 @@ def random_rotations(n: int, rng: np.random.Generator | int | None) -> np.ndarra
 # ----------------------------------------------------------------------------- scene file spec
 
 
-def _spec_error(field: str, message: str) -> ValueError:
-    # Plain ValueError: the caller that knows the file (render_job) turns it into a CamloopError.
-    return ValueError(f"{field}: {message}")
-
-
-def _spec_value(spec: dict, key: str) -> Any:
-    return spec[key] if spec.get(key) is not None else SPEC_DEFAULTS[key]
-
-
-def _spec_call(field: str, fn: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
-    """Run a validator/sampler; its ValueError is re-raised naming ``<field>.<argument>``."""
-    try:
-        return fn(*args, **kwargs)
-    except ValueError as err:
-        name, _, rest = str(err).partition(": ")
-        if rest and " " not in name:
-            raise _spec_error(f"{field}.{name}", rest) from None
-        raise _spec_error(field, str(err)) from None
-
-
-def _keyframe_poses_from_spec(spec: dict, frames: int, up: np.ndarray) -> np.ndarray:
-    keyframes = spec.get("keyframes")
-    if not isinstance(keyframes, (list, tuple)) or len(keyframes) == 0:
-        raise _spec_error("trajectory.keyframes", f"need at least 1 keyframe, got {keyframes!r}")
-    positions = np.empty((len(keyframes), 3))
-    quats = np.empty((len(keyframes), 4))
-    for k, key in enumerate(keyframes):  # per keyframe (user input), not per frame
-        where = f"trajectory.keyframes[{k}]"
-        if not isinstance(key, dict):
-            raise _spec_error(where, f"expected a mapping (position, look_at or rotation_wxyz), got {key!r}")
-        positions[k] = _spec_call(where, _check_vector, key.get("position"), 3, "position")
-        has_target, has_rotation = key.get("look_at") is not None, key.get("rotation_wxyz") is not None
-        if has_target == has_rotation:
-            raise _spec_error(where, "give exactly one of look_at or rotation_wxyz")
-        if has_rotation:
-            q = _spec_call(where, _check_vector, key["rotation_wxyz"], 4, "rotation_wxyz")
-            if np.linalg.norm(q) < 1e-12:
-                raise _spec_error(f"{where}.rotation_wxyz", f"quaternion has zero norm, got {_fmt(q)}")
+def _keyframe_poses(spec: KeyframesTrajectory, frames: int, up: np.ndarray) -> np.ndarray:
+    """(frames, 4, 4) T_world_cam through the keyframes; a ``look_at`` keyframe takes the upright
+    rotation of :func:`pipeline.geometry.camera.look_at`."""
+    positions = np.array([key.position for key in spec.keyframes], dtype=np.float64)
+    quats = np.empty((len(positions), 4))
+    aimed = [k for k, key in enumerate(spec.keyframes) if key.look_at is not None]
+    for k, key in enumerate(spec.keyframes):
+        if key.look_at is None:
+            q = np.asarray(key.rotation_wxyz, dtype=np.float64)
             quats[k] = q / np.linalg.norm(q)
-            continue
-        target = _spec_call(where, _check_vector, key["look_at"], 3, "look_at")
-        coincident, parallel = _degenerate_views(positions[k : k + 1], target[None], up)
-        if coincident[0]:
-            raise _spec_error(f"{where}.look_at", f"equals position {_fmt(positions[k])}")
-        if parallel[0]:
-            raise _spec_error(
-                f"{where}.look_at",
-                f"direction {_fmt(target - positions[k])} from position is parallel to up {_fmt(up)}",
-            )
-        R = _look_at_many(positions[k : k + 1], target[None], up)[0, :3, :3]
-        quats[k] = np.asarray(quaternion_from_matrix(R), dtype=np.float64)
-    path = _spec_value(spec, "path")
-    constant_speed = bool(_spec_value(spec, "constant_speed"))
-    alpha = _spec_value(spec, "alpha")
-    return _spec_call(
-        "trajectory", keyframe_trajectory, positions, quats, frames, path, constant_speed, alpha
-    )
+    if aimed:
+        targets = np.array([spec.keyframes[k].look_at for k in aimed], dtype=np.float64)
+        R = _look_at_many(positions[aimed], targets, up)[:, :3, :3]
+        quats[aimed] = quaternion_from_matrix(R)
+    return keyframe_trajectory(positions, quats, frames, spec.path, spec.constant_speed, spec.alpha)
 
 
 def trajectory_from_spec(
-    spec: dict, frames: int | None = None, seed: int = 0, fps: float | None = None
+    spec: TrajectorySpec, frames: int | None = None, seed: int = 0, fps: float | None = None
 ) -> Trajectory:
     """Turn the scene file's ``trajectory:`` section into poses and timestamps.
 
     Parameters
     ----------
-    spec : dict
-        The validated plain-dict section (docs/ARCHITECTURE.md, "the trajectory section"); missing
-        keys take :data:`SPEC_DEFAULTS` (type keyframes, frames 60, fps 30, t0 0, path catmull_rom,
-        alpha 0.5, constant_speed false, up +Z, center origin, radius 2, height 0.5, turns 1,
-        start_angle_deg 0, radius_min 1.5, radius_max 2.5, elevations -90..90, radius_distribution
-        volume, position origin; an orbit's look_at defaults to its center).
+    spec : KeyframesTrajectory, OrbitTrajectory, SphereTrajectory or RandomRotationTrajectory
+        The validated section (``Scene.trajectory``, :func:`pipeline.scene.validate_trajectory`),
+        every default filled in; used as it is.
     frames : int or None
-        Overrides ``spec["frames"]`` (CLI ``--frames``).
+        Overrides ``spec.frames`` (CLI ``--frames``).
     seed : int
         Seed of ``numpy.random.default_rng`` for the random samplers (sphere, random_rotation).
     fps : float or None
-        Overrides ``spec["fps"]`` (CLI ``--fps``).
+        Overrides ``spec.fps`` (CLI ``--fps``).
 
     Returns
     -------
@@ -676,61 +606,39 @@ def trajectory_from_spec(
     Raises
     ------
     ValueError
-        Naming the key, e.g. ``trajectory.keyframes[1].look_at: equals position [0, 0, 1]``
-        (the render job prefixes the file name and raises it as a CamloopError).
+        A bad override, or poses the section's values cannot give (they may depend on the frame
+        count), naming the key, e.g. ``trajectory.look_at: [1, 0, 0] equals camera position
+        [1, 0, 0] (frame 0)`` (the render job prefixes the file name and raises it as a CamloopError).
     """
-    if not isinstance(spec, dict):
-        raise _spec_error("trajectory", f"expected a mapping, got {spec!r}")
-    kind = _spec_value(spec, "type")
-    if kind not in TRAJECTORY_TYPES:
-        raise _spec_error("trajectory.type", f"must be one of {', '.join(TRAJECTORY_TYPES)}, got {kind!r}")
-    if frames is None:
-        n = _spec_call("trajectory", _check_frames, _spec_value(spec, "frames"))
-    else:
-        n = _check_frames(frames)
-    if fps is None:
-        rate = _spec_call("trajectory", _check_real, _spec_value(spec, "fps"), "fps")
-        if rate <= 0.0:
-            raise _spec_error("trajectory.fps", f"must be > 0, got {rate!r}")
-    else:
+    if not isinstance(spec, (KeyframesTrajectory, OrbitTrajectory, SphereTrajectory, RandomRotationTrajectory)):
+        raise ValueError(f"spec: must be a trajectory spec (pipeline.scene.validate_trajectory), "
+                         f"got {type(spec).__name__}")
+    n = spec.frames if frames is None else _check_frames(frames)
+    rate = spec.fps
+    if fps is not None:
         rate = _check_real(fps, "fps")
         if rate <= 0.0:
             raise ValueError(f"fps: must be > 0, got {fps!r}")
-    t0 = _spec_call("trajectory", _check_real, _spec_value(spec, "t0"), "t0")
-    up = _spec_call("trajectory", _check_up, _spec_value(spec, "up"))
+    up = np.asarray(spec.up, dtype=np.float64)
+    up = up / np.linalg.norm(up)
+    try:
+        T = _poses(spec, n, seed, up)
+    except ValueError as err:
+        # The samplers name their arguments like the section's keys: prefix the section.
+        raise ValueError(f"trajectory.{err}") from None
+    return Trajectory(T_world_cam=T, timestamps=spec.t0 + np.arange(n) / rate)
 
-    if kind == "keyframes":
-        T = _keyframe_poses_from_spec(spec, n, up)
-    elif kind == "orbit":
-        center = _spec_value(spec, "center")
-        T = _spec_call(
-            "trajectory",
-            orbit,
-            center,
-            _spec_value(spec, "radius"),
-            _spec_value(spec, "height"),
-            _spec_value(spec, "turns"),
-            n,
-            start_angle_deg=_spec_value(spec, "start_angle_deg"),
-            look_at=spec.get("look_at"),
-            up=up,
-        )
-    elif kind == "sphere":
-        T = _spec_call(
-            "trajectory",
-            sphere_views,
-            _spec_value(spec, "center"),
-            _spec_value(spec, "radius_min"),
-            _spec_value(spec, "radius_max"),
-            n,
-            np.random.default_rng(seed),
-            up=up,
-            min_elevation_deg=_spec_value(spec, "min_elevation_deg"),
-            max_elevation_deg=_spec_value(spec, "max_elevation_deg"),
-            radius_distribution=_spec_value(spec, "radius_distribution"),
-        )
-    else:  # random_rotation
-        position = _spec_call("trajectory", _check_vector, _spec_value(spec, "position"), 3, "position")
-        R = matrix_from_quaternion(random_rotations(n, np.random.default_rng(seed)))
-        T = transform_from(R, np.broadcast_to(position, (n, 3)))
-    return Trajectory(T_world_cam=T, timestamps=t0 + np.arange(n) / rate)
+
+def _poses(spec: TrajectorySpec, n: int, seed: int, up: np.ndarray) -> np.ndarray:
+    """(n, 4, 4) T_world_cam of a validated section (``up`` unit)."""
+    if isinstance(spec, KeyframesTrajectory):
+        return _keyframe_poses(spec, n, up)
+    if isinstance(spec, OrbitTrajectory):
+        return orbit(spec.center, spec.radius, spec.height, spec.turns, n, start_angle_deg=spec.start_angle_deg,
+                     look_at=spec.look_at, up=up)
+    if isinstance(spec, SphereTrajectory):
+        return sphere_views(spec.center, spec.radius_min, spec.radius_max, n, np.random.default_rng(seed), up=up,
+                            min_elevation_deg=spec.min_elevation_deg, max_elevation_deg=spec.max_elevation_deg,
+                            radius_distribution=spec.radius_distribution)
+    R = matrix_from_quaternion(random_rotations(n, np.random.default_rng(seed)))
+    return transform_from(R, np.broadcast_to(np.asarray(spec.position, dtype=np.float64), (n, 3)))
