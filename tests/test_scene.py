@@ -284,6 +284,8 @@ def test_trajectory_defaults_are_filled_in_from_the_one_table():
     ({"trajectory": {"type": "orbit"}}, "trajectory.radius", "required key missing"),
     ({"trajectory": {"type": "sphere", "radius_min": 3, "radius_max": 2}}, "trajectory.radius_min",
      "must be <= radius_max 2, got 3"),
+    ({"trajectory": {"type": "sphere", "radius_min": 1, "radius_max": 2, "min_elevation_deg": 90,
+                     "max_elevation_deg": 90}}, "trajectory.max_elevation_deg", "at a pole: every view looks along up"),
     ({"meshes.0.scale": -1}, "meshes[0].scale", "> 0"),
     ({"meshes.0.pose": {"rotation_wxyz": [1, 0, 0, 0.1]}}, "meshes[0].pose.rotation_wxyz", "unit quaternion"),
     ({"meshes.0.up": "x"}, "meshes[0].up", "must be one of 'y' or 'z'"),
@@ -390,6 +392,8 @@ def test_from_meshes_and_world_mesh_label_faces_by_mesh():
     np.testing.assert_allclose(merged.bounds, [[-0.5, -1.0, -1.0], [4.0, 1.0, 1.0]], atol=1e-9)
     with pytest.raises(CamloopError, match="trajectory.frames"):
         Scene.from_meshes([a], scene.camera, trajectory={"type": "orbit", "radius": 1.0, "frames": 0})
+    with pytest.raises(CamloopError, match="^trajectory: must be a mapping, got"):
+        Scene.from_meshes([a], scene.camera, trajectory=[1, 2])
 
 
 def test_scene_light_validates_its_fields():

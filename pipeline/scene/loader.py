@@ -197,7 +197,8 @@ class Scene:
                 items.append(m)
             else:
                 items.append(SceneMesh(names[i] if names else f"mesh{i}", m, np.eye(4)))
-        spec = validate_trajectory(trajectory) if isinstance(trajectory, dict) else trajectory
+        is_spec = trajectory is None or isinstance(trajectory, tuple(TRAJECTORY_TYPES.values()))
+        spec = trajectory if is_spec else validate_trajectory(trajectory)
         return cls(meshes=items, camera=camera, trajectory=spec,
                    lights=default_lights() if lights is None else list(lights),
                    background=background, ambient=ambient)

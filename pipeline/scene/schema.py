@@ -330,6 +330,9 @@ class _SphereTrajectory(_Trajectory):
             raise key_error(("min_elevation_deg",),
                             f"must be <= max_elevation_deg {format_literal(self.max_elevation_deg)}, "
                             f"got {format_literal(self.min_elevation_deg)}")
+        if self.min_elevation_deg == self.max_elevation_deg and abs(self.max_elevation_deg) == 90.0:
+            raise key_error(("max_elevation_deg",), f"equals min_elevation_deg {format_literal(self.min_elevation_deg)}"
+                                                    " at a pole: every view looks along up")
         return self
 
     def spec(self) -> SphereTrajectory:

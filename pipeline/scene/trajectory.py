@@ -515,7 +515,8 @@ def sphere_views(
             f"min_elevation_deg, max_elevation_deg: need -90 <= min <= max <= 90, got {el_lo!r}, {el_hi!r}"
         )
     if el_lo == el_hi and abs(el_lo) == 90.0:
-        raise ValueError(f"min_elevation_deg, max_elevation_deg: both {el_lo!r}: every view looks along up")
+        raise ValueError(f"max_elevation_deg: equals min_elevation_deg {format_literal(el_lo)} at a pole: "
+                         "every view looks along up")
     if radius_distribution not in ("volume", "uniform"):
         raise ValueError(f"radius_distribution: must be 'volume' or 'uniform', got {radius_distribution!r}")
 
