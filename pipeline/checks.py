@@ -10,6 +10,7 @@ from collections.abc import Iterator
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 if TYPE_CHECKING:
     from pipeline.geometry.camera import Intrinsics
@@ -104,7 +105,7 @@ def _items(open_: str, close: str, parts: Iterator[str], budget: int) -> str:
 
 def check_intrinsics(intrinsics: Any, name: str = "intrinsics") -> Intrinsics:
     """``intrinsics`` itself when it is a :class:`pipeline.geometry.camera.Intrinsics`, else ValueError."""
-    from pipeline.geometry.camera import Intrinsics  # here: camera.py itself uses this module
+    from pipeline.geometry.camera import Intrinsics  # imported here: the geometry modules import this one
 
     if not isinstance(intrinsics, Intrinsics):
         raise ValueError(f"{name}: must be an Intrinsics, got {type(intrinsics).__name__}")
@@ -121,7 +122,8 @@ def check_nonnegative(value: Any, name: str, *, positive: bool = False) -> float
     return v
 
 
-def check_depth_image(depth: Any, name: str = "depth", shape: tuple[int, int] | None = None) -> np.ndarray:
+def check_depth_image(depth: ArrayLike, name: str = "depth", shape: tuple[int, int] | None = None
+                      ) -> NDArray[np.floating]:
     """A non-empty 2-D floating-point depth image (z in metres), of ``shape`` (H, W) when given."""
     arr = np.asarray(depth)
     ok = arr.ndim == 2 and np.issubdtype(arr.dtype, np.floating) and arr.size > 0

@@ -262,6 +262,19 @@ def test_trajectory_defaults_are_filled_in_from_the_one_table():
 # ----------------------------------------------------------------------------- errors
 
 
+def test_values_in_messages_are_written_as_in_the_file_and_cut_at_80_characters():
+    from pipeline.checks import format_literal
+
+    assert [format_literal(v) for v in (-3, 2.0, 0.125, True, None, "525", [1, 0, 0.5], {"a": [1.5]})] == [
+        "-3", "2", "0.125", "true", "null", "'525'", "[1, 0, 0.5]", "{a: [1.5]}"]
+    assert format_literal(np.array([[1.0, 0.0], [0.0, 1.0]])) == "[[1, 0], [0, 1]]"
+    huge = np.arange(10**6, dtype=np.float64)                 # formatted item by item: only what is printed
+    text = format_literal(huge)
+    assert len(text) == 80 and text.endswith("...") and text.startswith("[0, 1, 2, 3, ")
+    assert format_literal(huge.tolist()) == text == format_literal(list(range(10**6)))
+
+
+
 @pytest.mark.parametrize("changes, key_path, text", [
     ({"camera.fx": -3}, "camera.fx", "must be > 0, got -3"),
     ({"camera.width": 0}, "camera.width", "must be >= 1, got 0"),

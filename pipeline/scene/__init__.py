@@ -31,7 +31,7 @@ Keys (``*`` = required)
     ``[k1, k2, p1, p2[, k3[, k4, k5, k6]]]``, optional; it must not fold the image: the distortion
     map must be monotonic over it, :func:`pipeline.render.lens.check_distortion_folds`)
     -> :class:`pipeline.geometry.camera.Intrinsics`.
-``trajectory`` * : the section of docs/ARCHITECTURE.md; ``type`` keyframes (default) | orbit |
+``trajectory`` * : the camera path; ``type`` keyframes (default) | orbit |
     sphere | random_rotation. Common: ``frames`` (1..100000, default 60), ``fps`` (> 0, default
     30), ``t0`` (default 0), ``up`` (non-zero, default [0, 0, 1]). keyframes: ``keyframes`` *
     (>= 1 of ``{position *, look_at | rotation_wxyz}``), ``path`` (linear | catmull_rom, default
