@@ -207,7 +207,7 @@ def _scene_to_evaluate(seq: Sequence, options: ReconstructOptions) -> tuple[Path
         scene_path = Path(seq.scene_file)
     else:
         return None, SKIP_NO_SCENE_FILE if seq.scene_file is None else SKIP_SCENE_FILE_MISSING
-    from pipeline.scene.loader import load_scene
+    from pipeline.scene import load_scene
 
     load_scene(scene_path)  # fail now (CamloopError naming the key), not after writing
     return scene_path, None

@@ -106,7 +106,7 @@ def evaluate_products(plan: ReconstructPlan, mesh: trimesh.Trimesh | None, cloud
     -------
     (Evaluation, PNG bytes of error.png or None when no product has points)
     """
-    from pipeline.scene.loader import load_scene
+    from pipeline.scene import load_scene
 
     source = _source(plan, load_scene(plan.scene_path).world_mesh())
     figures: dict[str, object] = {}
