@@ -382,10 +382,11 @@ def build(rng: np.random.Generator) -> dict[str, list[tuple[str, trimesh.Trimesh
     side, bottom, top = cylinder(0.06, 0.2, 64, label(rng), (180, 180, 185, 255))
     can = [("label", side), ("caps", merge([bottom, top]))]
     ring = [("torus", torus(0.2, 0.06, 48, 120))]
-    vase = [("vase", surface_of_revolution(lambda z: 0.08 + 0.06 * np.sin(np.pi * z / 0.45) + 0.025 * np.cos(7 * z / 0.45),
-                                           0.0, 0.45, 120, 96, waves(rng)))]
-    return {"room": room, "table": [("table", merge(table))], "shelf": [("shelf", merge(shelf))], "crate": crate, "ball": ball, "can": can,
-            "torus": ring, "vase": vase}
+    vase = [("vase", surface_of_revolution(
+        lambda z: 0.08 + 0.06 * np.sin(np.pi * z / 0.45) + 0.025 * np.cos(7 * z / 0.45),
+        0.0, 0.45, 120, 96, waves(rng)))]
+    return {"room": room, "table": [("table", merge(table))], "shelf": [("shelf", merge(shelf))], "crate": crate,
+            "ball": ball, "can": can, "torus": ring, "vase": vase}
 
 
 def export_glb(parts: list[tuple[str, trimesh.Trimesh]]) -> bytes:

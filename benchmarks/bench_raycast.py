@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +32,7 @@ VGA = Intrinsics(640, 480, 525.0, 525.0, 319.5, 239.5)
 
 
 def _best_of(fn, repeat: int) -> float:
-    """Smallest wall time of ``repeat`` calls (seconds): the machine is shared, the minimum is the cost."""
+    """Smallest wall time of ``repeat`` calls (seconds): the run least disturbed by other processes."""
     fn()
     times = []
     for _ in range(repeat):
@@ -77,7 +78,7 @@ def main() -> None:
         rows = []
         caster = DepthCaster(mesh, VGA, "embree") if "embree" in available_backends() else None
         if caster is not None:
-            t = _best_of(lambda: caster.cast(T), args.repeat)
+            t = _best_of(partial(caster.cast, T), args.repeat)
             z_ours = caster.cast(T)
             rows.append(("DepthCaster(embree), z float64", n_px / t, t))
             from trimesh.ray.ray_pyembree import RayMeshIntersector
@@ -85,19 +86,20 @@ def main() -> None:
             tri = RayMeshIntersector(mesh)
             dirs_w = dirs_cam @ T[:3, :3].T
             orig = np.broadcast_to(T[:3, 3], dirs_w.shape)
-            t = _best_of(lambda: tri.intersects_first(orig, dirs_w), args.repeat)
+            t = _best_of(partial(tri.intersects_first, orig, dirs_w), args.repeat)
             rows.append(("trimesh ray_pyembree intersects_first", n_px / t, t))
         pure = DepthCaster(mesh, VGA, "trimesh")
         sub = dirs_cam[np.linspace(0, n_px - 1, args.pure_rays).astype(int)]
-        t = _best_of(lambda: pure.cast_dirs(T, sub), 1)
-        rows.append((f"DepthCaster(trimesh pure), {args.pure_rays} rays", args.pure_rays / t, t * n_px / args.pure_rays))
+        t = _best_of(partial(pure.cast_dirs, T, sub), 1)
+        rows.append((f"DepthCaster(trimesh pure), {args.pure_rays} rays", args.pure_rays / t,
+                     t * n_px / args.pure_rays))
         if o3d is not None:
             scene = o3d.t.geometry.RaycastingScene()
             scene.add_triangles(o3d.core.Tensor(np.asarray(mesh.vertices, dtype=np.float32)),
                                 o3d.core.Tensor(np.asarray(mesh.faces, dtype=np.uint32)))
             dirs_w = (dirs_cam @ T[:3, :3].T).astype(np.float32)
             rays = o3d.core.Tensor(np.hstack([np.broadcast_to(T[:3, 3], dirs_w.shape).astype(np.float32), dirs_w]))
-            t = _best_of(lambda: scene.cast_rays(rays), args.repeat)
+            t = _best_of(partial(scene.cast_rays, rays), args.repeat)
             rows.append(("Open3D RaycastingScene.cast_rays", n_px / t, t))
             if caster is not None:
                 t_hit = scene.cast_rays(rays)["t_hit"].numpy()          # along d_world = R (x, y, 1): t = z

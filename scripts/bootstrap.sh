@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Idempotent set-up shared by scripts/demo and scripts/test:
 #   1. the system OSMesa library (Debian/Ubuntu package libosmesa6), via apt-get when we are root;
-#   2. a virtualenv in .venv with the pinned dependencies of requirements.lock and camloop itself.
+#   2. a virtualenv in .venv with the pinned dependencies of requirements.lock (every file checked
+#      against the lock's sha256 hashes) and camloop itself, editable, built with the locked setuptools.
 # Sourced, not executed: it leaves PYOPENGL_PLATFORM=osmesa and CAMLOOP_PY set for the caller.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -44,9 +45,10 @@ if [ ! -x "$VENV/bin/python" ] || [ "$(cat "$STAMP" 2>/dev/null)" != "$WANT" ]; 
         "$PY" -m venv "$VENV" || { echo "camloop setup: '$PY -m venv' failed; install the Debian/Ubuntu package python3-venv" >&2; exit 1; }
     fi
     echo "camloop setup: installing pinned dependencies into .venv (first run only)" >&2
-    "$VENV/bin/python" -m pip install -q --disable-pip-version-check -r "$ROOT/requirements.lock" \
-        || { echo "camloop setup: pip could not install requirements.lock" >&2; exit 1; }
-    "$VENV/bin/python" -m pip install -q --disable-pip-version-check --no-deps -e "$ROOT" \
+    "$VENV/bin/python" -m pip install -q --disable-pip-version-check --require-hashes -r "$ROOT/requirements.lock" \
+        || { echo "camloop setup: pip could not install requirements.lock (hashes checked)" >&2; exit 1; }
+    # No build isolation: the build backend is the locked setuptools just installed, nothing unpinned.
+    "$VENV/bin/python" -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation -e "$ROOT" \
         || { echo "camloop setup: pip could not install camloop itself" >&2; exit 1; }
     echo "$WANT" > "$STAMP"
 fi

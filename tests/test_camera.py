@@ -354,6 +354,7 @@ def test_opengl_conversion_is_an_involution_and_equals_right_multiplication(seed
     np.testing.assert_array_equal(opengl_from_opencv(T[0]), gl[0])
 
 
+@pytest.mark.render
 def test_pyrender_projection_matrix_with_our_params_maps_points_to_our_pixels():
     pyrender = pytest.importorskip("pyrender")
     rng = np.random.default_rng(5)

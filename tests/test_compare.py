@@ -89,6 +89,7 @@ def _tree(path: Path) -> list[str]:
 
 # ----------------------------------------------------------------------------------- correct renders
 
+@pytest.mark.render
 def test_correct_render_of_default_scene_agrees_with_margin(default_seq, capsys):
     assert main(["compare", str(default_seq), "--pictures", "1"]) == 0
     report = json.loads((default_seq / "compare" / "report.json").read_text())
@@ -117,6 +118,7 @@ def test_correct_render_of_default_scene_agrees_with_margin(default_seq, capsys)
     assert "agrees" in capsys.readouterr().err
 
 
+@pytest.mark.render
 def test_correct_render_of_real_mesh_agrees(shared_meshes, tmp_path):
     bunny = shared_meshes / "stanford-bunny.obj"
     if not bunny.is_file():
@@ -152,6 +154,7 @@ trajectory:
 
 # ----------------------------------------------------------------------------------- the three sabotages
 
+@pytest.mark.render
 def test_half_pixel_principal_point_fails_named_half_pixel(default_seq, tmp_path):
     seq = read_sequence(default_seq)
     intr = seq.intrinsics
@@ -168,6 +171,7 @@ def test_half_pixel_principal_point_fails_named_half_pixel(default_seq, tmp_path
     assert {"shift_px", "depth_p99_mm"} <= failed
 
 
+@pytest.mark.render
 def test_depth_shifted_one_pixel_fails_named_whole_pixel(default_seq, tmp_path):
     bad = _variant(default_seq, tmp_path, "shift", depth_fn=_shift_right_one_pixel)
     report = compare_sequence(bad, pictures=0, write=False)
@@ -179,6 +183,7 @@ def test_depth_shifted_one_pixel_fails_named_whole_pixel(default_seq, tmp_path):
     assert {"shift_px", "depth_p99_mm", "iou"} <= failed       # the empty first column drops the IoU
 
 
+@pytest.mark.render
 def test_wrong_axis_flip_fails_named_axis_flip(default_seq, tmp_path):
     # The renderer converts OpenCV -> OpenGL itself; converting before it flips the camera twice.
     bad = _variant(default_seq, tmp_path, "flip", pose_fn=lambda T: T @ GL_FLIP)
@@ -192,6 +197,7 @@ def test_wrong_axis_flip_fails_named_axis_flip(default_seq, tmp_path):
     assert {"depth_p99_mm", "points_recall"} <= failed
 
 
+@pytest.mark.render
 def test_flipped_camera_facing_empty_space_fails_with_weak_axis_flip(tmp_path):
     box = trimesh.creation.box((0.4, 0.4, 0.4))
     box.export(tmp_path / "box.ply")
@@ -232,6 +238,7 @@ def _render_distorted(scene_path: Path, out: Path, poses, intr: Intrinsics, supe
     return out
 
 
+@pytest.mark.render
 def test_distorted_render_agrees_and_pinhole_render_under_distorted_camera_fails(default_seq, tmp_path):
     seq = read_sequence(default_seq)
     intr = replace(seq.intrinsics, distortion=(-0.25, 0.08, 0.001, -0.0005))
@@ -268,6 +275,7 @@ def test_folder_that_is_not_a_sequence_exits_2_and_writes_nothing(tmp_path, caps
     assert _tree(tmp_path) == before
 
 
+@pytest.mark.render
 def test_missing_frame_exits_2_and_writes_nothing(default_seq, tmp_path, capsys):
     seq = shutil.copytree(default_seq, tmp_path / "seq", ignore=shutil.ignore_patterns("compare"))
     (seq / "depth" / "000001.png").unlink()
@@ -277,6 +285,7 @@ def test_missing_frame_exits_2_and_writes_nothing(default_seq, tmp_path, capsys)
     assert _tree(seq) == before
 
 
+@pytest.mark.render
 def test_eight_bit_depth_png_exits_2_and_writes_nothing(default_seq, tmp_path, capsys):
     seq = shutil.copytree(default_seq, tmp_path / "seq", ignore=shutil.ignore_patterns("compare"))
     (seq / "depth" / "000000.png").write_bytes(encode_png(np.full((120, 160), 7, dtype=np.uint8)))
@@ -286,6 +295,7 @@ def test_eight_bit_depth_png_exits_2_and_writes_nothing(default_seq, tmp_path, c
     assert _tree(seq) == before
 
 
+@pytest.mark.render
 def test_bad_options_and_missing_scene_exit_2(default_seq, tmp_path, capsys):
     before = _tree(default_seq)
     assert "--pictures" in _assert_bad_input(["compare", str(default_seq), "--pictures", "-1"], capsys)

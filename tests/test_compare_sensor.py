@@ -21,6 +21,8 @@ from pipeline.compare import compare_sequence
 from pipeline.formats.io import encode_depth_png, write_png
 from pipeline.formats.sequence import read_sequence
 
+pytestmark = pytest.mark.render  # every test here renders (pyrender + OSMesa)
+
 SENSOR = BASE_YAML.replace("width: 96, height: 72, fx: 76.8", "width: 128, height: 96, fx: 102.4") + """\
 depth_sensor:
   width: 128

@@ -322,7 +322,7 @@ def _associate_py(first: list[float], second: list[float], offset: float, max_di
                          if abs(a - (b + offset)) < max_difference]
     potential_matches.sort()
     matches = []
-    for diff, a, b in potential_matches:
+    for _diff, a, b in potential_matches:
         if a in first_keys and b in second_keys:
             first_keys.remove(a)
             second_keys.remove(b)

@@ -134,6 +134,7 @@ def grid_of_squares(z: float = 2.0, n: int = 9, m: int = 7, pitch: float = 0.17,
     return trimesh.Trimesh(np.array(verts, dtype=np.float64), np.array(faces), process=False)
 
 
+@pytest.mark.render
 def test_distorted_render_agrees_with_project_and_opencv_on_mesh_vertices():
     from pipeline.render.renderer import Renderer
 
@@ -176,6 +177,7 @@ def test_distorted_render_agrees_with_project_and_opencv_on_mesh_vertices():
     assert np.abs(depth[shown & inside] - z).max() < 1e-4
 
 
+@pytest.mark.render
 def test_planar_depth_resampling_is_exact_on_a_slanted_plane_where_nearest_is_not():
     from pipeline.render.renderer import Renderer
 
@@ -278,6 +280,7 @@ def small_room(folder: Path) -> None:
     write_small_room(folder, coloured=False)
 
 
+@pytest.mark.render
 def test_compare_passes_on_a_distorted_sequence_and_fails_when_its_coefficients_are_dropped(tmp_path):
     from pipeline.compare import Tolerances, compare_sequence
     from pipeline.render.job import render_sequence

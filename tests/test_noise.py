@@ -51,6 +51,7 @@ def analytic_angle(intr: Intrinsics, normal_cam: np.ndarray) -> np.ndarray:
 # ----------------------------------------------------------------------------- axial
 
 @pytest.mark.parametrize("preset", ["kinect_v1", "realsense_d435"])
+@pytest.mark.render
 def test_axial_sigma_of_rendered_planes_matches_the_model_at_several_depths(preset):
     p = NOISE_PRESETS[preset]["axial"]
     theta = analytic_angle(INTR, np.array([0.0, 0.0, -1.0]))     # the wall's normal faces the camera
@@ -72,6 +73,7 @@ def test_axial_sigma_of_rendered_planes_matches_the_model_at_several_depths(pres
 
 # ----------------------------------------------------------------------------- quantization
 
+@pytest.mark.render
 def test_quantised_depth_takes_only_the_models_levels_and_its_steps_grow_with_z_squared():
     floor = trimesh.creation.box(extents=[40, 40, 0.02])
     floor.apply_translation([0, 0, -0.01])
@@ -103,6 +105,7 @@ def kinect_spec() -> dict:
     return validate_noise({"preset": "kinect_v1", "range": False})
 
 
+@pytest.mark.render
 def test_same_seed_and_frame_give_the_same_noise_and_any_change_gives_other_noise():
     clean = render(*wall(1.5))
     box = trimesh.creation.box(extents=[0.3, 0.3, 0.3])
@@ -145,6 +148,7 @@ def test_lateral_noise_moves_a_depth_edge_by_the_models_sigma():
 
 # ----------------------------------------------------------------------------- dropouts
 
+@pytest.mark.render
 def test_grazing_dropout_removes_exactly_the_pixels_seen_beyond_the_angle():
     floor = trimesh.creation.box(extents=[40, 40, 0.02])
     floor.apply_translation([0, 0, -0.01])
@@ -174,6 +178,7 @@ def test_range_and_dark_dropouts():
         apply_noise(np.full((120, 160), 2.0), {"dark": {"threshold": 0.2}}, INTR, seed=0, frame=0)
 
 
+@pytest.mark.render
 def test_the_kinect_preset_on_a_rendered_room_drops_and_perturbs_like_its_parts():
     floor = trimesh.creation.box(extents=[40, 40, 0.02])
     floor.apply_translation([0, 0, -0.01])

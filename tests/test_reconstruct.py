@@ -241,6 +241,7 @@ def fuse(intr, poses, frames, volume):
     return volume.extract_mesh()
 
 
+@pytest.mark.render
 def test_tsdf_box_from_many_views_is_within_a_tenth_of_a_voxel(box_views):
     intr, poses, frames = box_views
     h = 0.01
@@ -255,6 +256,7 @@ def test_tsdf_box_from_many_views_is_within_a_tenth_of_a_voxel(box_views):
     assert np.all(np.asarray(mesh.visual.vertex_colors)[:, :3] > 0)
 
 
+@pytest.mark.render
 def test_sparse_blocks_and_a_dense_box_give_the_same_mesh(box_views):
     intr, poses, frames = box_views
     h = 0.02
@@ -310,6 +312,7 @@ def test_surface_distance_equals_brute_force_point_triangle_distance():
     assert np.all(distance(far) >= brute(far) - 1e-12)
 
 
+@pytest.mark.render
 def test_only_the_faces_the_frames_saw_count_as_seen(box_views):
     intr, poses, frames = box_views
     front = [0]  # one camera on +x (azimuth 0): it sees the +x face, never the -x one
@@ -365,6 +368,7 @@ def box_sequence(tmp_path_factory):
     return render(tmp, tmp / "box.ply")
 
 
+@pytest.mark.render
 def test_cli_writes_cloud_voxels_mesh_metrics_and_picture(box_sequence, capsys):
     assert main(["reconstruct", str(box_sequence), "--voxel", "0.01", "--normals", "--obj"]) == 0
     out = box_sequence / "reconstruction"
@@ -387,6 +391,7 @@ def test_cli_writes_cloud_voxels_mesh_metrics_and_picture(box_sequence, capsys):
     assert "wrote" in capsys.readouterr().err
 
 
+@pytest.mark.render
 def test_real_mesh_reconstructs_with_99_percent_of_vertices_within_two_voxels(tmp_path, shared_meshes):
     from pipeline.reconstruct.job import reconstruct_sequence
 
@@ -424,6 +429,7 @@ def test_real_mesh_reconstructs_with_99_percent_of_vertices_within_two_voxels(tm
     (["--voxel", "-0.01"], "--voxel: must be a number > 0"),
     (["--voxel", "1e-6"], "GB of memory available"),
 ])
+@pytest.mark.render
 def test_bad_voxel_sizes_exit_2_with_one_line_and_write_nothing(box_sequence, tmp_path, capsys, args, message):
     out = tmp_path / "recon"
     assert main(["reconstruct", str(box_sequence), "--out", str(out), *args]) == 2
@@ -456,6 +462,7 @@ def test_all_zero_depth_and_an_empty_sequence_exit_2(tmp_path, capsys):
     assert not (empty / "reconstruction").exists()
 
 
+@pytest.mark.render
 def test_skipping_blocks_by_depth_tiles_changes_no_voxel(box_views, monkeypatch):
     """The per-tile culling is an optimisation only: with it disabled every voxel is bit-identical."""
     import pipeline.reconstruct.tsdf as tsdf_module

@@ -23,6 +23,8 @@ from pipeline.geometry.transforms import invert_transform, transform_points
 from pipeline.render.renderer import Renderer, depth_resolution
 from pipeline.scene.loader import Scene, SceneLight, load_scene
 
+pytestmark = pytest.mark.render  # every test here renders (pyrender + OSMesa)
+
 REPO = Path(__file__).resolve().parents[1]
 INTR = Intrinsics(160, 120, 150.0, 150.0, 79.5, 59.5)
 # A camera pose that is not the identity, so the OpenCV -> OpenGL pose conversion is exercised.

@@ -50,6 +50,7 @@ def run_cli(*args: str, **kw) -> subprocess.CompletedProcess:
                           env=env, **kw)
 
 
+@pytest.mark.render
 def test_render_writes_the_conventions_folder_layout(tmp_path):
     scene = make_scene(tmp_path)
     out = tmp_path / "seq"
@@ -69,6 +70,7 @@ def test_render_writes_the_conventions_folder_layout(tmp_path):
     assert {k: v for k, v in files.items()} == digest
 
 
+@pytest.mark.render
 def test_same_scene_and_seed_give_identical_bytes_with_one_or_two_workers(tmp_path):
     scene = make_scene(tmp_path, frames=5)
     a, b = tmp_path / "a", tmp_path / "b"
@@ -77,6 +79,7 @@ def test_same_scene_and_seed_give_identical_bytes_with_one_or_two_workers(tmp_pa
     assert tree_digest(a) == tree_digest(b)
 
 
+@pytest.mark.render
 def test_resolution_override_rescales_intrinsics_exactly(tmp_path):
     scene = make_scene(tmp_path, frames=2, w=96, h=72)
     out = tmp_path / "half"
@@ -88,6 +91,7 @@ def test_resolution_override_rescales_intrinsics_exactly(tmp_path):
     assert cam["fx"] == pytest.approx(0.8 * 96 / 2, abs=1e-12)
 
 
+@pytest.mark.render
 def test_killed_run_resumes_to_the_same_bytes_as_an_uninterrupted_run(tmp_path):
     frames = 150
     scene = make_scene(tmp_path, frames=frames, w=320, h=240)
@@ -181,6 +185,7 @@ def test_non_empty_folder_is_refused_without_overwrite_and_kept(tmp_path):
     assert (out / "notes.txt").read_text() == "mine"
 
 
+@pytest.mark.render
 def test_rendered_depth_png_matches_the_known_floor_distance(tmp_path):
     """A camera looking straight down at the floor from 1.5 m sees z = 1.5 everywhere the floor is."""
     scene = make_scene(tmp_path, frames=1)

@@ -130,6 +130,7 @@ def meshes():
     return rig_meshes()
 
 
+@pytest.mark.render
 def test_aligned_depth_agrees_with_the_colour_cameras_depth_except_at_edges_and_disocclusions(meshes, tmp_path):
     depth_intr = Intrinsics(320, 240, 262, 262, 161.0, 118.0)
     z_color, z_depth = render_depths(meshes, COLOR, depth_intr, T_COLOR_DEPTH)
@@ -158,6 +159,7 @@ def test_aligned_depth_agrees_with_the_colour_cameras_depth_except_at_edges_and_
     assert occlusion_mask(z_color, COLOR, z_depth, depth_intr, T_COLOR_DEPTH)[clear].mean() > 0.95
 
 
+@pytest.mark.render
 def test_plain_nearest_splat_is_what_the_surfel_correction_improves(meshes):
     depth_intr = Intrinsics(320, 240, 262, 262, 161.0, 118.0)
     z_color, z_depth = render_depths(meshes, COLOR, depth_intr, T_COLOR_DEPTH)
@@ -192,6 +194,7 @@ def test_zbuffer_keeps_the_nearest_of_two_points_landing_on_one_pixel(subpixel):
     assert np.count_nonzero(aligned) == 1
 
 
+@pytest.mark.render
 def test_alignment_honours_the_depth_cameras_distortion(meshes):
     depth_intr = Intrinsics(320, 240, 255, 255, 159.5, 119.5, distortion=(-0.2, 0.05, 0.0005, -0.0005, 0.0))
     lens = LensResampler.for_camera(depth_intr)
@@ -233,6 +236,7 @@ def test_fill_holes_takes_the_farthest_or_nearest_neighbour_and_never_changes_me
         fill_holes(depth, size=4)
 
 
+@pytest.mark.render
 def test_hole_filling_closes_the_splat_cracks_of_a_low_resolution_depth_camera(meshes):
     from numpy.lib.stride_tricks import sliding_window_view
 
@@ -332,6 +336,7 @@ depth_sensor:
 """
 
 
+@pytest.mark.render
 def test_render_job_writes_raw_aligned_and_ground_truth_depth_and_resumes_to_the_same_bytes(tmp_path):
     from pipeline.formats.io import read_depth_png
     from pipeline.formats.sequence import read_sequence
@@ -370,6 +375,7 @@ def test_render_job_writes_raw_aligned_and_ground_truth_depth_and_resumes_to_the
     assert digest(c) == digest(a)
 
 
+@pytest.mark.render
 def test_without_noise_the_aligned_depth_matches_the_ground_truth_depth(tmp_path):
     from pipeline.formats.sequence import read_sequence
     from pipeline.render.job import render_sequence
