@@ -18,14 +18,36 @@ from pipeline.errors import CamloopError
 COMMANDS = ("render", "demo", "compare", "reconstruct")
 
 
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """The one help layout of every command: descriptions as written in the command's docstring, and
+    an option's default shown once -- only when it is a value (not None, not an on/off flag) and the
+    help text does not already say it."""
+
+    def __init__(self, prog: str) -> None:
+        super().__init__(prog, max_help_position=30)
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        if (not action.option_strings or "default" in text or default is None or isinstance(default, bool)
+                or default is argparse.SUPPRESS):
+            return text
+        return f"{text} (default %(default)s)"
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse exits 2 on bad usage already; keep its message to one line for consistency."""
 
-    def error(self, message: str) -> None:  # pragma: no cover - exercised via the CLI tests
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kwargs)
+
+    def error(self, message: str) -> None:
         self.exit(2, f"camloop: {message} (see camloop --help)\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The `camloop` parser with every subcommand of :data:`COMMANDS` registered."""
     parser = _Parser(prog="camloop", description="Synthetic RGB-D sequences with exact ground truth.")
     parser.add_argument("--version", action="version", version=f"camloop {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
@@ -35,6 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run `camloop` with ``argv`` (default: sys.argv[1:]); returns the exit code (0, 1, 2 or 130)."""
     # OpenGL picks its platform at import time: OSMesa (CPU, no display) unless the user chose.
     os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
     parser = build_parser()

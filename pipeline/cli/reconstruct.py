@@ -2,13 +2,12 @@
 TSDF mesh in SEQ_DIR/reconstruction/, and measure them against the source scene when it is known."""
 from __future__ import annotations
 
-import argparse
 import sys
 
 
 def register(sub) -> None:
     parser = sub.add_parser("reconstruct", help="fuse a sequence into a point cloud, voxels and a mesh",
-                            description=__doc__, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                            description=__doc__)
     parser.add_argument("sequence", metavar="SEQ_DIR", help="sequence folder (camloop or TUM layout)")
     parser.add_argument("--voxel", type=float, default=0.004, help="voxel edge in metres")
     parser.add_argument("--method", choices=("tsdf", "voxels", "points"), default="tsdf",
