@@ -8,12 +8,13 @@ import os
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.render  # the GL stack: every test here needs pyrender + OSMesa
+
 
 def test_opengl_platform_is_osmesa():
     assert os.environ["PYOPENGL_PLATFORM"] == "osmesa"
 
 
-@pytest.mark.render
 def test_pyrender_renders_a_plane_at_known_depth_on_osmesa():
     import pyrender
     import trimesh
