@@ -71,6 +71,7 @@ def test_render_writes_the_conventions_folder_layout(tmp_path):
 
 
 @pytest.mark.render
+@pytest.mark.slow
 def test_same_scene_and_seed_give_identical_bytes_with_one_or_two_workers(tmp_path):
     scene = make_scene(tmp_path, frames=5)
     a, b = tmp_path / "a", tmp_path / "b"
@@ -92,6 +93,7 @@ def test_resolution_override_rescales_intrinsics_exactly(tmp_path):
 
 
 @pytest.mark.render
+@pytest.mark.slow
 def test_killed_run_resumes_to_the_same_bytes_as_an_uninterrupted_run(tmp_path):
     frames = 150
     scene = make_scene(tmp_path, frames=frames, w=320, h=240)

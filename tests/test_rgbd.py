@@ -337,6 +337,7 @@ depth_sensor:
 
 
 @pytest.mark.render
+@pytest.mark.slow
 def test_render_job_writes_raw_aligned_and_ground_truth_depth_and_resumes_to_the_same_bytes(tmp_path):
     from pipeline.formats.io import read_depth_png
     from pipeline.formats.sequence import read_sequence
