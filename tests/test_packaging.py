@@ -24,6 +24,7 @@ REPO = Path(__file__).resolve().parents[1]
 DEFAULT_SCENE_FILES = {"scene.yaml", "room.glb", "table.glb", "shelf.glb", "crate.glb", "ball.glb", "can.glb",
                        "torus.glb", "vase.glb"}
 
+
 def _setuptools_builds_wheels() -> bool:
     try:
         major = int(importlib.metadata.version("setuptools").split(".")[0])
@@ -32,8 +33,8 @@ def _setuptools_builds_wheels() -> bool:
     return major >= 77  # pyproject.toml's build-system.requires
 
 
-@pytest.fixture(scope="module")
-def wheel(tmp_path_factory) -> Path:
+@pytest.fixture
+def wheel(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The camloop wheel, built offline from a copy of the source tree (the checkout stays clean)."""
     if not _setuptools_builds_wheels():
         message = ("setuptools >= 77 (pyproject.toml build-system) is not installed here; "
@@ -55,7 +56,10 @@ def wheel(tmp_path_factory) -> Path:
     return path
 
 
-def test_the_wheel_holds_every_module_and_the_default_scene(wheel):
+@pytest.mark.render
+@pytest.mark.slow
+def test_installed_wheel_runs_the_demo_from_another_folder(wheel, tmp_path):
+    # The wheel holds every module of the package and the default scene, nothing else of the checkout.
     names = set(zipfile.ZipFile(wheel).namelist())
     modules = {p.relative_to(REPO).as_posix() for p in (REPO / "pipeline").rglob("*.py")
                if "__pycache__" not in p.parts and p.relative_to(REPO).parts[1] != "assets"}
@@ -63,10 +67,6 @@ def test_the_wheel_holds_every_module_and_the_default_scene(wheel):
     assert {f"pipeline/assets/default/{name}" for name in DEFAULT_SCENE_FILES} <= names
     assert not any(name.startswith(("tests/", "outputs/", "assets/")) for name in names)
 
-
-@pytest.mark.render
-@pytest.mark.slow
-def test_installed_wheel_runs_the_demo_from_another_folder(wheel, tmp_path):
     venv = tmp_path / "venv"
     _run([sys.executable, "-m", "venv", "--without-pip", str(venv)], cwd=tmp_path)
     python = venv / "bin" / "python"
