@@ -1,4 +1,4 @@
-"""Slerp throughput: pipeline.geometry.rotations.slerp against scipy.spatial.transform.Slerp.
+"""Slerp throughput: pipeline.geometry.quaternions.slerp against scipy.spatial.transform.Slerp.
 
 One pair of end rotations, many interpolation parameters t (the camera-path case). Prints the
 samples/s of both, the ratio, and how close ours is to memory bandwidth: the least traffic a slerp
@@ -15,7 +15,7 @@ import time
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from pipeline.geometry.rotations import slerp
+from pipeline.geometry.quaternions import slerp
 
 
 def timed(fn, repeats: int) -> tuple[float, float]:
@@ -59,7 +59,7 @@ def main() -> None:
 
     print(f"slerp of one pair of rotations at {args.samples:,} values of t (best of {args.repeats})")
     print(f"  max |ours - scipy| (as rotations): {disagreement:.2e}; max | |q| - 1 |: {unit_error:.2e}")
-    print(f"  pipeline.geometry.rotations.slerp : {args.samples / ours_best / 1e6:8.2f} M samples/s "
+    print(f"  pipeline.geometry.quaternions.slerp : {args.samples / ours_best / 1e6:8.2f} M samples/s "
           f"({ours_best * 1e3:.1f} ms best, {ours_median * 1e3:.1f} ms median)")
     print(f"  scipy Slerp              : {args.samples / scipy_best / 1e6:8.2f} M samples/s "
           f"({scipy_best * 1e3:.1f} ms best, {scipy_median * 1e3:.1f} ms median)")

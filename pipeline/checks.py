@@ -1,22 +1,109 @@
-"""Argument checks shared by the geometry modules: one wording for every ValueError.
+"""Argument checks and value formatting: the one wording of every error a library function raises.
 
-Messages name the argument (with the index of the first bad item of a batch) and the value, on one
-line, e.g. ``T_world_cam[6]: must be finite, got [[nan, ...]]``.
+Messages are one line that names the argument (with the index of the first bad item of a batch)
+and shows the value, e.g. ``T_world_cam[6]: must be finite, got [[nan, ...]]`` or
+``fx: must be > 0, got -3``. Checks of single user-facing fields (:func:`check_real`,
+:func:`check_positive_int`) raise :class:`~pipeline.errors.CamloopError` with ``field`` set, so a
+caller can prefix its own key path (``camera.fx``); checks of arrays raise ``ValueError``.
 """
 from __future__ import annotations
 
+import itertools
+import math
+import numbers
+from collections.abc import Iterator, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from pipeline.errors import CamloopError
+
+if TYPE_CHECKING:
+    from pipeline.geometry.camera import Intrinsics
+
+__all__ = [
+    "format_value",
+    "first_index",
+    "label",
+    "as_array",
+    "field_error",
+    "check_real",
+    "check_positive_int",
+    "check_finite",
+    "check_points",
+    "check_vectors",
+    "check_4x4",
+    "check_intrinsics",
+]
+
+_MAX_ITEMS = 8          # items of a list or mapping shown before "..."
+_MAX_DEPTH = 3          # nesting of lists shown before "[...]"
+_ARRAY_THRESHOLD = 64   # arrays with more entries print their first and last 3 per axis only
+_MAX_CHARS = 200        # characters of a list's items (each level) or of any other object's text
 
 
-def format_value(value) -> str:
-    """One line, full precision enough to reproduce a bug report."""
-    if np.ndim(value) == 0:
+# ----------------------------------------------------------------------------- formatting
+
+def format_value(value: Any) -> str:
+    """The value as an error message shows it: one line, bounded length.
+
+    Numbers print as Python prints them (``-3``, ``0.5``, ``nan``), strings quoted, numpy arrays
+    as numpy prints them with 9 significant digits and ``", "`` between items (``[1., nan, 0.]``;
+    past 64 entries only the first and last 3 per axis), lists, tuples and mappings item by item
+    (``[0.1, 0.2]``; past 8 items ``...``). Only what is shown is read: a huge list or array is
+    never converted or scanned as a whole.
+    """
+    return _format(value, 0).replace("\n", "")
+
+
+def _format(value: Any, depth: int) -> str:
+    if isinstance(value, np.ndarray):
+        if value.ndim == 0:
+            return _format(value.item(), depth)
+        return np.array2string(value, precision=9, separator=", ", max_line_width=10**6,
+                               threshold=_ARRAY_THRESHOLD, edgeitems=3)
+    if isinstance(value, (bool, np.bool_)):
+        return str(bool(value))
+    if isinstance(value, numbers.Integral):
+        return str(int(value))
+    if isinstance(value, numbers.Real):
         return repr(float(value))
-    text = np.array2string(np.asarray(value), precision=9, separator=", ", max_line_width=10**6)
-    return text.replace("\n", "")
+    if isinstance(value, (str, bytes)):
+        return _clip(repr(value))
+    if isinstance(value, Mapping):
+        items = (f"{_format(k, depth + 1)}: {_format(v, depth + 1)}"
+                 for k, v in itertools.islice(value.items(), _MAX_ITEMS))
+        return _join("{", items, len(value) > _MAX_ITEMS, "}")
+    if isinstance(value, Sequence):
+        open_, close = ("(", ")") if isinstance(value, tuple) else ("[", "]")
+        if depth >= _MAX_DEPTH:
+            return open_ + ("..." if len(value) else "") + close
+        items = (_format(v, depth + 1) for v in itertools.islice(value, _MAX_ITEMS))
+        return _join(open_, items, len(value) > _MAX_ITEMS, close)
+    return _clip(repr(value))
 
 
-def first_index(mask: np.ndarray) -> tuple[int, ...]:
+def _join(open_: str, items: Iterator[str], more: bool, close: str) -> str:
+    """``[a, b, ...]``: items formatted (lazily) until about _MAX_CHARS are used."""
+    parts: list[str] = []
+    used = 0
+    for text in items:
+        if used > _MAX_CHARS:
+            more = True
+            break
+        parts.append(text)
+        used += len(text) + 2
+    return open_ + ", ".join(parts + (["..."] if more else [])) + close
+
+
+def _clip(text: str) -> str:
+    return text if len(text) <= _MAX_CHARS else text[:_MAX_CHARS - 3] + "..."
+
+
+# ----------------------------------------------------------------------------- batches
+
+def first_index(mask: NDArray[np.bool_]) -> tuple[int, ...]:
     """Index of the first True item of a batch mask; () for a single item."""
     if mask.ndim == 0:
         return ()
@@ -28,12 +115,15 @@ def label(name: str, index: tuple[int, ...]) -> str:
     return f"{name}[{', '.join(map(str, index))}]" if index else name
 
 
-def as_array(x, name: str, item_shape: tuple[int, ...]) -> np.ndarray:
-    """``x`` as float64 of shape ``(..., *item_shape)`` with finite entries, else ValueError."""
+def as_array(x: ArrayLike, name: str, item_shape: tuple[int, ...]) -> NDArray[np.float64]:
+    """``x`` as float64 of shape ``(..., *item_shape)`` with finite entries, else ValueError.
+
+    The message names the first non-finite item of a batch: ``q[3]: must be finite, got [...]``.
+    """
     try:
         a = np.asarray(x, dtype=np.float64)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name}: must be an array of numbers, got {x!r}") from exc
+        raise ValueError(f"{name}: must be an array of numbers, got {format_value(x)}") from exc
     k = len(item_shape)
     if a.ndim < k or a.shape[a.ndim - k:] != item_shape:
         want = ", ".join(["..."] + [str(n) for n in item_shape])
@@ -43,3 +133,84 @@ def as_array(x, name: str, item_shape: tuple[int, ...]) -> np.ndarray:
         index = first_index(bad)
         raise ValueError(f"{label(name, index)}: must be finite, got {format_value(a[index])}")
     return a
+
+
+def check_finite(arr: NDArray[np.float64], name: str) -> None:
+    """ValueError naming the first non-finite entry: ``points: must be finite, got nan at index (2, 1)``."""
+    # One cheap reduction first: a finite sum proves every entry finite (overflow can only make it
+    # non-finite, and then the exact per-entry test below decides).
+    if arr.size and not np.isfinite(np.add.reduce(arr, axis=None)):
+        bad = ~np.isfinite(arr)
+        if bad.any():
+            first = tuple(int(i) for i in np.argwhere(bad)[0])
+            where = first if arr.ndim > 1 else first[0]
+            raise ValueError(f"{name}: must be finite, got {format_value(arr[first])} at index {where}")
+
+
+def check_points(values: ArrayLike, name: str, width: int) -> NDArray[np.float64]:
+    """``values`` as finite (N, width) float64; a single (width,) row is accepted as N = 1."""
+    try:
+        arr = np.asarray(values, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: must be a numeric (N, {width}) array, got {format_value(values)}") from None
+    if arr.ndim == 1 and arr.shape[0] == width:
+        arr = arr[None, :]
+    if arr.ndim != 2 or arr.shape[1] != width:
+        raise ValueError(f"{name}: must have shape (N, {width}), got shape {arr.shape}")
+    check_finite(arr, name)
+    return arr
+
+
+def check_vectors(values: ArrayLike, name: str) -> NDArray[np.float64]:
+    """``values`` as finite (3,) or (..., 3) float64."""
+    arr = np.asarray(values, dtype=np.float64)
+    if arr.ndim < 1 or arr.shape[-1] != 3:
+        raise ValueError(f"{name}: must have shape (3,) or (..., 3), got shape {arr.shape}")
+    check_finite(arr, name)
+    return arr
+
+
+def check_4x4(values: ArrayLike, name: str) -> NDArray[np.float64]:
+    """``values`` as finite (..., 4, 4) float64 (homogeneous matrices; the last row is not checked)."""
+    arr = np.asarray(values, dtype=np.float64)
+    if arr.ndim < 2 or arr.shape[-2:] != (4, 4):
+        raise ValueError(f"{name}: must have shape (..., 4, 4), got shape {arr.shape}")
+    check_finite(arr, name)
+    return arr
+
+
+# ----------------------------------------------------------------------------- single fields
+
+def field_error(field: str, message: str, value: Any) -> CamloopError:
+    """``CamloopError("{message}, got {value}", field=field)``: str() is ``field: message, got value``."""
+    return CamloopError(f"{message}, got {format_value(value)}", field=field)
+
+
+def check_real(value: Any, name: str, positive: bool = False) -> float:
+    """A finite real number (not a bool), ``> 0`` if ``positive``, as float; else CamloopError."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise field_error(name, "must be a number", value)
+    value_f = float(value)
+    if not math.isfinite(value_f):
+        raise field_error(name, "must be finite", value)
+    if positive and not value_f > 0.0:
+        raise field_error(name, "must be > 0", value)
+    return value_f
+
+
+def check_positive_int(value: Any, name: str, maximum: int) -> int:
+    """An integer (not a bool) in ``[1, maximum]``, as int; else CamloopError."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise field_error(name, "must be a positive integer", value)
+    if not 1 <= int(value) <= maximum:
+        raise field_error(name, f"must be an integer in [1, {maximum}]", value)
+    return int(value)
+
+
+def check_intrinsics(value: Any, name: str = "intrinsics") -> Intrinsics:
+    """``value`` if it is an :class:`~pipeline.geometry.camera.Intrinsics`, else ValueError."""
+    from pipeline.geometry.camera import Intrinsics  # camera imports this module
+
+    if not isinstance(value, Intrinsics):
+        raise ValueError(f"{name}: must be an Intrinsics, got {type(value).__name__}")
+    return value

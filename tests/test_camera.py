@@ -1,70 +1,28 @@
-"""pipeline.geometry.camera against independent oracles: OpenCV (projectPoints, undistortPoints, resize),
-pyrender's projection matrix, and plain K @ P algebra; hypothesis for the round trips."""
+"""pipeline.geometry.camera against independent oracles: OpenCV (projectPoints, resize) and plain
+K @ P algebra; hypothesis for the round trips."""
 from __future__ import annotations
 
 import json
-import math
 
 import cv2
 import numpy as np
 import pytest
+from camera_oracles import DISTORTIONS, cv2_project, points_in_view, random_pose, transform
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from scipy.spatial.transform import Rotation
 
-from pipeline.geometry import camera
 from pipeline.geometry.camera import (
     Intrinsics,
-    distort_normalized,
     look_at,
     pixel_grid,
     project,
     project_points_cam,
-    undistort_normalized,
     unproject,
 )
-from pipeline.geometry.conventions import (
-    nerfstudio_intrinsics,
-    opencv_from_opengl,
-    opengl_from_opencv,
-    pyrender_camera_params,
-)
+from pipeline.geometry.distortion import BLOCK, distort_normalized
 
 HYP = settings(max_examples=40, deadline=None)
-BLOCK = camera._BLOCK                   # the kernels work in blocks: test across their boundaries
-
-DISTORTIONS = {
-    4: (-0.28, 0.07, 0.0012, -0.0009),
-    5: (0.12, -0.21, -0.0015, 0.0021, 0.05),
-    8: (0.31, -0.12, 0.0011, -0.0017, 0.02, 0.15, -0.05, 0.012),
-}
-
-
-def random_pose(rng: np.random.Generator) -> np.ndarray:
-    """A random T_world_cam (scipy's uniform rotation, a translation of a few metres)."""
-    T = np.eye(4)
-    T[:3, :3] = Rotation.random(random_state=rng).as_matrix()
-    T[:3, 3] = rng.uniform(-3, 3, size=3)
-    return T
-
-
-def points_in_view(rng: np.random.Generator, n: int, half_extent: float = 0.6) -> np.ndarray:
-    """Camera-frame points whose normalized coordinates lie in [-half_extent, half_extent]^2."""
-    xy = rng.uniform(-half_extent, half_extent, size=(n, 2))
-    z = rng.uniform(0.2, 20.0, size=n)
-    return np.column_stack([xy * z[:, None], z])
-
-
-def transform(T: np.ndarray, points: np.ndarray) -> np.ndarray:
-    return points @ T[:3, :3].T + T[:3, 3]
-
-
-def cv2_project(points_world, T_cam_world, intr):
-    rvec, _ = cv2.Rodrigues(T_cam_world[:3, :3])
-    dist = np.array(intr.distortion if intr.distortion else [], dtype=np.float64)
-    uv, _ = cv2.projectPoints(points_world, rvec, T_cam_world[:3, 3].copy(), intr.K, dist)
-    return uv.reshape(-1, 2)
-
+# The kernels work in blocks of BLOCK points: tests cross their boundaries.
 
 # ----------------------------------------------------------------------------- projection vs OpenCV
 
@@ -116,58 +74,7 @@ def test_project_gives_nan_pixels_for_points_on_or_behind_the_camera_plane():
     np.testing.assert_allclose(uv[3], [intr.cx, intr.cy], atol=1e-12)
 
 
-# ----------------------------------------------------------------------------- undistortion
-
-@pytest.mark.parametrize("n_coeffs", [4, 5, 8])
-def test_undistort_matches_cv2_undistortPoints_where_opencv_converges(n_coeffs):
-    rng = np.random.default_rng(10 + n_coeffs)
-    intr = Intrinsics(640, 480, 525.0, 525.0, 319.5, 239.5, distortion=DISTORTIONS[n_coeffs])
-    dist = np.array(intr.distortion)
-    uv = np.column_stack([rng.uniform(0, 639, 2000), rng.uniform(0, 479, 2000)])
-    criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 2000, 1e-13)
-    xy_cv = cv2.undistortPoints(uv.reshape(-1, 1, 2), intr.K, dist, criteria=criteria).reshape(-1, 2)
-    # OpenCV's valid region: its answer re-projects onto the input pixel.
-    reproj = cv2.projectPoints(np.column_stack([xy_cv, np.ones(len(xy_cv))]), np.zeros(3), np.zeros(3),
-                               intr.K, dist)[0].reshape(-1, 2)
-    converged = np.linalg.norm(reproj - uv, axis=1) < 1e-9
-    assert converged.mean() > 0.9
-
-    xy_dist = np.column_stack([(uv[:, 0] - intr.cx) / intr.fx, (uv[:, 1] - intr.cy) / intr.fy])
-    xy = undistort_normalized(xy_dist, intr.distortion)
-
-    np.testing.assert_allclose(xy[converged], xy_cv[converged], rtol=0, atol=1e-9)
-
-
-@HYP
-@given(k1=st.floats(-0.3, 0.3), k2=st.floats(-0.1, 0.1), p1=st.floats(-0.01, 0.01),
-       p2=st.floats(-0.01, 0.01), k3=st.floats(-0.05, 0.05), seed=st.integers(0, 2**32 - 1))
-def test_undistort_inverts_distort_to_1e12_inside_the_invertible_region(k1, k2, p1, p2, k3, seed):
-    rng = np.random.default_rng(seed)
-    xy = rng.uniform(-0.6, 0.6, size=(300, 2))
-    distortion = (k1, k2, p1, p2, k3)
-    xy_back = undistort_normalized(distort_normalized(xy, distortion), distortion)
-    np.testing.assert_allclose(xy_back, xy, rtol=0, atol=1e-12)
-
-
-def test_distort_normalized_matches_cv2_projectPoints_at_unit_intrinsics():
-    rng = np.random.default_rng(3)
-    xy = rng.uniform(-0.7, 0.7, size=(500, 2))
-    for coeffs in DISTORTIONS.values():
-        expected = cv2.projectPoints(np.column_stack([xy, np.ones(len(xy))]), np.zeros(3), np.zeros(3),
-                                     np.eye(3), np.array(coeffs))[0].reshape(-1, 2)
-        np.testing.assert_allclose(distort_normalized(xy, coeffs), expected, rtol=0, atol=1e-14)
-
-
-def test_undistort_returns_nan_beyond_the_fold_of_barrel_distortion():
-    # r_d = r (1 + k1 r^2) with k1 = -0.3 peaks at r = 1/sqrt(0.9), r_d = 2 / (3 sqrt(0.9)) ~ 0.7027.
-    peak = 2.0 / (3.0 * math.sqrt(0.9))
-    xy = np.array([[0.5, 0.0], [0.0, 0.69], [peak + 0.02, 0.0], [0.0, 1.5]])
-    out = undistort_normalized(xy, (-0.3, 0.0, 0.0, 0.0))
-    assert np.isfinite(out[:2]).all() and np.isnan(out[2:]).all()
-    r = np.linalg.norm(out[:2], axis=1)
-    np.testing.assert_allclose(r * (1 - 0.3 * r**2), [0.5, 0.69], atol=1e-14)
-    assert (r < 1 / math.sqrt(0.9)).all()            # the inner, invertible branch
-
+# ----------------------------------------------------------------------------- unproject of project
 
 def test_undistort_and_behind_camera_nan_are_right_in_every_block():
     rng = np.random.default_rng(6)
@@ -179,14 +86,6 @@ def test_undistort_and_behind_camera_nan_are_right_in_every_block():
     assert (np.isnan(uv).any(axis=1) == behind).all()
     back = unproject(uv[~behind], z[~behind], intr)
     np.testing.assert_allclose(back, points_cam[~behind], rtol=0, atol=1e-9 * points_cam[:, 2].max())
-
-
-def test_distortion_none_or_all_zero_is_no_distortion():
-    intr = Intrinsics(64, 48, 50.0, 50.0, 31.5, 23.5, distortion=(0.0, 0.0, 0.0, 0.0, 0.0))
-    assert intr.distortion is None and not intr.has_distortion
-    xy = np.array([[0.3, -0.2]])
-    np.testing.assert_array_equal(undistort_normalized(xy, None), xy)
-    np.testing.assert_array_equal(distort_normalized(xy, [0, 0, 0, 0]), xy)
 
 
 # ----------------------------------------------------------------------------- unproject
@@ -341,49 +240,6 @@ def test_look_at_batched_equals_one_at_a_time():
         np.testing.assert_array_equal(batch[i], look_at(eyes[i], targets[i]))
 
 
-# ----------------------------------------------------------------------------- OpenGL / pyrender / nerfstudio
-
-@HYP
-@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 5))
-def test_opengl_conversion_is_an_involution_and_equals_right_multiplication(seed, n):
-    rng = np.random.default_rng(seed)
-    T = np.stack([random_pose(rng) for _ in range(n)])
-    gl = opengl_from_opencv(T)
-    np.testing.assert_array_equal(opencv_from_opengl(gl), T)
-    np.testing.assert_allclose(gl, T @ np.diag([1.0, -1.0, -1.0, 1.0]), atol=1e-15)
-    np.testing.assert_array_equal(opengl_from_opencv(T[0]), gl[0])
-
-
-def test_pyrender_projection_matrix_with_our_params_maps_points_to_our_pixels():
-    pyrender = pytest.importorskip("pyrender")
-    rng = np.random.default_rng(5)
-    intr = Intrinsics(640, 480, 525.0, 500.0, 300.25, 250.75)
-    T_world_cam = random_pose(rng)
-    points_world = transform(T_world_cam, points_in_view(rng, 100, half_extent=0.5))
-
-    camera = pyrender.IntrinsicsCamera(**pyrender_camera_params(intr), znear=0.05, zfar=100.0)
-    P = camera.get_projection_matrix(intr.width, intr.height)
-    T_cam_world_gl = np.linalg.inv(opengl_from_opencv(T_world_cam))
-    clip = np.column_stack([points_world, np.ones(len(points_world))]) @ (P @ T_cam_world_gl).T
-    ndc = clip[:, :3] / clip[:, 3:4]
-    # OpenGL window coordinates: origin at the bottom-left corner; our pixel centres are at +0.5.
-    u = (ndc[:, 0] + 1) / 2 * intr.width - 0.5
-    v = (1 - ndc[:, 1]) / 2 * intr.height - 0.5
-
-    uv, _ = project(points_world, np.linalg.inv(T_world_cam), intr)
-    np.testing.assert_allclose(np.column_stack([u, v]), uv, rtol=0, atol=1e-8)
-
-
-def test_nerfstudio_intrinsics_use_corner_origin_and_opencv_keys():
-    d = nerfstudio_intrinsics(Intrinsics(640, 480, 525.0, 520.0, 319.5, 239.5, distortion=DISTORTIONS[5]))
-    assert d == {"camera_model": "OPENCV", "fl_x": 525.0, "fl_y": 520.0, "cx": 320.0, "cy": 240.0,
-                 "w": 640, "h": 480, "k1": 0.12, "k2": -0.21, "p1": -0.0015, "p2": 0.0021, "k3": 0.05}
-    plain = nerfstudio_intrinsics(Intrinsics(64, 48, 50.0, 50.0, 31.5, 23.5))
-    assert plain["camera_model"] == "PINHOLE" and "k1" not in plain
-    with pytest.raises(ValueError, match="k4"):
-        nerfstudio_intrinsics(Intrinsics(64, 48, 50.0, 50.0, 31.5, 23.5, distortion=DISTORTIONS[8]))
-
-
 # ----------------------------------------------------------------------------- bad input
 
 @pytest.mark.parametrize("kwargs,message", [
@@ -426,7 +282,7 @@ def test_bad_arrays_and_poses_raise_value_error_naming_the_argument():
 
 
 def test_look_at_rejects_up_parallel_to_view_direction_and_eye_equal_target():
-    with pytest.raises(ValueError, match=r"up: parallel to the viewing direction.*up=\[0\. 0\. 1\.\]"):
+    with pytest.raises(ValueError, match=r"up: parallel to the viewing direction.*up=\[0\., 0\., 1\.\]"):
         look_at((0.0, 0.0, 3.0), (0.0, 0.0, 0.0))
     with pytest.raises(ValueError, match="up: parallel"):
         look_at((1.0, 2.0, 0.0), (1.0, 2.0, 1e-3), up=(0, 0, -2))

@@ -1,7 +1,7 @@
-"""The pinhole camera: intrinsics, OpenCV lens distortion, project / unproject, look_at.
+"""The pinhole camera: intrinsics, project / unproject, the pixel grid, look_at.
 
-Conventions (docs/CONVENTIONS.md is the contract)
-------------------------------------------------------
+Conventions (docs/CONVENTIONS.md)
+---------------------------------
 Camera axes
     OpenCV: +X right, +Y down, +Z forward along the optical axis. A camera-frame point
     ``P_cam = R P_world + t`` (``T_cam_world = [[R, t], [0, 1]]``, the textbook extrinsic) images at
@@ -14,16 +14,8 @@ Pixels
 Depth
     ``z`` is the coordinate along the optical axis (metres), not the distance along the ray.
 Distortion
-    OpenCV's Brown-Conrady model (calib3d ``projectPoints``), coefficients
-    ``(k1, k2, p1, p2[, k3[, k4, k5, k6]])``: with ``r2 = x^2 + y^2``,
-
-        g  = (1 + k1 r2 + k2 r2^2 + k3 r2^3) / (1 + k4 r2 + k5 r2^2 + k6 r2^3)   (rational radial)
-        xd = x g + 2 p1 x y + p2 (r2 + 2 x^2)                                    (tangential)
-        yd = y g + p1 (r2 + 2 y^2) + 2 p2 x y
-
-    The model is only one-to-one inside some radius (beyond it the radial term folds back):
-    ``undistort_normalized`` returns NaN where Newton's method finds no preimage on the inner,
-    orientation-preserving branch.
+    OpenCV's Brown-Conrady model ``(k1, k2, p1, p2[, k3[, k4, k5, k6]])``, in
+    :mod:`pipeline.geometry.distortion` (the polynomial, its inverse, NaN past the fold).
 
 The OpenGL / pyrender / nerfstudio boundary and per-pixel rays live in
 :mod:`pipeline.geometry.conventions`.
@@ -35,19 +27,29 @@ Resizing
 from __future__ import annotations
 
 import math
-import numbers
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
+from pipeline.checks import (
+    check_4x4,
+    check_finite,
+    check_intrinsics,
+    check_points,
+    check_positive_int,
+    check_real,
+    check_vectors,
+    field_error,
+    format_value,
+)
 from pipeline.errors import CamloopError
+from pipeline.geometry.distortion import BLOCK, brown_conrady, check_distortion, coefficients8, undistort_normalized
 
 __all__ = [
     "Intrinsics",
-    "distort_normalized",
-    "undistort_normalized",
     "project_points_cam",
     "project",
     "unproject",
@@ -57,120 +59,14 @@ __all__ = [
 ]
 
 MAX_IMAGE_SIDE = 16384
-# Points per block in the vectorised kernels: a block's ~10 float64 temporaries (256 kB each)
-# stay in L2 cache, where a chain of numpy ops over whole 1e6-point columns streams from DRAM
-# (measured 2.4x faster on project; Python overhead per block is negligible).
-_BLOCK = 32768
-DISTORTION_LENGTHS = (4, 5, 8)
-_DISTORTION_NAMES = ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6")
+"""Largest image width or height, in pixels."""
 
-
-# ----------------------------------------------------------------------------- validation helpers
-
-def _fmt(value: Any) -> str:
-    """The value as an error message shows it (numpy scalars print like Python numbers)."""
-    if isinstance(value, str):
-        return repr(value)
-    if isinstance(value, np.ndarray):
-        return np.array2string(value, threshold=12, precision=6)
-    return str(value)
-
-
-def _fail(field_name: str, message: str, value: Any) -> CamloopError:
-    return CamloopError(f"{message}, got {_fmt(value)}", field=field_name)
+_F64 = NDArray[np.float64]
 
 
 def _check_side(value: Any, name: str) -> int:
-    """An image side: an int (not bool) in [1, MAX_IMAGE_SIDE]."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise _fail(name, "must be a positive integer", value)
-    if not 1 <= int(value) <= MAX_IMAGE_SIDE:
-        raise _fail(name, f"must be an integer in [1, {MAX_IMAGE_SIDE}]", value)
-    return int(value)
-
-
-def _check_real(value: Any, name: str, positive: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise _fail(name, "must be a number", value)
-    value_f = float(value)
-    if not math.isfinite(value_f):
-        raise _fail(name, "must be finite", value)
-    if positive and not value_f > 0.0:
-        raise _fail(name, "must be > 0", value)
-    return value_f
-
-
-def _check_distortion(distortion: Any, name: str = "distortion") -> tuple[float, ...] | None:
-    """OpenCV coefficients as a tuple of 4, 5 or 8 floats; None (or all zero) -> None."""
-    if distortion is None:
-        return None
-    try:
-        values = np.asarray(distortion, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise _fail(name, "must be a list of numbers", distortion) from None
-    if values.ndim != 1:
-        raise _fail(name, "must be a flat list of 4, 5 or 8 numbers (k1, k2, p1, p2[, k3[, k4, k5, k6]])",
-                    distortion)
-    if values.size == 0:
-        return None
-    if values.size not in DISTORTION_LENGTHS:
-        raise _fail(name, f"must have 4, 5 or 8 coefficients (k1, k2, p1, p2[, k3[, k4, k5, k6]]), "
-                          f"not {values.size}", list(distortion))
-    if not np.isfinite(values).all():
-        raise _fail(name, "must be finite", list(distortion))
-    if not values.any():
-        return None
-    return tuple(float(v) for v in values)
-
-
-def _distortion8(distortion: Any, name: str = "distortion") -> tuple[float, ...] | None:
-    """Coefficients padded to OpenCV's 8 (k1, k2, p1, p2, k3, k4, k5, k6), or None."""
-    coeffs = _check_distortion(distortion, name)
-    if coeffs is None:
-        return None
-    return coeffs + (0.0,) * (8 - len(coeffs))
-
-
-def _check_array(values: Any, name: str, width: int) -> np.ndarray:
-    """(N, width) finite float64 (a single (width,) row is accepted as N = 1)."""
-    try:
-        arr = np.asarray(values, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name}: must be a numeric (N, {width}) array, got {_fmt(values)}") from None
-    if arr.ndim == 1 and arr.shape[0] == width:
-        arr = arr[None, :]
-    if arr.ndim != 2 or arr.shape[1] != width:
-        raise ValueError(f"{name}: must have shape (N, {width}), got shape {arr.shape}")
-    _check_finite_array(arr, name)
-    return arr
-
-
-def _check_finite_array(arr: np.ndarray, name: str) -> None:
-    # One cheap reduction first: a finite sum proves every entry finite (overflow can only
-    # make it non-finite, and then the exact per-entry test below decides).
-    if arr.size and not np.isfinite(np.add.reduce(arr, axis=None)):
-        bad = ~np.isfinite(arr)
-        if bad.any():
-            first = tuple(int(i) for i in np.argwhere(bad)[0])
-            where = first if arr.ndim > 1 else first[0]
-            raise ValueError(f"{name}: must be finite, got {arr[first]} at index {where}")
-
-
-def _check_transform(T: Any, name: str) -> np.ndarray:
-    """(..., 4, 4) finite float64 homogeneous matrices."""
-    arr = np.asarray(T, dtype=np.float64)
-    if arr.ndim < 2 or arr.shape[-2:] != (4, 4):
-        raise ValueError(f"{name}: must have shape (..., 4, 4), got shape {arr.shape}")
-    _check_finite_array(arr, name)
-    return arr
-
-
-def _check_vectors(v: Any, name: str) -> np.ndarray:
-    arr = np.asarray(v, dtype=np.float64)
-    if arr.ndim < 1 or arr.shape[-1] != 3:
-        raise ValueError(f"{name}: must have shape (3,) or (..., 3), got shape {arr.shape}")
-    _check_finite_array(arr, name)
-    return arr
+    """An image side: an int (not bool) in [1, MAX_IMAGE_SIDE]; CamloopError naming ``name``."""
+    return check_positive_int(value, name, MAX_IMAGE_SIDE)
 
 
 # ----------------------------------------------------------------------------- intrinsics
@@ -213,16 +109,16 @@ class Intrinsics:
         set_ = object.__setattr__
         set_(self, "width", _check_side(self.width, "width"))
         set_(self, "height", _check_side(self.height, "height"))
-        set_(self, "fx", _check_real(self.fx, "fx", positive=True))
-        set_(self, "fy", _check_real(self.fy, "fy", positive=True))
-        set_(self, "cx", _check_real(self.cx, "cx"))
-        set_(self, "cy", _check_real(self.cy, "cy"))
-        set_(self, "skew", _check_real(self.skew, "skew"))
-        set_(self, "distortion", _check_distortion(self.distortion))
+        set_(self, "fx", check_real(self.fx, "fx", positive=True))
+        set_(self, "fy", check_real(self.fy, "fy", positive=True))
+        set_(self, "cx", check_real(self.cx, "cx"))
+        set_(self, "cy", check_real(self.cy, "cy"))
+        set_(self, "skew", check_real(self.skew, "skew"))
+        set_(self, "distortion", check_distortion(self.distortion))
 
     # -- derived quantities
     @property
-    def K(self) -> np.ndarray:
+    def K(self) -> _F64:
         """(3, 3) float64 camera matrix ``[[fx, s, cx], [0, fy, cy], [0, 0, 1]]`` (a fresh copy)."""
         return np.array([[self.fx, self.skew, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
@@ -251,22 +147,19 @@ class Intrinsics:
         """
         width = _check_side(width, "width")
         height = _check_side(height, "height")
-        fx = width / (2.0 * math.tan(math.radians(_check_fov(fov_x_deg, "fov_x_deg")) / 2.0))
-        if fov_y_deg is None:
-            fy = fx
-        else:
-            fy = height / (2.0 * math.tan(math.radians(_check_fov(fov_y_deg, "fov_y_deg")) / 2.0))
+        fx = _focal_from_fov(width, fov_x_deg, "fov_x_deg")
+        fy = fx if fov_y_deg is None else _focal_from_fov(height, fov_y_deg, "fov_y_deg")
         return cls(width, height, fx, fy, (width - 1) / 2.0, (height - 1) / 2.0, distortion=distortion)
 
     @classmethod
-    def from_K(cls, K: Any, width: int, height: int,
+    def from_K(cls, K: ArrayLike, width: int, height: int,
                distortion: Sequence[float] | None = None) -> Intrinsics:
         """Intrinsics from a (3, 3) camera matrix ``[[fx, s, cx], [0, fy, cy], [0, 0, 1]]``."""
         K = np.asarray(K, dtype=np.float64)
         if K.shape != (3, 3) or not np.isfinite(K).all() or K[1, 0] != 0 or K[2, 0] != 0 \
                 or K[2, 1] != 0 or K[2, 2] != 1:
             raise ValueError(f"K: must be a finite (3, 3) [[fx, s, cx], [0, fy, cy], [0, 0, 1]], "
-                             f"got {_fmt(K)}")
+                             f"got {format_value(K)}")
         return cls(width, height, K[0, 0], K[1, 1], K[0, 2], K[1, 2], distortion=distortion,
                    skew=K[0, 1])
 
@@ -306,281 +199,41 @@ class Intrinsics:
         """Inverse of :meth:`to_dict`. Extra keys (depth_scale, conventions, ...) are ignored;
         skew, distortion and model are optional. Raises CamloopError naming the key."""
         if not isinstance(d, Mapping):
-            raise CamloopError(f"must be a mapping, got {_fmt(d)}")
+            raise CamloopError(f"must be a mapping, got {format_value(d)}")
         for key in ("width", "height", "fx", "fy", "cx", "cy"):
             if key not in d:
                 raise CamloopError("missing (need width, height, fx, fy, cx, cy)", field=key)
         model = d.get("model", None)
         if model is not None and model not in ("OPENCV", "PINHOLE"):
-            raise _fail("model", 'must be "OPENCV" or "PINHOLE"', model)
+            raise field_error("model", 'must be "OPENCV" or "PINHOLE"', model)
         intr = cls(d["width"], d["height"], d["fx"], d["fy"], d["cx"], d["cy"],
                    distortion=d.get("distortion", None), skew=d.get("skew", 0.0))
         if model == "PINHOLE" and intr.distortion is not None:
-            raise _fail("model", 'is "PINHOLE" but distortion is not zero', list(intr.distortion))
+            raise field_error("model", 'is "PINHOLE" but distortion is not zero', list(intr.distortion))
         return intr
 
 
-def _check_fov(value: Any, name: str) -> float:
-    value_f = _check_real(value, name)
-    if not 0.0 < value_f < 180.0:
-        raise _fail(name, "must be in (0, 180) degrees", value)
-    return value_f
+def _focal_from_fov(side: int, fov_deg: Any, name: str) -> float:
+    """Focal length (pixels) for a field of view spanning ``side`` pixels edge to edge."""
+    fov = check_real(fov_deg, name)
+    if not 0.0 < fov < 180.0:
+        raise field_error(name, "must be in (0, 180) degrees", fov_deg)
+    return side / (2.0 * math.tan(math.radians(fov) / 2.0))
 
-
-def _check_intrinsics(intr: Any, name: str = "intrinsics") -> Intrinsics:
-    if not isinstance(intr, Intrinsics):
-        raise ValueError(f"{name}: must be an Intrinsics, got {type(intr).__name__}")
-    return intr
-
-
-# ----------------------------------------------------------------------------- distortion
-
-def _distort_columns_inplace(x: np.ndarray, y: np.ndarray, k8: tuple[float, ...]) -> None:
-    """Overwrite normalized x, y (contiguous float64 (N,)) with OpenCV's distorted xd, yd.
-
-    Horner evaluation of the rational radial term and the tangential term, with three
-    reused scratch buffers (no per-operation temporaries).
-    """
-    k1, k2, p1, p2, k3, k4, k5, k6 = k8
-    r2 = np.multiply(x, x)
-    tmp = np.multiply(y, y)
-    r2 += tmp
-    radial = np.multiply(r2, k3)           # g = 1 + r2 (k1 + r2 (k2 + r2 k3))
-    radial += k2
-    radial *= r2
-    radial += k1
-    radial *= r2
-    radial += 1.0
-    if k4 or k5 or k6:                      # rational model: g /= 1 + r2 (k4 + r2 (k5 + r2 k6))
-        np.multiply(r2, k6, out=tmp)
-        tmp += k5
-        tmp *= r2
-        tmp += k4
-        tmp *= r2
-        tmp += 1.0
-        radial /= tmp
-    if p1 or p2:
-        # dy0 = p1 (r2 + 2 y^2), dx0 = p2 (r2 + 2 x^2), then both get the 2xy term.
-        np.multiply(y, y, out=tmp)
-        tmp *= 2.0
-        tmp += r2
-        tmp *= p1
-        dx = np.multiply(x, x)
-        dx *= 2.0
-        dx += r2
-        dx *= p2
-        xy2 = r2                            # r2 no longer needed: reuse it for 2 x y
-        np.multiply(x, y, out=xy2)
-        xy2 *= 2.0
-        x *= radial
-        x += dx
-        y *= radial
-        y += tmp
-        np.multiply(xy2, p1, out=dx)
-        x += dx
-        np.multiply(xy2, p2, out=tmp)
-        y += tmp
-    else:
-        x *= radial
-        y *= radial
-
-
-def _distort_with_jacobian(x: np.ndarray, y: np.ndarray, k8: tuple[float, ...]):
-    """Distorted (xd, yd) and the symmetric Jacobian (j11, j12 = j21, j22) of the OpenCV model."""
-    k1, k2, p1, p2, k3, k4, k5, k6 = k8
-    r2 = x * x + y * y
-    a = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-    da = k1 + r2 * (2.0 * k2 + r2 * (3.0 * k3))           # d a / d r2
-    if k4 or k5 or k6:
-        b = 1.0 + r2 * (k4 + r2 * (k5 + r2 * k6))
-        db = k4 + r2 * (2.0 * k5 + r2 * (3.0 * k6))
-        g = a / b
-        dg = (da * b - a * db) / (b * b)                  # quotient rule
-    else:
-        g, dg = a, da
-    xy = x * y
-    xd = x * g + 2.0 * p1 * xy + p2 * (r2 + 2.0 * x * x)
-    yd = y * g + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * xy
-    # d r2 / dx = 2x: the radial part contributes g + 2 x^2 g' (diagonal) and 2 x y g'.
-    j11 = g + 2.0 * x * x * dg + 2.0 * p1 * y + 6.0 * p2 * x
-    j12 = 2.0 * xy * dg + 2.0 * p1 * x + 2.0 * p2 * y
-    j22 = g + 2.0 * y * y * dg + 6.0 * p1 * y + 2.0 * p2 * x
-    return xd, yd, j11, j12, j22
-
-
-def distort_normalized(xy: Any, distortion: Any) -> np.ndarray:
-    """Apply OpenCV's lens distortion to normalized image coordinates.
-
-    Parameters
-    ----------
-    xy : (N, 2) float64
-        Undistorted normalized coordinates ``(X / Z, Y / Z)``.
-    distortion : sequence of 4, 5 or 8 floats or None
-        ``(k1, k2, p1, p2[, k3[, k4, k5, k6]])`` (OpenCV order); None = no distortion.
-
-    Returns
-    -------
-    xy_distorted : (N, 2) float64
-        ``(xd, yd)`` of the module docstring's formula (cv2.projectPoints' model).
-    """
-    k8 = _distortion8(distortion)
-    xy = _check_array(xy, "xy", 2)
-    if k8 is None:
-        return xy.copy()
-    cols = np.array(xy.T)                                   # (2, N): contiguous x and y rows
-    for start in range(0, cols.shape[1], _BLOCK):
-        block = cols[:, start:start + _BLOCK]
-        _distort_columns_inplace(block[0], block[1], k8)
-    return cols.T.copy()
-
-
-def undistort_normalized(xy: Any, distortion: Any, iterations: int = 30) -> np.ndarray:
-    """Invert OpenCV's lens distortion on normalized coordinates (damped Newton, vectorised).
-
-    Solves ``distort(p) = xy`` per point by Newton's method with the analytic 2x2 Jacobian and
-    step halving (a step is kept only if it lowers the residual), starting from ``p = xy``, which
-    keeps the iterate on the inner branch of the model. Converged points agree to ~1e-15 in
-    normalized coordinates (where the model is invertible); OpenCV's ``undistortPoints`` uses a
-    fixed-point iteration that needs far more steps for strong distortion.
-
-    Parameters
-    ----------
-    xy : (N, 2) float64
-        Distorted normalized coordinates ``((u - cx - s yd) / fx, (v - cy) / fy)``.
-    distortion : sequence of 4, 5 or 8 floats or None
-        OpenCV order; None returns a copy of ``xy``.
-    iterations : int
-        Maximum Newton iterations (typically 3-6 are used).
-
-    Returns
-    -------
-    xy_undistorted : (N, 2) float64
-        NaN for points with no preimage on the invertible branch: Newton did not reach a
-        residual below ``1e-10 (1 + |xy|)`` or the Jacobian there is not positive (the model
-        has folded over).
-    """
-    k8 = _distortion8(distortion)
-    xy = _check_array(xy, "xy", 2)
-    if isinstance(iterations, bool) or not isinstance(iterations, numbers.Integral) or iterations < 1:
-        raise ValueError(f"iterations: must be a positive integer, got {_fmt(iterations)}")
-    if k8 is None:
-        return xy.copy()
-    out = np.empty_like(xy)
-    for start in range(0, xy.shape[0], _BLOCK):
-        block = xy[start:start + _BLOCK]
-        out[start:start + _BLOCK] = _undistort_block(np.ascontiguousarray(block[:, 0]),
-                                                     np.ascontiguousarray(block[:, 1]), k8, int(iterations))
-    return out
-
-
-def _undistort_block(xd_t: np.ndarray, yd_t: np.ndarray, k8: tuple[float, ...],
-                     iterations: int) -> np.ndarray:
-    """Damped Newton for one block of distorted normalized points -> (n, 2), NaN if no preimage."""
-    n = xd_t.shape[0]
-    scale = 1.0 + np.hypot(xd_t, yd_t)
-    tol_done = (4.0 * np.finfo(np.float64).eps * scale) ** 2       # squared residual: converged
-    tol_valid = (1e-10 * scale) ** 2                                # squared residual: accepted
-
-    # Working set: full arrays at first; compacted once fewer than half the points still iterate.
-    idx = None                                                      # None: the working set is all
-    tx, ty, tol_w = xd_t, yd_t, tol_done
-    x, y = xd_t.copy(), yd_t.copy()
-    with np.errstate(all="ignore"):
-        fx_, fy_, j11, j12, j22 = _distort_with_jacobian(x, y, k8)
-        rx, ry = fx_ - tx, fy_ - ty
-        res = rx * rx + ry * ry
-    # Start on the inner (monotonic) branch: where the map already folds at the first guess
-    # (strong distortion near the image corners), Newton would settle on an outer-branch preimage
-    # (det J < 0) and the point would be reported as having none. Pull such guesses towards the
-    # centre, where the Jacobian is the identity, until it is positive.
-    for _pull in range(60):
-        outer = ~(j11 * j22 - j12 * j12 > 0.0)
-        if not outer.any():
-            break
-        x[outer] *= 0.8
-        y[outer] *= 0.8
-        with np.errstate(all="ignore"):
-            f_o = _distort_with_jacobian(x[outer], y[outer], k8)
-        for buf, val in zip((fx_, fy_, j11, j12, j22), f_o):
-            buf[outer] = val
-    with np.errstate(all="ignore"):
-        rx, ry = fx_ - tx, fy_ - ty
-        res = rx * rx + ry * ry
-    res[~np.isfinite(res)] = np.inf
-    stuck = np.zeros(n, dtype=bool)
-    full = [np.empty(n) for _ in range(6)]                          # x, y, res, j11, j12, j22
-
-    for _ in range(iterations):
-        go = (res > tol_w) & ~stuck
-        n_go = int(np.count_nonzero(go))
-        if n_go == 0:
-            break
-        if n_go < go.size // 2:                                     # retire finished points
-            where = slice(None) if idx is None else idx
-            for buf, val in zip(full, (x, y, res, j11, j12, j22)):
-                buf[where] = val
-            idx = np.flatnonzero(go) if idx is None else idx[go]
-            x, y, rx, ry, res, j11, j12, j22, tx, ty, tol_w = (
-                a[go] for a in (x, y, rx, ry, res, j11, j12, j22, tx, ty, tol_w))
-            stuck = stuck[go]
-            go = np.ones(n_go, dtype=bool)
-        with np.errstate(all="ignore"):
-            det = j11 * j22 - j12 * j12
-            sx = (j12 * ry - j22 * rx) / det                        # Newton step -J^-1 r (J symmetric)
-            sy = (j12 * rx - j11 * ry) / det
-            if n_go < go.size:
-                sx[~go] = 0.0
-                sy[~go] = 0.0
-            xn, yn = x + sx, y + sy
-            fxn, fyn, b11, b12, b22 = _distort_with_jacobian(xn, yn, k8)
-            rxn, ryn = fxn - tx, fyn - ty
-            rn = rxn * rxn + ryn * ryn
-        ok = rn < res                                               # False for NaN as well
-        fail = np.flatnonzero(go & ~ok)
-        t = 1.0
-        for _halving in range(40):                                  # damping: halve failed steps
-            if fail.size == 0:
-                break
-            t *= 0.5
-            with np.errstate(all="ignore"):
-                xs, ys = x[fail] + t * sx[fail], y[fail] + t * sy[fail]
-                fxs, fys, c11, c12, c22 = _distort_with_jacobian(xs, ys, k8)
-                rxs, rys = fxs - tx[fail], fys - ty[fail]
-                rs = rxs * rxs + rys * rys
-            better = rs < res[fail]
-            hit = fail[better]
-            for buf, val in zip((xn, yn, rxn, ryn, b11, b12, b22, rn), (xs, ys, rxs, rys, c11, c12, c22, rs)):
-                buf[hit] = val[better]
-            ok[hit] = True
-            fail = fail[~better]
-        stuck[fail] = True                                          # no descent: at rounding level or stuck
-        for buf, val in zip((x, y, rx, ry, j11, j12, j22, res), (xn, yn, rxn, ryn, b11, b12, b22, rn)):
-            np.copyto(buf, val, where=ok)
-
-    if idx is None:
-        x_all, y_all, res_all, j11_all, j12_all, j22_all = x, y, res, j11, j12, j22
-    else:
-        for buf, val in zip(full, (x, y, res, j11, j12, j22)):
-            buf[idx] = val
-        x_all, y_all, res_all, j11_all, j12_all, j22_all = full
-    det_all = j11_all * j22_all - j12_all * j12_all
-    out = np.stack([x_all, y_all], axis=1)
-    out[~(res_all <= tol_valid) | ~(det_all > 0.0)] = np.nan
-    return out
 
 # ----------------------------------------------------------------------------- projection
 
-def _project_block(x: np.ndarray, y: np.ndarray, z: np.ndarray, intr: Intrinsics,
-                   k8: tuple[float, ...] | None, uv: np.ndarray) -> None:
-    """Pixels of one block of camera-frame columns x, y, z (contiguous (n,); x and y are
-    overwritten) written into ``uv`` (n, 2); NaN where z <= 0."""
+def _project_block(x: _F64, y: _F64, z: _F64, intr: Intrinsics, k8: tuple[float, ...] | None,
+                   uv: _F64) -> None:
+    """Pixels of one block of camera-frame columns x, y, z (contiguous (n,); x and y are used as
+    scratch) written into ``uv`` (n, 2); NaN where z <= 0."""
     with np.errstate(divide="ignore", invalid="ignore"):
         inv_z = np.divide(1.0, z)
         x *= inv_z
         y *= inv_z
     if k8 is not None:
         with np.errstate(over="ignore", invalid="ignore"):
-            _distort_columns_inplace(x, y, k8)
+            x, y = brown_conrady(x, y, k8)
     # u = fx xd + s yd + cx, v = fy yd + cy (x becomes u, y becomes v, then one interleaving copy).
     x *= intr.fx
     if intr.skew:
@@ -597,7 +250,7 @@ def _project_block(x: np.ndarray, y: np.ndarray, z: np.ndarray, intr: Intrinsics
     uv[:, 1] = y
 
 
-def project_points_cam(points_cam: Any, intrinsics: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
+def project_points_cam(points_cam: ArrayLike, intrinsics: Intrinsics) -> tuple[_F64, _F64]:
     """Project camera-frame points (OpenCV axes) to pixels.
 
     Parameters
@@ -615,12 +268,12 @@ def project_points_cam(points_cam: Any, intrinsics: Intrinsics) -> tuple[np.ndar
     z : (N,) float64
         Depth along the optical axis.
     """
-    intr = _check_intrinsics(intrinsics)
-    pts = _check_array(points_cam, "points_cam", 3)
+    intr = check_intrinsics(intrinsics)
+    pts = check_points(points_cam, "points_cam", 3)
     return _project_blocks(pts, None, intr)
 
 
-def project(points_world: Any, T_cam_world: Any, intrinsics: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
+def project(points_world: ArrayLike, T_cam_world: ArrayLike, intrinsics: Intrinsics) -> tuple[_F64, _F64]:
     """Project world points through the extrinsic ``T_cam_world`` and the intrinsics.
 
     ``z (u, v, 1)^T = K d((R P + t) / z)`` with ``T_cam_world = [[R, t], [0, 1]]`` and ``d``
@@ -641,25 +294,24 @@ def project(points_world: Any, T_cam_world: Any, intrinsics: Intrinsics) -> tupl
     z : (N,) float64
         Camera-frame depth along the optical axis.
     """
-    intr = _check_intrinsics(intrinsics)
-    pts = _check_array(points_world, "points_world", 3)
-    T = _check_transform(T_cam_world, "T_cam_world")
+    intr = check_intrinsics(intrinsics)
+    pts = check_points(points_world, "points_world", 3)
+    T = check_4x4(T_cam_world, "T_cam_world")
     if T.shape != (4, 4):
         raise ValueError(f"T_cam_world: must have shape (4, 4), got shape {T.shape}")
     if not np.array_equal(T[3], [0.0, 0.0, 0.0, 1.0]):
-        raise ValueError(f"T_cam_world: bottom row must be [0, 0, 0, 1], got {_fmt(T[3])}")
+        raise ValueError(f"T_cam_world: bottom row must be [0, 0, 0, 1], got {format_value(T[3])}")
     return _project_blocks(pts, T, intr)
 
 
-def _project_blocks(points: np.ndarray, T_cam_world: np.ndarray | None,
-                    intr: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
+def _project_blocks(points: _F64, T_cam_world: _F64 | None, intr: Intrinsics) -> tuple[_F64, _F64]:
     """Blockwise (cache-sized) projection of (N, 3) points; T_cam_world None = camera frame."""
     n = points.shape[0]
     uv = np.empty((n, 2))
     z = np.empty(n)
-    k8 = _distortion8(intr.distortion)
-    for start in range(0, n, _BLOCK):
-        stop = min(n, start + _BLOCK)
+    k8 = coefficients8(intr.distortion)
+    for start in range(0, n, BLOCK):
+        stop = min(n, start + BLOCK)
         if T_cam_world is None:
             cols = np.array(points[start:stop].T)        # (3, n) copy: contiguous x, y, z rows
         else:
@@ -671,14 +323,14 @@ def _project_blocks(points: np.ndarray, T_cam_world: np.ndarray | None,
     return uv, z
 
 
-def unproject(uv: Any, z: Any, intrinsics: Intrinsics) -> np.ndarray:
+def unproject(uv: ArrayLike, z: ArrayLike, intrinsics: Intrinsics) -> _F64:
     """Back-project pixels with depth to camera-frame points (inverse of :func:`project_points_cam`).
 
     Parameters
     ----------
     uv : (N, 2) float64
         Pixel coordinates (integers at pixel centres), distorted if the intrinsics have distortion
-        (undone with :func:`undistort_normalized`).
+        (undone with :func:`pipeline.geometry.distortion.undistort_normalized`).
     z : (N,) float64 or scalar
         Depth along the optical axis (not ray length). Used as given: mask ``z > 0`` (0 = no
         surface) before or after.
@@ -690,14 +342,14 @@ def unproject(uv: Any, z: Any, intrinsics: Intrinsics) -> np.ndarray:
         ``z (x, y, 1)`` with ``(x, y)`` the undistorted normalized coordinates; NaN rows where
         the distortion cannot be inverted.
     """
-    intr = _check_intrinsics(intrinsics)
-    uv = _check_array(uv, "uv", 2)
+    intr = check_intrinsics(intrinsics)
+    uv = check_points(uv, "uv", 2)
     z_arr = np.asarray(z, dtype=np.float64)
     if z_arr.ndim == 0:
         z_arr = np.full(uv.shape[0], float(z_arr))
     if z_arr.shape != (uv.shape[0],):
         raise ValueError(f"z: must have shape ({uv.shape[0]},) to match uv, got shape {z_arr.shape}")
-    _check_finite_array(z_arr, "z")
+    check_finite(z_arr, "z")
     y = (uv[:, 1] - intr.cy) / intr.fy
     x = uv[:, 0] - intr.cx
     if intr.skew:
@@ -713,7 +365,7 @@ def unproject(uv: Any, z: Any, intrinsics: Intrinsics) -> np.ndarray:
     return points_cam
 
 
-def pixel_grid(width: int, height: int) -> np.ndarray:
+def pixel_grid(width: int, height: int) -> _F64:
     """Pixel centres of a ``width x height`` image, row-major like ``depth.reshape(-1)``.
 
     Returns
@@ -728,7 +380,6 @@ def pixel_grid(width: int, height: int) -> np.ndarray:
     uv[:, :, 1] = np.arange(height, dtype=np.float64)[:, None]
     return uv.reshape(-1, 2)
 
-
 # ----------------------------------------------------------------------------- poses
 
 LOOK_AT_SAME_POINT = 1e-12
@@ -737,7 +388,8 @@ LOOK_AT_PARALLEL_SIN = 1e-9
 """|sin| of the angle between viewing direction and up below which a look-at has no defined roll."""
 
 
-def look_at_degeneracy(eye: Any, target: Any, up: Any) -> tuple[np.ndarray, np.ndarray]:
+def look_at_degeneracy(eye: ArrayLike, target: ArrayLike,
+                       up: ArrayLike) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
     """Where :func:`look_at` is undefined: masks ``(same, parallel)`` over the broadcast batch.
 
     ``same``: the target equals the eye (relative to ``max(1, |eye|, |target|)``, ``LOOK_AT_SAME_POINT``);
@@ -765,7 +417,7 @@ def look_at_degeneracy(eye: Any, target: Any, up: Any) -> tuple[np.ndarray, np.n
     return same, parallel
 
 
-def look_at(eye: Any, target: Any, up: Any = (0.0, 0.0, 1.0)) -> np.ndarray:
+def look_at(eye: ArrayLike, target: ArrayLike, up: ArrayLike = (0.0, 0.0, 1.0)) -> _F64:
     """Camera pose looking from ``eye`` at ``target`` (OpenCV axes), upright with respect to ``up``.
 
     Columns of R: z = (target - eye) / |target - eye| (forward), x = z x up / |z x up| (right,
@@ -788,9 +440,9 @@ def look_at(eye: Any, target: Any, up: Any = (0.0, 0.0, 1.0)) -> np.ndarray:
         ``target`` equal to ``eye``, ``up`` zero, or the viewing direction parallel to ``up``
         (``|z x up| < 1e-9 |up|``).
     """
-    eye = _check_vectors(eye, "eye")
-    target = _check_vectors(target, "target")
-    up = _check_vectors(up, "up")
+    eye = check_vectors(eye, "eye")
+    target = check_vectors(target, "target")
+    up = check_vectors(up, "up")
     eye, target, up = np.broadcast_arrays(eye, target, up)
     forward = target - eye
     dist = np.linalg.norm(forward, axis=-1)
@@ -798,12 +450,12 @@ def look_at(eye: Any, target: Any, up: Any = (0.0, 0.0, 1.0)) -> np.ndarray:
     same = same_mask.reshape(-1)
     if same.any():
         i = int(np.argmax(same))
-        raise ValueError(f"target: must differ from eye, got target={_fmt(target.reshape(-1, 3)[i])} "
-                         f"and eye={_fmt(eye.reshape(-1, 3)[i])}")
+        raise ValueError(f"target: must differ from eye, got target={format_value(target.reshape(-1, 3)[i])} "
+                         f"and eye={format_value(eye.reshape(-1, 3)[i])}")
     up_norm = np.linalg.norm(up, axis=-1)
     zero_up = (up_norm == 0.0).reshape(-1)
     if zero_up.any():
-        raise ValueError(f"up: must be non-zero, got {_fmt(up.reshape(-1, 3)[int(np.argmax(zero_up))])}")
+        raise ValueError(f"up: must be non-zero, got {format_value(up.reshape(-1, 3)[int(np.argmax(zero_up))])}")
     z_axis = forward / dist[..., None]
     x_axis = np.cross(z_axis, up / up_norm[..., None])
     x_norm = np.linalg.norm(x_axis, axis=-1)
@@ -811,7 +463,7 @@ def look_at(eye: Any, target: Any, up: Any = (0.0, 0.0, 1.0)) -> np.ndarray:
     if parallel.any():
         i = int(np.argmax(parallel.reshape(-1)))
         raise ValueError(f"up: parallel to the viewing direction target - eye, got up="
-                         f"{_fmt(up.reshape(-1, 3)[i])} and direction {_fmt(z_axis.reshape(-1, 3)[i])}")
+                         f"{format_value(up.reshape(-1, 3)[i])} and direction {format_value(z_axis.reshape(-1, 3)[i])}")
     x_axis /= x_norm[..., None]
     y_axis = np.cross(z_axis, x_axis)
     T = np.zeros(eye.shape[:-1] + (4, 4))

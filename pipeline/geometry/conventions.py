@@ -22,8 +22,10 @@ from functools import lru_cache
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
-from pipeline.geometry.camera import Intrinsics, _check_intrinsics, _check_transform, pixel_grid, unproject
+from pipeline.checks import check_4x4, check_intrinsics
+from pipeline.geometry.camera import Intrinsics, pixel_grid, unproject
 
 __all__ = [
     "GL_FLIP",
@@ -41,13 +43,13 @@ _GL_FLIP_COLUMNS = np.diag(GL_FLIP).copy()   # the same flip as a column scale: 
 
 
 @lru_cache(maxsize=16)
-def _pixel_rays_cached(intrinsics: Intrinsics) -> np.ndarray:
+def _pixel_rays_cached(intrinsics: Intrinsics) -> NDArray[np.float64]:
     rays = unproject(pixel_grid(intrinsics.width, intrinsics.height), 1.0, intrinsics)
     rays.setflags(write=False)
     return rays
 
 
-def pixel_rays(intrinsics: Intrinsics) -> np.ndarray:
+def pixel_rays(intrinsics: Intrinsics) -> NDArray[np.float64]:
     """Rays ``(x, y, 1)`` through every pixel centre of a camera, distortion undone; cached per camera.
 
     Parameters
@@ -59,14 +61,13 @@ def pixel_rays(intrinsics: Intrinsics) -> np.ndarray:
     -------
     rays : (H * W, 3) float64, read-only
         Row-major (``rays[v * W + u]``; ``.reshape(H, W, 3)`` for an image), so that
-        ``points_cam = depth.reshape(-1, 1) * rays``; NaN rows where the distortion has no inverse.
+        ``points_cam = depth.reshape(-1, 1) * rays``. Where the distortion has no inverse (past the
+        fold, :func:`pipeline.geometry.distortion.undistort_normalized`) x and y are NaN (z stays 1).
     """
-    if not isinstance(intrinsics, Intrinsics):
-        raise ValueError(f"intrinsics: must be an Intrinsics, got {type(intrinsics).__name__}")
-    return _pixel_rays_cached(intrinsics)
+    return _pixel_rays_cached(check_intrinsics(intrinsics))
 
 
-def opengl_from_opencv(T_world_cam: Any) -> np.ndarray:
+def opengl_from_opencv(T_world_cam: ArrayLike) -> NDArray[np.float64]:
     """Camera pose in OpenGL/pyrender/nerfstudio axes (+Y up, looking down -Z) from OpenCV axes.
 
     ``T_world_cam_gl = T_world_cam_cv @ diag(1, -1, -1, 1)``: the camera's y and z axes flip;
@@ -80,13 +81,13 @@ def opengl_from_opencv(T_world_cam: Any) -> np.ndarray:
     -------
     T_world_cam_gl : same shape
     """
-    T = _check_transform(T_world_cam, "T_world_cam")
+    T = check_4x4(T_world_cam, "T_world_cam")
     return T * _GL_FLIP_COLUMNS                          # scales columns: exact sign flips
 
 
-def opencv_from_opengl(T_world_cam_gl: Any) -> np.ndarray:
+def opencv_from_opengl(T_world_cam_gl: ArrayLike) -> NDArray[np.float64]:
     """Inverse of :func:`opengl_from_opencv` (the same column flip ``@ diag(1, -1, -1, 1)``)."""
-    T = _check_transform(T_world_cam_gl, "T_world_cam_gl")
+    T = check_4x4(T_world_cam_gl, "T_world_cam_gl")
     return T * _GL_FLIP_COLUMNS
 
 
@@ -97,7 +98,7 @@ def pyrender_camera_params(intrinsics: Intrinsics) -> dict[str, float]:
     only: distortion is applied afterwards by resampling (CONVENTIONS.md); skew cannot be
     represented and raises ValueError.
     """
-    intr = _check_intrinsics(intrinsics)
+    intr = check_intrinsics(intrinsics)
     if intr.skew != 0.0:
         raise ValueError(f"intrinsics.skew: pyrender's IntrinsicsCamera has no skew, got {intr.skew}")
     return {"fx": intr.fx, "fy": intr.fy, "cx": intr.cx + 0.5, "cy": intr.cy + 0.5}
@@ -111,7 +112,7 @@ def nerfstudio_intrinsics(intrinsics: Intrinsics) -> dict[str, Any]:
     nerfstudio's radial polynomial has no rational denominator (its ``k4`` is an r^8 term, not
     OpenCV's), so non-zero k4..k6 raise ValueError, as does skew.
     """
-    intr = _check_intrinsics(intrinsics)
+    intr = check_intrinsics(intrinsics)
     if intr.skew != 0.0:
         raise ValueError(f"intrinsics.skew: nerfstudio has no skew, got {intr.skew}")
     out: dict[str, Any] = {

@@ -17,12 +17,14 @@ from __future__ import annotations
 from functools import reduce
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
-# The validation helpers are shared so that both modules word their errors alike.
+# One wording of errors for every geometry module (pipeline.checks).
 from pipeline.checks import as_array as _as_array
 from pipeline.checks import first_index as _first_index
 from pipeline.checks import format_value as _format_value
 from pipeline.checks import label as _label
+from pipeline.geometry.quaternions import slerp
 from pipeline.geometry.rotations import (
     ORTHONORMALITY_TOLERANCE,
     _rotation_failure,
@@ -31,7 +33,6 @@ from pipeline.geometry.rotations import (
     matrix_from_rotvec,
     quaternion_from_matrix,
     rotvec_from_matrix,
-    slerp,
     so3_left_jacobian,
     so3_left_jacobian_inverse,
 )
@@ -60,7 +61,7 @@ _LAST_ROW_TOLERANCE = 1e-12
 # Validation
 # --------------------------------------------------------------------------------------------
 
-def check_affine_transform(T, name: str = "T") -> np.ndarray:
+def check_affine_transform(T: ArrayLike, name: str = "T") -> NDArray[np.float64]:
     """Validate homogeneous affine matrices: shape (..., 4, 4), finite, last row (0, 0, 0, 1).
 
     Parameters
@@ -84,7 +85,8 @@ def check_affine_transform(T, name: str = "T") -> np.ndarray:
     return T
 
 
-def check_rigid_transform(T, name: str = "T", *, tol: float = ORTHONORMALITY_TOLERANCE) -> np.ndarray:
+def check_rigid_transform(T: ArrayLike, name: str = "T", *,
+                          tol: float = ORTHONORMALITY_TOLERANCE) -> NDArray[np.float64]:
     """Validate rigid transforms ``[[R, t], [0, 1]]``.
 
     Parameters
@@ -117,7 +119,8 @@ def check_rigid_transform(T, name: str = "T", *, tol: float = ORTHONORMALITY_TOL
     return T
 
 
-def check_sim3_transform(T, name: str = "T", *, tol: float = ORTHONORMALITY_TOLERANCE) -> np.ndarray:
+def check_sim3_transform(T: ArrayLike, name: str = "T", *,
+                         tol: float = ORTHONORMALITY_TOLERANCE) -> NDArray[np.float64]:
     """Validate similarity transforms ``[[s R, t], [0, 1]]`` with s > 0.
 
     Parameters
@@ -151,11 +154,11 @@ def check_sim3_transform(T, name: str = "T", *, tol: float = ORTHONORMALITY_TOLE
     return T
 
 
-def _blocks(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _blocks(T: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     return T[..., :3, :3], T[..., :3, 3]
 
 
-def _assemble(A: np.ndarray, t: np.ndarray) -> np.ndarray:
+def _assemble(A: NDArray[np.float64], t: NDArray[np.float64]) -> NDArray[np.float64]:
     shape = np.broadcast_shapes(A.shape[:-2], t.shape[:-1])
     T = np.zeros(shape + (4, 4))
     T[..., :3, :3] = A
@@ -168,7 +171,7 @@ def _assemble(A: np.ndarray, t: np.ndarray) -> np.ndarray:
 # Build, invert, compose, apply
 # --------------------------------------------------------------------------------------------
 
-def transform_from(R, t) -> np.ndarray:
+def transform_from(R: ArrayLike, t: ArrayLike) -> NDArray[np.float64]:
     """Rigid transform ``[[R, t], [0, 1]]``.
 
     Parameters
@@ -187,7 +190,7 @@ def transform_from(R, t) -> np.ndarray:
     return _assemble(R, t)
 
 
-def sim3_from(R, t, s) -> np.ndarray:
+def sim3_from(R: ArrayLike, t: ArrayLike, s: ArrayLike) -> NDArray[np.float64]:
     """Similarity transform ``[[s R, t], [0, 1]]``: ``p_a = s R p_b + t``.
 
     Parameters
@@ -213,7 +216,7 @@ def sim3_from(R, t, s) -> np.ndarray:
     return _assemble(s[..., None, None] * R, t)
 
 
-def sim3_scale(T) -> np.ndarray:
+def sim3_scale(T: ArrayLike) -> NDArray[np.float64]:
     """Scale s of similarity transforms ``[[s R, t], [0, 1]]`` (``cbrt(det(s R))``).
 
     Parameters
@@ -228,7 +231,7 @@ def sim3_scale(T) -> np.ndarray:
     return np.cbrt(np.linalg.det(T[..., :3, :3]))
 
 
-def invert_transform(T) -> np.ndarray:
+def invert_transform(T: ArrayLike) -> NDArray[np.float64]:
     """Inverse of rigid transforms by blocks: ``[[R^T, -R^T t], [0, 1]]`` (``T_b_a`` from ``T_a_b``).
 
     Exact to rounding, unlike a general ``np.linalg.inv``.
@@ -248,7 +251,7 @@ def invert_transform(T) -> np.ndarray:
     return _assemble(Rt, -(Rt @ t[..., None])[..., 0])
 
 
-def invert_sim3(T) -> np.ndarray:
+def invert_sim3(T: ArrayLike) -> NDArray[np.float64]:
     """Inverse of similarity transforms: ``[[R^T / s, -R^T t / s], [0, 1]]``.
 
     Parameters
@@ -267,7 +270,7 @@ def invert_sim3(T) -> np.ndarray:
     return _assemble(A_inv, -(A_inv @ t[..., None])[..., 0])
 
 
-def compose(*Ts) -> np.ndarray:
+def compose(*Ts: ArrayLike) -> NDArray[np.float64]:
     """Matrix product left to right: ``compose(T_a_b, T_b_c, T_c_d) = T_a_d``.
 
     Works for rigid, similarity and affine transforms alike; batches broadcast.
@@ -287,7 +290,7 @@ def compose(*Ts) -> np.ndarray:
     return reduce(np.matmul, mats)
 
 
-def transform_points(T, points) -> np.ndarray:
+def transform_points(T: ArrayLike, points: ArrayLike) -> NDArray[np.float64]:
     """Apply transforms to points: ``p_a = A p_b + t`` (rigid, similarity or affine T).
 
     Parameters
@@ -314,7 +317,7 @@ def transform_points(T, points) -> np.ndarray:
 # Exponential and logarithm maps
 # --------------------------------------------------------------------------------------------
 
-def se3_exp(xi) -> np.ndarray:
+def se3_exp(xi: ArrayLike) -> NDArray[np.float64]:
     """Exponential map se(3) -> SE(3) of twists ``ξ = (ρ, φ)`` (translation first).
 
     ``exp(ξ^) = [[exp([φ]x), J(φ) ρ], [0, 1]]``, R by Rodrigues and J the left Jacobian of SO(3)
@@ -335,7 +338,7 @@ def se3_exp(xi) -> np.ndarray:
     return _assemble(matrix_from_rotvec(phi), t)
 
 
-def se3_log(T) -> np.ndarray:
+def se3_log(T: ArrayLike) -> NDArray[np.float64]:
     """Logarithm map SE(3) -> se(3): twists ``ξ = (ρ, φ)`` with ``φ = log(R)`` and ``ρ = J(φ)^-1 t``.
 
     The rotation angle is in [0, π] (``rotvec_from_matrix``: robust at 0 and π); at exactly π
@@ -361,7 +364,7 @@ def se3_log(T) -> np.ndarray:
 # Interpolation
 # --------------------------------------------------------------------------------------------
 
-def interpolate_transforms(T0, T1, t) -> np.ndarray:
+def interpolate_transforms(T0: ArrayLike, T1: ArrayLike, t: ArrayLike) -> NDArray[np.float64]:
     """Interpolate rigid transforms: slerp of the rotations (short arc), lerp of the translations.
 
     ``R(t) = slerp(q0, q1, t)``, ``p(t) = (1 - t) p0 + t p1`` (exact at both ends). This is the

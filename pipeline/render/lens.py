@@ -11,7 +11,7 @@ rendered directly. CONVENTIONS.md's recipe, in three steps:
 2. :func:`distortion_maps` -- the inverse rectification map: for every distorted pixel centre
    ``(u, v)``, the position in the pinhole render that sees the same ray,
    ``K_render undistort(K^-1 (u, v))`` (what ``cv2.initInverseRectificationMap(K, dist, I, K_render)``
-   computes). We compute it with :func:`pipeline.geometry.camera.undistort_normalized` (damped Newton,
+   computes). We compute it with :func:`pipeline.geometry.distortion.undistort_normalized` (damped Newton,
    converged to ~1e-15) instead of calling OpenCV: OpenCV undistorts with a fixed-point iteration
    whose error is 5e-4 px at k1 = -0.1 but 0.5 px at k1 = -0.28 and 1.2 px for the TUM fr1 depth
    camera's coefficients (measured on 640x480, f = 525) -- too coarse for ground truth. The tests
@@ -51,11 +51,11 @@ from pipeline.errors import CamloopError
 from pipeline.geometry.camera import (
     MAX_IMAGE_SIDE,
     Intrinsics,
-    distort_normalized,
     pixel_grid,
     project_points_cam,
     unproject,
 )
+from pipeline.geometry.distortion import distort_normalized
 
 __all__ = [
     "LensResampler",
@@ -110,7 +110,7 @@ def check_distortion_folds(intrinsics: Intrinsics, samples_per_ray: int = _FOLD_
     Two tests, on the normalized plane (``(x, y) = (X / Z, Y / Z)``):
 
     1. every border pixel centre has an undistorted preimage on the model's inner branch
-       (:func:`pipeline.geometry.camera.undistort_normalized` is not NaN): otherwise the image reaches past
+       (:func:`pipeline.geometry.distortion.undistort_normalized` is not NaN): otherwise the image reaches past
        the radius where the polynomial turns back;
     2. along the segment from the centre to each border pixel's preimage (``samples_per_ray``
        points), the Jacobian determinant of the distortion map stays > 0 (central differences).

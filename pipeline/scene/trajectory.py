@@ -29,7 +29,8 @@ import numpy as np
 
 from pipeline.geometry.camera import look_at as _look_at
 from pipeline.geometry.camera import look_at_degeneracy
-from pipeline.geometry.rotations import canonical_quaternion, matrix_from_quaternion, quaternion_from_matrix, slerp
+from pipeline.geometry.quaternions import canonical_quaternion, slerp
+from pipeline.geometry.rotations import matrix_from_quaternion, quaternion_from_matrix
 from pipeline.geometry.transforms import transform_from
 
 __all__ = [
