@@ -19,10 +19,10 @@ from pipeline.geometry.camera import (
     project_points_cam,
     unproject,
 )
-from pipeline.geometry.distortion import BLOCK, distort_normalized
+from pipeline.geometry.distortion import BLOCK, distort_normalized  # the kernels work in blocks of BLOCK points
 
 HYP = settings(max_examples=40, deadline=None)
-# The kernels work in blocks of BLOCK points: tests cross their boundaries.
+
 
 # ----------------------------------------------------------------------------- projection vs OpenCV
 

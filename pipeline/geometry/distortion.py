@@ -41,7 +41,7 @@ BLOCK = 32768
 temporaries (256 kB each) stay in cache, where whole 1e6-point columns stream from memory."""
 
 _F64 = NDArray[np.float64]
-_K8 = tuple[float, float, float, float, float, float, float, float]
+_K8 = tuple[float, ...]  # the 8 OpenCV coefficients (k1, k2, p1, p2, k3, k4, k5, k6)
 
 
 def check_distortion(distortion: Any, name: str = "distortion") -> tuple[float, ...] | None:
@@ -76,7 +76,7 @@ def coefficients8(distortion: Any) -> _K8 | None:
     coeffs = check_distortion(distortion)
     if coeffs is None:
         return None
-    return coeffs + (0.0,) * (8 - len(coeffs))  # type: ignore[return-value]
+    return coeffs + (0.0,) * (8 - len(coeffs))
 
 
 def brown_conrady(x: _F64, y: _F64, k8: _K8, jacobian: bool = False) -> tuple[_F64, ...]:
