@@ -21,8 +21,9 @@ from hypothesis import strategies as st
 from pipeline.cli.main import main
 from pipeline.errors import CamloopError
 from pipeline.formats.ply import read_ply, write_ply
-from pipeline.geometry.camera import Intrinsics, distort_normalized, look_at
+from pipeline.geometry.camera import Intrinsics, look_at
 from pipeline.geometry.conventions import pixel_rays
+from pipeline.geometry.distortion import distort_normalized
 from pipeline.reconstruct import (
     PointAccumulator,
     ReconstructOptions,

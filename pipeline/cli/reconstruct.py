@@ -2,6 +2,7 @@
 TSDF mesh in SEQ_DIR/reconstruction/, and measure them against the source scene when it is known."""
 from __future__ import annotations
 
+import argparse
 import sys
 
 from pipeline.reconstruct.options import DEFAULT_TAU_VOXELS, LAYOUTS, METHODS, ReconstructOptions
