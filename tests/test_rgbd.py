@@ -352,7 +352,7 @@ def test_render_job_writes_raw_aligned_and_ground_truth_depth_and_resumes_to_the
     assert camera["noise"]["seed"] == 7 and camera["noise"]["preset"] == "kinect_v1"
     assert camera["noise"]["models"]["axial"] == {"a": 0.0012, "b": 0.0019, "z0": 0.4, "c": 0.0001}
     seq = read_sequence(a)
-    assert seq.depth_sensor.width == 80 and seq.T_color_depth[0, 3] == -0.025
+    assert seq.depth_rig.depth.width == 80 and seq.depth_rig.T_color_depth[0, 3] == -0.025
     assert len(seq.depth_gt_paths) == len(seq.depth_raw_paths) == 3
     manifest = json.loads((a / "manifest.json").read_text())
     assert "depth_raw/000002.png" in manifest["files"] and "depth_gt/000002.png" in manifest["files"]

@@ -11,10 +11,31 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import fields
+from typing import Any
 
-from pipeline.compare.check import Tolerances
+from pipeline.compare.figures import figure_text
+from pipeline.compare.options import CompareOptions, Tolerances
+from pipeline.compare.raycast import BACKENDS
+from pipeline.errors import CamloopError
+from pipeline.render.renderer import DEFAULT_ZFAR, DEFAULT_ZNEAR
 
-# Option -> Tolerances field; help strings carry the default.
+# Option -> CompareOptions field, argparse keywords; the default is the field's, appended to the help.
+_RUN_OPTIONS: tuple[tuple[str, str, dict[str, Any]], ...] = (
+    ("--scene", "scene", {"metavar": "PATH",
+                          "help": "scene file to compare against (default: manifest.json's scene_file)"}),
+    ("--out", "out_dir", {"metavar": "DIR", "help": "report folder (default SEQ_DIR/compare)"}),
+    ("--pictures", "pictures", {"type": int, "metavar": "N",
+                                "help": "frames that get a picture, spread evenly; the worst failing frame is added"}),
+    ("--points", "points", {"type": int, "metavar": "N", "help": "surface points projected per frame"}),
+    ("--backend", "backend", {"choices": BACKENDS,
+                              "help": "ray casting: embree (embreex) or trimesh's pure numpy intersector"}),
+    ("--seed", "seed", {"type": int, "metavar": "N", "help": "seed of the surface point sampling"}),
+)
+
+# Option -> Tolerances field, help text (the default is appended).
 _TOLERANCE_OPTIONS = (
     ("--depth-median-mm", "depth_median_mm", "max per-frame median of |dz| beyond the error budget, mm"),
     ("--depth-p99-mm", "depth_p99_mm", "max per-frame p99 of |dz| beyond the error budget (edge pixels left out), mm"),
@@ -29,58 +50,71 @@ _TOLERANCE_OPTIONS = (
     ("--znear", "znear_m", "the renderer's near plane, m (24-bit depth-buffer term of the budget)"),
     ("--zfar", "zfar_m", "the renderer's far plane, m"),
 )
+# Tolerances whose default (None) is read from the sequence.
+_FROM_SEQUENCE = {
+    "position_px": "0.5 for a camloop render with lens distortion, else 0",
+    "znear_m": f"manifest.json's renderer record, else {DEFAULT_ZNEAR:g}",
+    "zfar_m": f"manifest.json's renderer record, else {DEFAULT_ZFAR:g}",
+}
+_FLAGS = {attr: flag for flag, attr, _ in _RUN_OPTIONS + _TOLERANCE_OPTIONS}
+
+
+def _with_default(text: str, default: Any) -> str:
+    if default is None:
+        return text
+    return f"{text} (default {default:g})" if isinstance(default, float) else f"{text} (default {default})"
 
 
 def register(sub) -> None:
     parser = sub.add_parser("compare", help="check a sequence against the camera model (projected vs rendered)",
                             description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("seq_dir", metavar="SEQ_DIR", help="sequence folder (camloop render output)")
-    parser.add_argument("--scene", help="scene file to compare against (default: manifest.json's scene_file)")
-    parser.add_argument("--out", help="report folder (default SEQ_DIR/compare)")
-    parser.add_argument("--pictures", type=int, default=3,
-                        help="frames that get a picture, spread evenly; the worst failing frame is added (default 3)")
-    parser.add_argument("--points", type=int, default=20000,
-                        help="surface points projected per frame (default 20000)")
-    parser.add_argument("--backend", default="auto", choices=("auto", "embree", "trimesh"),
-                        help="ray casting: embree (embreex) or trimesh's pure numpy intersector (default auto)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the surface point sampling (default 0)")
+    defaults = CompareOptions()
+    for flag, attr, kwargs in _RUN_OPTIONS:
+        default = getattr(defaults, attr)
+        parser.add_argument(flag, dest=attr, default=default,
+                            **{**kwargs, "help": _with_default(kwargs["help"], default)})
     group = parser.add_argument_group("tolerances (the verdict's thresholds)")
-    defaults = Tolerances()
     for flag, attr, text in _TOLERANCE_OPTIONS:
-        group.add_argument(flag, dest=attr, type=float, default=getattr(defaults, attr),
-                           help=f"{text} (default {getattr(defaults, attr):g})")
+        default = getattr(defaults.tolerances, attr)
+        shown = f"{text} (default {_FROM_SEQUENCE[attr]})" if default is None else _with_default(text, default)
+        group.add_argument(flag, dest=attr, type=float, default=default, metavar="X", help=shown)
     parser.add_argument("--quiet", action="store_true", help="print nothing but errors")
     parser.set_defaults(func=run)
 
 
-def run(args) -> int:
-    from pipeline.compare.check import compare_sequence
-    from pipeline.errors import CamloopError
+def options_from_args(args: argparse.Namespace) -> CompareOptions:
+    """The CompareOptions of the parsed command line (CamloopError naming the option)."""
+    with _named_by_option():
+        tolerances = Tolerances(**{f.name: getattr(args, f.name) for f in fields(Tolerances) if f.name in _FLAGS})
+        return CompareOptions(**{attr: getattr(args, attr) for _, attr, _ in _RUN_OPTIONS},
+                              progress=not args.quiet, tolerances=tolerances)
 
+
+@contextmanager
+def _named_by_option() -> Iterator[None]:
+    """Re-raise a CamloopError about an option's field as one about the option (``--iou-min``)."""
     try:
-        tol = Tolerances(**{attr: getattr(args, attr) for _, attr, _ in _TOLERANCE_OPTIONS})
+        yield
     except CamloopError as err:
-        flag = next((f for f, a, _ in _TOLERANCE_OPTIONS if a == err.field), err.field)
-        raise CamloopError(err.message, field=flag) from None
-    report = compare_sequence(args.seq_dir, scene=args.scene, tolerances=tol, pictures=args.pictures,
-                              points=args.points, backend=args.backend, out_dir=args.out, seed=args.seed,
-                              progress=not args.quiet)
+        if err.file is None and err.field in _FLAGS:
+            raise CamloopError(err.message, field=_FLAGS[err.field]) from None
+        raise
+
+
+def run(args: argparse.Namespace) -> int:
+    from pipeline.compare.check import compare_sequence
+
+    options = options_from_args(args)
+    with _named_by_option():
+        report = compare_sequence(args.seq_dir, options)
     if not args.quiet:
         s = report.summary
-        verdict = "agrees" if report.agrees else "DISAGREES"
-        print(f"camloop compare: {verdict} ({s['frames_ok']}/{s['frames']} frames): "
-              f"p99 |dz| <= {_mm(s['depth_p99_mm']['max'])}, IoU >= {_f(s['iou']['min'])}, "
-              f"displacement ({_f(s['displacement_px']['du_px'], '+.4f')}, "
-              f"{_f(s['displacement_px']['dv_px'], '+.4f')}) px", file=sys.stderr)
+        print(f"camloop compare: {'agrees' if report.agrees else 'DISAGREES'} ({s.frames_ok}/{s.frames} frames): "
+              f"p99 |dz| <= {figure_text(s.depth_p99_mm.max, '.3f', ' mm')}, IoU >= {figure_text(s.iou.min)}, "
+              f"displacement ({figure_text(s.displacement_px.du_px, '+.4f')}, "
+              f"{figure_text(s.displacement_px.dv_px, '+.4f')}) px", file=sys.stderr)
         for reason in report.reasons:
             print(f"  - {reason}", file=sys.stderr)
         print(f"camloop: wrote {report.out_dir / 'report.md'}", file=sys.stderr)
     return 0 if report.agrees else 1
-
-
-def _mm(x) -> str:
-    return "n/a" if x is None else f"{x:.3f} mm"
-
-
-def _f(x, spec: str = ".5f") -> str:
-    return "n/a" if x is None else f"{x:{spec}}"

@@ -23,11 +23,13 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.compare.figures import DepthStats, ErrorStats, PointsFigures, ShiftFigures, SilhouetteStats
 from pipeline.geometry.camera import project
 from pipeline.geometry.transforms import invert_transform
 from pipeline.render.noise import depth_edges
 
 __all__ = [
+    "PointsCheck",
     "ShiftEstimate",
     "depth_budget",
     "depth_gradient_norm",
@@ -52,12 +54,12 @@ def _check_pair(z_analytic: Any, z_rendered: Any) -> tuple[np.ndarray, np.ndarra
     return za, zr
 
 
-def _stats_mm(values_m: np.ndarray) -> dict[str, float | int | None]:
+def _stats_mm(values_m: np.ndarray) -> ErrorStats:
     """median / p99 / max of |values| in mm (None when empty) and the count."""
     if values_m.size == 0:
-        return {"count": 0, "median_mm": None, "p99_mm": None, "max_mm": None}
+        return ErrorStats(count=0, median_mm=None, p99_mm=None, max_mm=None)
     med, p99, mx = np.percentile(np.abs(values_m), [50, 99, 100]) * MM
-    return {"count": int(values_m.size), "median_mm": float(med), "p99_mm": float(p99), "max_mm": float(mx)}
+    return ErrorStats(count=int(values_m.size), median_mm=float(med), p99_mm=float(p99), max_mm=float(mx))
 
 
 # --------------------------------------------------------------------------------------------- edges
@@ -105,8 +107,6 @@ def edge_pixels(caster, T_world_cam: Any, z_analytic: np.ndarray, candidates: np
     rows, cols = np.nonzero(cand)
     if rows.size == 0:
         return edge
-    from pipeline.compare.raycast import ray_directions_cam
-
     if face_analytic is not None and eps_px < 1.0:
         rows, cols = _next_to_discontinuity(caster, T_world_cam, za, np.asarray(face_analytic), rows, cols, step_m)
         if rows.size == 0:
@@ -122,7 +122,7 @@ def edge_pixels(caster, T_world_cam: Any, z_analytic: np.ndarray, candidates: np
     disagree = hit_j != hit_c
     both = np.nonzero(hit_c & hit_j)
     if both[0].size:
-        dirs_c, _ = ray_directions_cam(uv[both[0]], caster.intrinsics)
+        dirs_c = caster.dirs_cam[rows[both[0]] * za.shape[1] + cols[both[0]]]   # the centre rays
         z_on_plane = caster.plane_depth(T_world_cam, face_j[both], dirs_c)
         with np.errstate(invalid="ignore"):
             disagree[both] = ~(np.abs(z_on_plane - z_c[both[0]]) <= step_m)
@@ -133,12 +133,9 @@ def edge_pixels(caster, T_world_cam: Any, z_analytic: np.ndarray, candidates: np
 def _next_to_discontinuity(caster, T_world_cam, za, face, rows, cols, step_m):
     """The (rows, cols) with a 4-neighbour that misses where they hit (or the reverse), or whose
     triangle's plane the pixel's own ray meets more than ``step_m`` from its hit."""
-    from pipeline.compare.raycast import ray_directions_cam
-
     h, w = za.shape
     keep = np.zeros(rows.size, dtype=bool)
     z_c = za[rows, cols]
-    dirs_c = None
     for dr, dc in ((0, 1), (0, -1), (1, 0), (-1, 0)):
         rn, cn = rows + dr, cols + dc
         inside = (rn >= 0) & (rn < h) & (cn >= 0) & (cn < w)
@@ -147,9 +144,8 @@ def _next_to_discontinuity(caster, T_world_cam, za, face, rows, cols, step_m):
         keep |= inside & ((z_n > 0) != (z_c > 0))
         both = np.flatnonzero(inside & (z_n > 0) & (z_c > 0) & (face[rn, cn] != face[rows, cols]) & ~keep)
         if both.size:
-            if dirs_c is None:
-                dirs_c, _ = ray_directions_cam(np.stack([cols, rows], axis=1).astype(np.float64), caster.intrinsics)
-            z_plane = caster.plane_depth(T_world_cam, face[rn[both], cn[both]], dirs_c[both])
+            dirs_c = caster.dirs_cam[rows[both] * w + cols[both]]
+            z_plane = caster.plane_depth(T_world_cam, face[rn[both], cn[both]], dirs_c)
             with np.errstate(invalid="ignore"):
                 keep[both] |= ~(np.abs(z_plane - z_c[both]) <= step_m)
     return rows[keep], cols[keep]
@@ -217,7 +213,7 @@ def depth_budget(z_analytic: Any, depth_scale: float, znear: float, zfar: float,
 
 
 def depth_statistics(z_analytic: Any, z_rendered: Any, exclude: Any | None = None,
-                     budget: Any | None = None) -> dict[str, Any]:
+                     budget: Any | None = None) -> DepthStats:
     """|z_rendered - z_analytic| where both see a surface.
 
     Parameters
@@ -231,33 +227,35 @@ def depth_statistics(z_analytic: Any, z_rendered: Any, exclude: Any | None = Non
 
     Returns
     -------
-    dict
+    DepthStats
         ``count, median_mm, p99_mm, max_mm`` over both-see pixels not excluded, ``max_all_mm`` over
         every both-see pixel, ``ratio_median``: median of ``z_rendered / z_analytic`` (1 for a
         correct render; ``|d_cam|`` > 1 if the renderer wrote distance along the ray) and, with a
         budget, ``excess_median_mm, excess_p99_mm`` of ``max(|dz| - budget, 0)``, ``over_budget``
-        (pixels beyond it) and ``budget_p99_mm``.
+        (pixels beyond it) and ``budget_p99_mm`` (None without a budget).
     """
     za, zr = _check_pair(z_analytic, z_rendered)
     both = (za > 0) & (zr > 0)
     keep = both if exclude is None else both & ~np.asarray(exclude, dtype=bool)
     dz = zr[keep] - za[keep]
-    out = _stats_mm(dz)
-    out["max_all_mm"] = float(np.abs(zr[both] - za[both]).max() * MM) if both.any() else None
-    out["ratio_median"] = float(np.median(zr[keep] / za[keep])) if keep.any() else None
+    stats = _stats_mm(dz)
+    excess_figures: dict[str, Any] = {}
     if budget is not None:
         b = np.broadcast_to(np.asarray(budget, dtype=np.float64), za.shape)[keep]
         excess = np.maximum(np.abs(dz) - b, 0.0)
         empty = excess.size == 0
         med, p99 = (None, None) if empty else np.percentile(excess, [50, 99]) * MM
-        out["excess_median_mm"] = None if empty else float(med)
-        out["excess_p99_mm"] = None if empty else float(p99)
-        out["over_budget"] = int(np.count_nonzero(excess > 0))
-        out["budget_p99_mm"] = None if empty else float(np.percentile(b, 99) * MM)
-    return out
+        excess_figures = {"excess_median_mm": None if empty else float(med),
+                          "excess_p99_mm": None if empty else float(p99),
+                          "over_budget": int(np.count_nonzero(excess > 0)),
+                          "budget_p99_mm": None if empty else float(np.percentile(b, 99) * MM)}
+    return DepthStats(count=stats.count, median_mm=stats.median_mm, p99_mm=stats.p99_mm, max_mm=stats.max_mm,
+                      max_all_mm=float(np.abs(zr[both] - za[both]).max() * MM) if both.any() else None,
+                      ratio_median=float(np.median(zr[keep] / za[keep])) if keep.any() else None,
+                      **excess_figures)
 
 
-def silhouette_statistics(z_analytic: Any, z_rendered: Any, edge: Any | None = None) -> dict[str, Any]:
+def silhouette_statistics(z_analytic: Any, z_rendered: Any, edge: Any | None = None) -> SilhouetteStats:
     """Agreement of the two images on *where* there is a surface.
 
     Parameters
@@ -269,7 +267,7 @@ def silhouette_statistics(z_analytic: Any, z_rendered: Any, edge: Any | None = N
 
     Returns
     -------
-    dict
+    SilhouetteStats
         ``iou_all`` (every pixel) and ``iou`` (edge pixels left out): intersection over union of
         the two hit masks, 1.0 when both are empty; ``only_analytic``, ``only_rendered`` (pixels
         where only one sees a surface) and, of those, ``only_one_on_edge``; ``analytic_pixels``,
@@ -284,15 +282,15 @@ def silhouette_statistics(z_analytic: Any, z_rendered: Any, edge: Any | None = N
         return 1.0 if union == 0 else np.count_nonzero(ha & hr & mask) / union
 
     only = ha != hr
-    return {
-        "iou": float(iou(~e)),
-        "iou_all": float(iou(np.ones_like(ha))),
-        "only_analytic": int(np.count_nonzero(ha & ~hr)),
-        "only_rendered": int(np.count_nonzero(hr & ~ha)),
-        "only_one_on_edge": int(np.count_nonzero(only & e)),
-        "analytic_pixels": int(np.count_nonzero(ha)),
-        "rendered_pixels": int(np.count_nonzero(hr)),
-    }
+    return SilhouetteStats(
+        iou=float(iou(~e)),
+        iou_all=float(iou(np.ones_like(ha))),
+        only_analytic=int(np.count_nonzero(ha & ~hr)),
+        only_rendered=int(np.count_nonzero(hr & ~ha)),
+        only_one_on_edge=int(np.count_nonzero(only & e)),
+        analytic_pixels=int(np.count_nonzero(ha)),
+        rendered_pixels=int(np.count_nonzero(hr)),
+    )
 
 
 # --------------------------------------------------------------------------------------------- shift
@@ -325,12 +323,13 @@ class ShiftEstimate:
     rhs: np.ndarray
     sse: float
 
-    def to_dict(self) -> dict[str, Any]:
+    def figures(self) -> ShiftFigures:
+        """The reported figures (None for a component that is not observable)."""
         def num(x: float) -> float | None:
             return float(x) if np.isfinite(x) else None
 
-        return {"du_px": num(self.displacement[0]), "dv_px": num(self.displacement[1]),
-                "stderr_u_px": num(self.stderr[0]), "stderr_v_px": num(self.stderr[1]), "pixels": self.pixels}
+        return ShiftFigures(du_px=num(self.displacement[0]), dv_px=num(self.displacement[1]),
+                            stderr_u_px=num(self.stderr[0]), stderr_v_px=num(self.stderr[1]), pixels=self.pixels)
 
 
 def _solve_shift(normal: np.ndarray, rhs: np.ndarray, sse: float, n: int, max_stderr: float) -> ShiftEstimate:
@@ -425,7 +424,7 @@ def estimate_image_shift(z_analytic: Any, z_rendered: Any, exclude: Any | None =
     def fit(k: np.ndarray | slice) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         # Normal equations of the 2-parameter least squares (J^T J s = J^T r), summed directly.
         a, b, y = ju[k], jv[k], res[k]
-        # einsum, not BLAS dot: OpenBLAS threads crawl on a busy machine for vectors this size.
+        # einsum, not BLAS dot: no thread start-up for a handful of dot products per frame.
         ab = np.einsum("i,i->", a, b)
         normal = np.array([[np.einsum("i,i->", a, a), ab], [ab, np.einsum("i,i->", b, b)]])
         rhs = np.array([np.einsum("i,i->", a, y), np.einsum("i,i->", b, y)])
@@ -526,9 +525,36 @@ def _near_depth_edge(z: np.ndarray, radius_px: int, ratio: float = 0.05) -> np.n
     return binary_dilation(edge, iterations=radius_px) if radius_px > 0 else edge
 
 
+@dataclass(frozen=True)
+class PointsCheck:
+    """:func:`points_check`'s result: the figures and, over the M points inside the image, the arrays.
+
+    Attributes
+    ----------
+    figures : PointsFigures
+    uv : (M, 2) float64
+        Projected pixel positions.
+    z : (M,) float64
+        Projected depth.
+    z_sampled : (M,) float64
+        The PNG at ``uv`` (bilinear in 1/z, NaN across edges).
+    seen, visible, occluded, in_front : (M,) bool
+        Seen by the camera model; of those, what the PNG's z-test says.
+    """
+
+    figures: PointsFigures
+    uv: np.ndarray
+    z: np.ndarray
+    z_sampled: np.ndarray
+    seen: np.ndarray
+    visible: np.ndarray
+    occluded: np.ndarray
+    in_front: np.ndarray
+
+
 def points_check(points_world: Any, T_world_cam: Any, intrinsics, z_rendered: Any, z_analytic: Any,
                  visibility_m: float = 0.01, agree_m: float = 1e-4, budget: Any | None = None,
-                 edge_px: float = 0.0) -> dict[str, Any]:
+                 edge_px: float = 0.0) -> PointsCheck:
     """Project surface points with ``pipeline.geometry.camera.project`` and z-test them against a depth PNG.
 
     A point is *seen by the model* when its projected z agrees (within ``agree_m``) with the ray-cast
@@ -561,12 +587,11 @@ def points_check(points_world: Any, T_world_cam: Any, intrinsics, z_rendered: An
 
     Returns
     -------
-    dict
-        Arrays over the M points inside the image: ``uv (M, 2)``, ``z (M,)``, ``z_sampled (M,)``
-        (PNG, bilinear in 1/z, NaN across edges), ``seen (M,)`` (by the model), ``visible``,
-        ``occluded``, ``in_front`` (subsets of ``seen``); counts ``in_image, seen, n_visible,
-        n_occluded, n_in_front``; ``recall = n_visible / seen`` (None if nothing is seen);
-        ``residual``: median / p99 / max of ``|z - z_png(u, v)|`` over visible points, mm.
+    PointsCheck
+        The arrays over the M points inside the image and the figures: counts ``in_image,
+        seen_count, n_visible, n_occluded, n_in_front``; ``recall = n_visible / seen_count`` (None if
+        nothing is seen); ``residual``: median / p99 / max of ``|z - z_png(u, v)|`` over visible
+        points, mm.
     """
     zr = np.asarray(z_rendered, dtype=np.float64)
     za = np.asarray(z_analytic, dtype=np.float64)
@@ -600,13 +625,12 @@ def points_check(points_world: Any, T_world_cam: Any, intrinsics, z_rendered: An
     if budget is not None and visible.any():
         ex = np.maximum(np.abs(diff[visible]) - b[visible], 0.0)
         excess = float(np.percentile(ex, 99) * MM)
-    return {
-        "uv": uv, "z": z, "z_sampled": zr_s, "seen": seen, "visible": visible, "occluded": occluded,
-        "in_front": in_front, "in_image": int(len(z)), "seen_count": n_seen, "n_visible": int(visible.sum()),
-        "n_occluded": int(occluded.sum()), "n_in_front": int(in_front.sum()),
-        "recall": float(visible.sum() / n_seen) if n_seen else None,
-        "residual": _stats_mm(diff[visible]), "residual_excess_p99_mm": excess,
-    }
+    figures = PointsFigures(
+        in_image=int(len(z)), seen_count=n_seen, n_visible=int(visible.sum()), n_occluded=int(occluded.sum()),
+        n_in_front=int(in_front.sum()), recall=float(visible.sum() / n_seen) if n_seen else None,
+        residual=_stats_mm(diff[visible]), residual_excess_p99_mm=excess)
+    return PointsCheck(figures=figures, uv=uv, z=z, z_sampled=zr_s, seen=seen, visible=visible, occluded=occluded,
+                       in_front=in_front)
 
 
 def splat_depth(uv: Any, z: Any, width: int, height: int) -> np.ndarray:

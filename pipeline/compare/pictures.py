@@ -10,8 +10,16 @@ Over the sequence (:func:`sequence_figure`): the per-frame figures with their th
 from __future__ import annotations
 
 import io
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+from pipeline.compare.figures import FrameMetrics, ShiftFigures, figure_text
+
+if TYPE_CHECKING:
+    from pipeline.compare.frame import FramePicture
+    from pipeline.compare.options import Tolerances
 
 __all__ = ["frame_figure", "sequence_figure"]
 
@@ -41,11 +49,11 @@ def _png_bytes(fig) -> bytes:
     return buf.getvalue()
 
 
-def _fmt(x, spec=".3f", unit=" mm") -> str:
-    return "n/a" if x is None else f"{x:{spec}}{unit}"
+def _mm(x: float | None) -> str:
+    return figure_text(x, ".3f", " mm")
 
 
-def frame_figure(pic, tolerances) -> bytes:
+def frame_figure(pic: FramePicture, tolerances: Tolerances) -> bytes:
     """PNG bytes of one frame's four-panel picture.
 
     Parameters
@@ -58,7 +66,8 @@ def frame_figure(pic, tolerances) -> bytes:
     from matplotlib.colors import LogNorm, Normalize
     from matplotlib.patches import Patch
 
-    za, zr = pic.z_analytic, pic.z_rendered
+    arrays = pic.arrays
+    za, zr = arrays.z_analytic, arrays.z_rendered
     h, w = za.shape
     m = pic.metrics
     aspect = h / w
@@ -67,28 +76,28 @@ def frame_figure(pic, tolerances) -> bytes:
     for ax in axes.flat:
         ax.set_xticks([])
         ax.set_yticks([])
-    status = "agrees" if m["ok"] else "DISAGREES"
-    fig.suptitle(f"frame {pic.index} (t = {m['timestamp']:.3f} s): {status}", fontsize=13,
-                 color="black" if m["ok"] else "#b2182b", fontweight="bold")
+    status = "agrees" if m.ok else "DISAGREES"
+    fig.suptitle(f"frame {pic.index} (t = {m.timestamp:.3f} s): {status}", fontsize=13,
+                 color="black" if m.ok else "#b2182b", fontweight="bold")
 
     # 1. projected points over the rendered colour
     ax = axes[0, 0]
     ax.imshow(pic.rgb, interpolation="nearest")
-    p = pic.points
-    seen, vis = p["seen"], p["visible"]
+    p = arrays.points
+    seen, vis = p.seen, p.visible
     hidden = seen & ~vis
-    ax.scatter(p["uv"][hidden, 0], p["uv"][hidden, 1], s=3, c="#ff00ff", marker="x", linewidths=0.6,
+    ax.scatter(p.uv[hidden, 0], p.uv[hidden, 1], s=3, c="#ff00ff", marker="x", linewidths=0.6,
                label="seen by the model, not by the PNG")
-    res_mm = np.abs(p["z"][vis] - p["z_sampled"][vis]) * 1000.0
+    res_mm = np.abs(p.z[vis] - p.z_sampled[vis]) * 1000.0
     vmax = max(0.25, float(np.percentile(res_mm, 99.5)) if res_mm.size else 0.0)
-    sc = ax.scatter(p["uv"][vis, 0], p["uv"][vis, 1], s=2.5, c=res_mm, cmap="viridis",
+    sc = ax.scatter(p.uv[vis, 0], p.uv[vis, 1], s=2.5, c=res_mm, cmap="viridis",
                     norm=Normalize(0.0, vmax), linewidths=0)
     ax.set_xlim(-0.5, w - 0.5)
     ax.set_ylim(h - 0.5, -0.5)
-    r = p["residual"]
-    ax.set_title(f"projected surface points on the rendered colour\n{p['n_visible']} visible of "
-                 f"{p['seen_count']} the model sees; |z - z_png|: median {_fmt(r['median_mm'])}, "
-                 f"p99 {_fmt(r['p99_mm'])}", fontsize=9.5)
+    r = p.figures.residual
+    ax.set_title(f"projected surface points on the rendered colour\n{p.figures.n_visible} visible of "
+                 f"{p.figures.seen_count} the model sees; |z - z_png|: median {_mm(r.median_mm)}, "
+                 f"p99 {_mm(r.p99_mm)}", fontsize=9.5)
     cb = fig.colorbar(sc, ax=ax, shrink=0.85, pad=0.01)
     cb.set_label("|z projected - z PNG(u, v)|  [mm]")
     if hidden.any():
@@ -98,22 +107,22 @@ def frame_figure(pic, tolerances) -> bytes:
     ax = axes[0, 1]
     both = (za > 0) & (zr > 0)
     dz_mm = np.where(both, np.abs(zr - za) * 1000.0, np.nan)
-    inner = dz_mm[both & ~pic.excluded]
+    inner = dz_mm[both & ~arrays.excluded]
     hi = max(1.0, float(np.percentile(inner, 99.9)) if inner.size else 1.0)
     lo = 0.01
     magma = _cmap("magma")
     cmap = magma.with_extremes(bad=(0.93, 0.93, 0.93), under=magma(0.0), over=magma(1.0))
-    shown = np.where(both & pic.edge, np.nan, np.where(dz_mm > 0, dz_mm, lo * 0.99))
+    shown = np.where(both & arrays.edge, np.nan, np.where(dz_mm > 0, dz_mm, lo * 0.99))
     im = ax.imshow(shown, cmap=cmap, norm=LogNorm(lo, hi), interpolation="antialiased")
-    edge_both = both & pic.edge
+    edge_both = both & arrays.edge
     if edge_both.any():
         overlay = np.zeros((h, w, 4))
         overlay[edge_both] = (0.0, 0.85, 0.95, 1.0)
         ax.imshow(overlay, interpolation="nearest")
-    d = m["depth"]
-    ax.set_title(f"|z PNG - z ray cast| where both see a surface (grey: not both)\nmedian {_fmt(d['median_mm'])}, "
-                 f"p99 {_fmt(d['p99_mm'])} (budget p99 {_fmt(d['budget_p99_mm'])}), "
-                 f"beyond budget: p99 {_fmt(d['excess_p99_mm'])}", fontsize=9.5)
+    d = m.figures.depth
+    ax.set_title(f"|z PNG - z ray cast| where both see a surface (grey: not both)\nmedian {_mm(d.median_mm)}, "
+                 f"p99 {_mm(d.p99_mm)} (budget p99 {_mm(d.budget_p99_mm)}), "
+                 f"beyond budget: p99 {_mm(d.excess_p99_mm)}", fontsize=9.5)
     cb = fig.colorbar(im, ax=ax, shrink=0.85, pad=0.01, extend="both")
     cb.set_label("|dz| [mm], log (white: PNG rounding; cyan: edge pixel)")
     cb.ax.axhline(0.5 / pic.depth_scale * 1000.0, color="white", lw=1.5)
@@ -126,12 +135,12 @@ def frame_figure(pic, tolerances) -> bytes:
     img[ha & hr] = _SIL_COLOURS["both"]
     img[ha & ~hr] = _SIL_COLOURS["only_model"]
     img[hr & ~ha] = _SIL_COLOURS["only_png"]
-    img[pic.edge & (ha != hr)] = _SIL_COLOURS["edge"]
+    img[arrays.edge & (ha != hr)] = _SIL_COLOURS["edge"]
     ax.imshow(img, interpolation="nearest")
-    s = m["silhouette"]
-    ax.set_title(f"silhouettes: IoU {s['iou']:.5f} (edges left out), {s['iou_all']:.5f} (all pixels)\n"
-                 f"only the model sees: {s['only_analytic']} px, only the PNG: {s['only_rendered']} px, "
-                 f"{s['only_one_on_edge']} of them on an edge", fontsize=9.5)
+    s = m.figures.silhouette
+    ax.set_title(f"silhouettes: IoU {s.iou:.5f} (edges left out), {s.iou_all:.5f} (all pixels)\n"
+                 f"only the model sees: {s.only_analytic} px, only the PNG: {s.only_rendered} px, "
+                 f"{s.only_one_on_edge} of them on an edge", fontsize=9.5)
     handles = [Patch(color=_SIL_COLOURS[k], label=t) for k, t in (
         ("both", "both see a surface"), ("only_model", "only the camera model"),
         ("only_png", "only the depth PNG"), ("edge", "pixel centre on an edge"))]
@@ -141,13 +150,13 @@ def frame_figure(pic, tolerances) -> bytes:
     ax = axes[1, 1]
     valid = zr[zr > 0]
     dmin, dmax = (float(valid.min()), float(valid.max())) if valid.size else (0.0, 1.0)
-    splat = _fill_holes(pic.splat)
+    splat = _fill_holes(arrays.splat)
     im = ax.imshow(np.where(splat > 0, splat, np.nan), cmap=_cmap("turbo").with_extremes(bad="black"),
                    vmin=dmin, vmax=max(dmax, dmin + 1e-6), interpolation="antialiased")
-    sh = m["shift"]
-    ax.set_title(f"z-buffered splat of {pic.splat_points} projected points (nearest pixel, 1-px holes filled)\n"
-                 f"best-fit displacement of the PNG: du {_fmt(sh['du_px'], '+.3f', ' px')}, "
-                 f"dv {_fmt(sh['dv_px'], '+.3f', ' px')}", fontsize=9.5)
+    sh = m.figures.shift
+    ax.set_title(f"z-buffered splat of {arrays.splat_points} projected points (nearest pixel, 1-px holes filled)\n"
+                 f"best-fit displacement of the PNG: du {figure_text(sh.du_px, '+.3f', ' px')}, "
+                 f"dv {figure_text(sh.dv_px, '+.3f', ' px')}", fontsize=9.5)
     cb = fig.colorbar(im, ax=ax, shrink=0.85, pad=0.01)
     cb.set_label("z  [m] (colour scale of the depth PNG)")
     return _png_bytes(fig)
@@ -173,28 +182,29 @@ def _cmap(name: str):
 _LEGEND = {"fontsize": 8, "loc": "upper left", "bbox_to_anchor": (1.01, 1.0), "borderaxespad": 0.0}
 
 
-def sequence_figure(frames: list[dict], tolerances, pooled: dict) -> bytes:
+def sequence_figure(frames: Sequence[FrameMetrics], tolerances: Tolerances, pooled: ShiftFigures) -> bytes:
     """PNG bytes of the per-frame figures over the sequence, thresholds drawn in red.
 
     Panels: median and p99 ``|dz|`` (mm, log), ``1 - IoU`` (log), the best-fit displacement (px),
     and the projected points' p99 residual (mm) with their recall.
     """
-    idx = np.array([f["frame"] for f in frames])
+    idx = np.array([f.frame for f in frames])
+    figs = [f.figures for f in frames]
 
     def series(get) -> np.ndarray:
-        return np.array([np.nan if get(f) is None else get(f) for f in frames], dtype=np.float64)
+        return np.array([np.nan if get(f) is None else get(f) for f in figs], dtype=np.float64)
 
     fig = _figure(13.0, 10.0)
     axes = fig.subplots(4, 1, sharex=True)
     style = {"marker": "o", "ms": 3 if len(frames) < 100 else 0, "lw": 1.2}
-    bad = np.array([not f["ok"] for f in frames])
+    bad = np.array([not f.ok for f in frames])
 
     floor_mm = 1e-3
     ax = axes[0]
-    med = series(lambda f: f["depth"]["median_mm"])
-    p99 = series(lambda f: f["depth"]["p99_mm"])
-    exc = series(lambda f: f["depth"]["excess_p99_mm"])
-    bud = series(lambda f: f["depth"]["budget_p99_mm"])
+    med = series(lambda f: f.depth.median_mm)
+    p99 = series(lambda f: f.depth.p99_mm)
+    exc = series(lambda f: f.depth.excess_p99_mm)
+    bud = series(lambda f: f.depth.budget_p99_mm)
     ax.plot(idx, np.maximum(med, floor_mm), label="median |dz|", color="#0072b2", **style)
     ax.plot(idx, np.maximum(p99, floor_mm), label="p99 |dz|", color="#56b4e9", **style)
     ax.plot(idx, bud, label="p99 of the error budget", color="grey", ls=":", lw=1.2)
@@ -206,8 +216,8 @@ def sequence_figure(frames: list[dict], tolerances, pooled: dict) -> bytes:
     ax.legend(**_LEGEND)
 
     ax = axes[1]
-    one_minus = series(lambda f: 1.0 - f["silhouette"]["iou"])
-    one_minus_all = series(lambda f: 1.0 - f["silhouette"]["iou_all"])
+    one_minus = series(lambda f: 1.0 - f.silhouette.iou)
+    one_minus_all = series(lambda f: 1.0 - f.silhouette.iou_all)
     floor = 1e-7
     ax.plot(idx, np.maximum(one_minus, floor), label="1 - IoU (edges left out)", color="#009e73", **style)
     ax.plot(idx, np.maximum(one_minus_all, floor), label="1 - IoU (all pixels)", color="#cc79a7", alpha=0.7,
@@ -219,8 +229,8 @@ def sequence_figure(frames: list[dict], tolerances, pooled: dict) -> bytes:
     ax.legend(**_LEGEND)
 
     ax = axes[2]
-    du = series(lambda f: f["shift"]["du_px"])
-    dv = series(lambda f: f["shift"]["dv_px"])
+    du = series(lambda f: f.shift.du_px)
+    dv = series(lambda f: f.shift.dv_px)
     ax.plot(idx, du, label="du", color="#d55e00", **style)
     ax.plot(idx, dv, label="dv", color="#56b4e9", **style)
     ax.axhspan(-tolerances.shift_px, tolerances.shift_px, color="green", alpha=0.12, label="tolerance")
@@ -228,13 +238,14 @@ def sequence_figure(frames: list[dict], tolerances, pooled: dict) -> bytes:
     lim = max(0.25, float(np.nanmax(np.abs(np.concatenate([du, dv])))) * 1.2 if np.isfinite(du).any()
               or np.isfinite(dv).any() else 0.25)
     ax.set_ylim(-lim, lim)
-    pooled_text = ", ".join(f"{k[:2]} {pooled[k]:+.4f}" for k in ("du_px", "dv_px") if pooled[k] is not None)
+    pooled_text = ", ".join(f"{name} {x:+.4f}" for name, x in (("du", pooled.du_px), ("dv", pooled.dv_px))
+                            if x is not None)
     ax.set_ylabel("best-fit\ndisplacement [px]")
     ax.legend(title=f"pooled: {pooled_text or 'n/a'}", title_fontsize=8, **_LEGEND)
 
     ax = axes[3]
-    pr = series(lambda f: f["points"]["residual"]["p99_mm"])
-    pe = series(lambda f: f["points"]["residual_excess_p99_mm"])
+    pr = series(lambda f: f.points.residual.p99_mm)
+    pe = series(lambda f: f.points.residual_excess_p99_mm)
     ax.plot(idx, np.maximum(pr, floor_mm), label="p99 |z projected - z PNG|", color="#56b4e9", **style)
     ax.plot(idx, np.maximum(pe, floor_mm), label="p99 beyond budget (checked)", color="#0072b2", **style)
     ax.axhline(tolerances.points_p99_mm, color="red", ls="--", lw=1, label="its threshold")
@@ -242,7 +253,7 @@ def sequence_figure(frames: list[dict], tolerances, pooled: dict) -> bytes:
     ax.set_ylim(floor_mm / 2, None)
     ax.set_ylabel("projected points\n[mm]")
     ax2 = ax.twinx()
-    rec = series(lambda f: f["points"]["recall"])
+    rec = series(lambda f: f.points.recall)
     ax2.plot(idx, rec, color="#e69f00", lw=1, label="recall (right axis)")
     ax2.set_ylim(0, 1.05)
     ax2.set_ylabel("recall")

@@ -1,8 +1,9 @@
 """Analytic depth: one ray per pixel centre through the camera model, cast against the scene's triangles.
 
-The ray of pixel ``(u, v)`` is ``d_cam = unproject((u, v), 1)`` = ``(x, y, 1)`` with ``(x, y)`` the
-undistorted normalized coordinates (so lens distortion is undone exactly as ``pipeline.geometry.camera`` does it),
-rotated to the world by ``T_world_cam``: ``d_world = R d_cam``, from the camera centre ``o = t``.
+The ray of pixel ``(u, v)`` is ``d_cam = (x, y, 1)`` with ``(x, y)`` the undistorted normalized
+coordinates: the row of :func:`pipeline.geometry.conventions.pixel_rays` (lens distortion undone exactly
+as ``pipeline.geometry.camera`` does it), rotated to the world by ``T_world_cam``: ``d_world = R d_cam``,
+from the camera centre ``o = t``.
 
 Which triangle a ray hits first comes from embree (``embreex``, float32, the fast path) or from
 trimesh's pure-numpy ``ray_triangle`` intersector (the fallback). The depth itself is then computed in
@@ -21,9 +22,10 @@ from typing import Any
 import numpy as np
 import trimesh
 
-from pipeline.geometry.camera import Intrinsics, pixel_grid, unproject
+from pipeline.geometry.camera import Intrinsics, unproject
+from pipeline.geometry.conventions import pixel_rays
 
-__all__ = ["BACKENDS", "DepthCaster", "available_backends", "ray_directions_cam"]
+__all__ = ["BACKENDS", "DepthCaster", "available_backends"]
 
 BACKENDS = ("auto", "embree", "trimesh")
 """Ray-casting back ends: ``embree`` (embreex), ``trimesh`` (pure numpy), ``auto`` (embree if installed)."""
@@ -38,34 +40,19 @@ def available_backends() -> tuple[str, ...]:
     return ("embree", "trimesh")
 
 
-def ray_directions_cam(uv: Any, intrinsics: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
-    """Camera-frame ray directions with unit z through the given pixels (distortion undone).
-
-    Parameters
-    ----------
-    uv : (N, 2) float64
-        Pixel coordinates, integers at pixel centres (distorted image coordinates when the
-        intrinsics have distortion).
-    intrinsics : Intrinsics
-
-    Returns
-    -------
-    dirs_cam : (N, 3) float64
-        ``(x, y, 1)``: a point at depth z on the ray is ``z * dirs_cam``. Rows where the distortion
-        cannot be inverted are ``(0, 0, 1)`` and flagged in ``valid``.
-    valid : (N,) bool
-        False where ``undistort_normalized`` found no preimage (far outside the lens's valid radius).
-    """
-    dirs = unproject(uv, 1.0, intrinsics)
-    valid = np.isfinite(dirs).all(axis=1)
+def _castable(rays: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rays ``(x, y, 1)`` (NaN rows where the distortion has no inverse) -> the same rays with those rows
+    ``(0, 0, 1)`` (castable; their hits are discarded) and the (N,) bool mask of the valid rows."""
+    valid = np.isfinite(rays).all(axis=1)
     if not valid.all():
-        dirs[~valid] = (0.0, 0.0, 1.0)
-    return dirs, valid
+        rays = rays.copy()
+        rays[~valid] = (0.0, 0.0, 1.0)
+    return rays, valid
 
 
 def _rotate_rows(v: np.ndarray, R: np.ndarray) -> np.ndarray:
-    """``v @ R.T`` for (N, 3) rows, elementwise: small BLAS products crawl when OpenBLAS threads
-    compete for a busy machine, and this is the hot path of every frame."""
+    """``v @ R.T`` for (N, 3) rows, elementwise: a (N, 3) x (3, 3) product gains nothing from BLAS
+    threads, and this is the hot path of every frame."""
     out = np.empty((len(v), 3))
     for k in range(3):
         np.multiply(v[:, 0], R[k, 0], out=out[:, k])
@@ -85,6 +72,16 @@ class DepthCaster:
         The camera model; rays go through every pixel centre (``pixel_grid``), undistorted.
     backend : {"auto", "embree", "trimesh"}
         Which intersector picks the first triangle hit; ``auto`` = embree when ``embreex`` imports.
+
+    Attributes
+    ----------
+    dirs_cam : (H * W, 3) float64, read-only
+        The pixel rays ``(x, y, 1)`` (row-major, ``dirs_cam[v * W + u]``); ``(0, 0, 1)`` where the
+        distortion has no inverse (see ``dirs_valid``).
+    dirs_valid : (H * W,) bool, read-only
+        False where :func:`~pipeline.geometry.conventions.pixel_rays` has no ray: those pixels never hit.
+    face_normals : (F, 3) float64, read-only
+        Unnormalised triangle normals ``(b - a) x (c - a)`` (the winding's side; length twice the area).
 
     Notes
     -----
@@ -118,8 +115,10 @@ class DepthCaster:
         self._normals = np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0])
         self._offsets = np.einsum("ij,ij->i", self._normals, triangles[:, 0])   # n . a
         self._normal_cols = np.ascontiguousarray(self._normals.T)                # (3, F)
-        self._dirs_cam, self._dirs_valid = ray_directions_cam(
-            pixel_grid(intrinsics.width, intrinsics.height), intrinsics)
+        self._normals.setflags(write=False)
+        self._dirs_cam, self._dirs_valid = _castable(pixel_rays(intrinsics))
+        self._dirs_cam.setflags(write=False)
+        self._dirs_valid.setflags(write=False)
 
         if backend == "embree":
             from embreex import rtcore_scene
@@ -135,6 +134,18 @@ class DepthCaster:
             from trimesh.ray.ray_triangle import RayMeshIntersector
 
             self._intersector = RayMeshIntersector(trimesh.Trimesh(mesh.vertices, mesh.faces, process=False))
+
+    @property
+    def dirs_cam(self) -> np.ndarray:
+        return self._dirs_cam
+
+    @property
+    def dirs_valid(self) -> np.ndarray:
+        return self._dirs_valid
+
+    @property
+    def face_normals(self) -> np.ndarray:
+        return self._normals
 
     # ------------------------------------------------------------------------------------------ casting
     def _first_triangle(self, origin_world: np.ndarray, dirs_world: np.ndarray) -> np.ndarray:
@@ -159,7 +170,7 @@ class DepthCaster:
         T_world_cam : (4, 4) float64
             Camera pose (OpenCV axes).
         dirs_cam : (N, 3) float64
-            Ray directions ``(x, y, 1)`` in the camera frame (see :func:`ray_directions_cam`).
+            Ray directions ``(x, y, 1)`` in the camera frame (e.g. rows of :attr:`dirs_cam`).
 
         Returns
         -------
@@ -257,7 +268,8 @@ class DepthCaster:
         face : (N,) int64
             Triangle hit, -1 for a miss.
         """
-        dirs, valid = ray_directions_cam(uv, self.intrinsics)
+        # Sub-pixel positions have no row in the pixel-ray table: undistort them one by one.
+        dirs, valid = _castable(unproject(uv, 1.0, self.intrinsics))
         z, face = self.cast_dirs(T_world_cam, dirs)
         z[~valid] = 0.0
         face[~valid] = -1

@@ -1,8 +1,8 @@
-"""Write a comparison into its folder: report.json (every figure), report.md (shows the pictures), PNGs.
+"""The comparison's report: :class:`CompareReport`, its one serialiser :func:`to_json`, and the files.
 
 Files (all atomic writes)::
 
-    compare/report.json        CompareReport.to_dict(): verdict, checks, causes, summary, per-frame figures
+    compare/report.json        report_json(report): verdict, checks, causes, summary, options, per-frame figures
     compare/report.md          the verdict, the checks table, the named causes, the pictures
     compare/sequence.png       per-frame figures over the sequence
     compare/frame_000012.png   one per pictured frame
@@ -12,41 +12,108 @@ always describes one run.
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from pipeline.compare.figures import Cause, FrameMetrics, SequenceCheck, Settings, Summary, figure_text
+from pipeline.compare.frame import FramePicture
+from pipeline.compare.options import CompareOptions, Tolerances
 from pipeline.formats.io import atomic_write_bytes, atomic_write_text
 
-__all__ = ["write_report", "markdown"]
+__all__ = ["CompareReport", "to_json", "report_json", "write_report", "markdown"]
+
+NOTES = {"back_faces_culled": "rendered with back faces culled: pixels whose analytic hit is a back face may "
+                              "legitimately show another surface or none; they are left out (back_face_pixels)"}
+"""report.md's sentence for each token of ``Settings.notes``."""
 
 
-def _clean(value: Any) -> Any:
-    """JSON-safe copy: numpy scalars to Python, NaN/inf to None."""
-    if isinstance(value, dict):
-        return {str(k): _clean(v) for k, v in value.items()}
+@dataclass
+class CompareReport:
+    """Everything ``camloop compare`` found; :func:`report_json` is report.json.
+
+    ``tolerances`` are the resolved ones the checks used; ``options`` the options as given.
+    ``timings_s`` (seconds) and ``picture_files`` are completed when the report is written.
+    """
+
+    sequence: str
+    scene: str
+    agrees: bool
+    checks: list[SequenceCheck]
+    causes: list[Cause]
+    frames: list[FrameMetrics]
+    summary: Summary
+    tolerances: Tolerances
+    options: CompareOptions
+    settings: Settings
+    timings_s: dict[str, float]
+    out_dir: Path | None = None
+    pictures: list[FramePicture] = field(default_factory=list, repr=False)
+    picture_files: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def verdict(self) -> str:
+        return "agrees" if self.agrees else "disagrees"
+
+    @property
+    def reasons(self) -> list[str]:
+        """One line per failed check, then one per named cause."""
+        return [c.message for c in self.checks if not c.ok] + [c.message for c in self.causes]
+
+
+def to_json(value: Any) -> Any:
+    """JSON-safe copy of a result: dataclasses to objects (honouring the field metadata ``flatten``,
+    ``omit_none`` and ``key`` of :mod:`pipeline.compare.figures`), numpy scalars to Python, NaN/inf to
+    None, paths to strings, tuples to lists."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        out: dict[str, Any] = {}
+        for f in dataclasses.fields(value):
+            item = getattr(value, f.name)
+            if item is None and f.metadata.get("omit_none"):
+                continue
+            if f.metadata.get("flatten"):
+                out.update(to_json(item))
+            else:
+                out[f.metadata.get("key", f.name)] = to_json(item)
+        return out
+    if isinstance(value, Mapping):
+        return {str(k): to_json(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_clean(v) for v in value]
+        return [to_json(v) for v in value]
     if isinstance(value, (np.floating, float)):
         v = float(value)
         return v if math.isfinite(v) else None
-    if isinstance(value, (np.integer,)):
+    if isinstance(value, np.integer):
         return int(value)
-    if isinstance(value, (np.bool_,)):
+    if isinstance(value, np.bool_):
         return bool(value)
     if isinstance(value, Path):
         return str(value)
     return value
 
 
+def report_json(report: CompareReport) -> dict[str, Any]:
+    """The content of report.json."""
+    return to_json({
+        "sequence": report.sequence, "scene": report.scene, "agrees": report.agrees, "verdict": report.verdict,
+        "checks": report.checks, "causes": report.causes, "summary": report.summary,
+        "tolerances": report.tolerances, "options": report.options, "settings": report.settings,
+        "timings_s": report.timings_s, "pictures": report.picture_files, "frames": report.frames,
+    })
+
+
 def frame_picture_name(i: int) -> str:
     return f"frame_{i:06d}.png"
 
 
-def write_report(report, out_dir: str | Path) -> Path:
+def write_report(report: CompareReport, out_dir: str | Path) -> Path:
     """Write report.json, report.md, sequence.png and the frame pictures into ``out_dir``.
 
     Parameters
@@ -60,17 +127,14 @@ def write_report(report, out_dir: str | Path) -> Path:
     Path
         report.md.
     """
-    import time
-
-    from pipeline.compare.check import Tolerances
     from pipeline.compare.pictures import frame_figure, sequence_figure
 
     t0 = time.perf_counter()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    tol = Tolerances(**report.tolerances)
+    tol = report.tolerances
     files: dict[str, Any] = {"sequence": "sequence.png", "frames": {}}
-    atomic_write_bytes(out / "sequence.png", sequence_figure(report.frames, tol, report.summary["displacement_px"]))
+    atomic_write_bytes(out / "sequence.png", sequence_figure(report.frames, tol, report.summary.displacement_px))
     for pic in report.pictures:
         name = frame_picture_name(pic.index)
         atomic_write_bytes(out / name, frame_figure(pic, tol))
@@ -80,86 +144,100 @@ def write_report(report, out_dir: str | Path) -> Path:
             stale.unlink()
     report.picture_files = files
     report.timings_s["pictures"] = time.perf_counter() - t0
-    atomic_write_text(out / "report.json",
-                      json.dumps(_clean(report.to_dict()), indent=2, sort_keys=True, allow_nan=False) + "\n")
+    atomic_write_text(out / "report.json", json.dumps(report_json(report), indent=2, sort_keys=True,
+                                                      allow_nan=False) + "\n")
     return atomic_write_text(out / "report.md", markdown(report))
 
 
 def _num(x: Any, unit: str = "") -> str:
-    if x is None:
-        return "n/a"
     if unit == "mm":
-        return f"{x:.3f} mm"
+        return figure_text(x, ".3f", " mm")
     if unit == "px":
-        return f"{x:+.3f} px"
-    return f"{x:.5f}"
+        return figure_text(x, "+.3f", " px")
+    return figure_text(x, ".5f")
 
 
-def markdown(report) -> str:
+def markdown(report: CompareReport) -> str:
     """report.md: verdict, checks, causes, summary figures, pictures, per-frame table."""
-    s = report.summary
-    lines = [f"# camloop compare: {'agrees' if report.agrees else 'DISAGREES'}", ""]
-    lines += [f"- sequence: `{report.sequence}`", f"- scene: `{report.scene}`",
-              f"- {s['frames']} frames ({s['frames_ok']} agree), {report.settings['width']}x"
-              f"{report.settings['height']}, {report.settings['triangles']} triangles, ray casting: "
-              f"{report.settings['backend']}, {s['surface_points']} surface points",
-              f"- distortion: {report.settings['distortion'] or 'none'}; depth_scale {report.settings['depth_scale']:g}",
-              ""]
-    if not report.agrees:
-        lines += ["## Why it disagrees", ""]
-        lines += [f"- {r}" for r in report.reasons] + [""]
-    lines += ["## Checks", "", "| check | worst | threshold | frames failing | result |", "|---|---|---|---|---|"]
-    for c in report.checks:
-        sign = "<=" if c["kind"] == "max" else ">="
-        worst = _num(c["worst"], c["unit"]) if c["unit"] != "px" else (
-            "n/a" if c["worst"] is None else f"{c['worst']:.4f} px")
-        where = "" if c["worst_frame"] is None else f" (frame {c['worst_frame']})"
-        label = c["label"].replace("|", "\\|")
-        lines.append(f"| {label} | {worst}{where} | {sign} {c['limit']:g} {c['unit']} | "
-                     f"{c['n_failed']} | {'ok' if c['ok'] else '**FAIL**'} |")
-    d = s["displacement_px"]
-    lines += ["", "## Summary", "",
-              f"- median |dz| per frame: median {_num(s['depth_median_mm']['median'], 'mm')}, "
-              f"max {_num(s['depth_median_mm']['max'], 'mm')}",
-              f"- p99 |dz| per frame: median {_num(s['depth_p99_mm']['median'], 'mm')}, "
-              f"max {_num(s['depth_p99_mm']['max'], 'mm')}",
-              f"- max |dz|: {_num(s['depth_max_mm']['max'], 'mm')} (edge pixels left out), "
-              f"{_num(s['depth_max_mm']['max_including_edges'], 'mm')} with them",
-              f"- silhouette IoU: min {_num(s['iou']['min'])} (edge pixels left out), "
-              f"min {_num(s['iou_all_pixels']['min'])} over all pixels",
-              f"- pixels where only one sees a surface: {s['only_one_sees']['total']}, "
-              f"of which {s['only_one_sees']['on_edge']} have their centre on an edge",
-              f"- pooled best-fit displacement (du, dv): {_num(d['du_px'], 'px')}, {_num(d['dv_px'], 'px')} "
-              f"(+- {_num(d['stderr_u_px'], 'px').lstrip('+')}, {_num(d['stderr_v_px'], 'px').lstrip('+')}; "
-              f"{d['pixels']} pixels)",
-              f"- projected points: worst p99 |z - z_png| {_num(s['points_p99_mm']['max'], 'mm')}, "
-              f"lowest recall {_num(s['points_recall']['min'])}",
-              f"- time: {report.timings_s['total_before_writing']:.1f} s before writing the report "
-              f"({report.timings_s['per_frame'] * 1000:.0f} ms per frame)", "",
-              "Depth of projected points is read from the PNG by bilinear interpolation of 1/z over the four "
-              "pixel centres around (u, v) (exact on planes); edge pixels are those whose centre lies within "
-              f"{report.tolerances['edge_eps_px']:g} px of a silhouette or occlusion edge.", ""]
-    kinds = s.get("kinds")
-    if kinds:
-        lines += ["## Depth kinds", "", f"Strict checks ran on `{report.settings.get('strict_depth')}`; "
-                  f"failed: {', '.join(s.get('failed_kinds') or []) or 'none'}.", ""]
-        for name, fig in kinds.items():
-            shown = ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in fig.items()
-                              if v is not None)
-            lines.append(f"- {name}: {shown}")
-        lines.append("")
-    for note in report.settings.get("notes") or []:
-        lines += [f"Note: {note}.", ""]
+    lines = _md_head(report) + _md_checks(report) + _md_summary(report) + _md_kinds(report)
+    for note in report.settings.notes:
+        lines += [f"Note: {NOTES.get(note, note)}.", ""]
     lines += ["## Over the sequence", "", "![per-frame figures](sequence.png)", ""]
     for i, name in report.picture_files.get("frames", {}).items():
         lines += [f"## Frame {i}", "", f"![frame {i}]({name})", ""]
-    lines += ["## Per frame", "", "| frame | median \\|dz\\| | p99 \\|dz\\| | IoU | only one sees (on edge) | du, dv px | "
-              "points p99 | recall | ok |", "|---|---|---|---|---|---|---|---|---|"]
+    return "\n".join(lines + _md_frames(report)) + "\n"
+
+
+def _md_head(report: CompareReport) -> list[str]:
+    s, st = report.summary, report.settings
+    lines = [f"# camloop compare: {'agrees' if report.agrees else 'DISAGREES'}", ""]
+    lines += [f"- sequence: `{report.sequence}`", f"- scene: `{report.scene}`",
+              f"- {s.frames} frames ({s.frames_ok} agree), {st.width}x{st.height}, {st.triangles} triangles, "
+              f"ray casting: {st.backend}, {s.surface_points} surface points",
+              f"- distortion: {list(st.distortion) or 'none'}; depth_scale {st.depth_scale:g}", ""]
+    if not report.agrees:
+        lines += ["## Why it disagrees", ""]
+        lines += [f"- {r}" for r in report.reasons] + [""]
+    return lines
+
+
+def _md_checks(report: CompareReport) -> list[str]:
+    lines = ["## Checks", "", "| check | worst | threshold | frames failing | result |", "|---|---|---|---|---|"]
+    for c in report.checks:
+        sign = "<=" if c.kind == "max" else ">="
+        worst = _num(c.worst, c.unit) if c.unit != "px" else figure_text(c.worst, ".4f", " px")
+        where = "" if c.worst_frame is None else f" (frame {c.worst_frame})"
+        label = c.label.replace("|", "\\|")
+        lines.append(f"| {label} | {worst}{where} | {sign} {c.limit:g} {c.unit} | "
+                     f"{c.n_failed} | {'ok' if c.ok else '**FAIL**'} |")
+    return lines
+
+
+def _md_summary(report: CompareReport) -> list[str]:
+    s, d = report.summary, report.summary.displacement_px
+    return ["", "## Summary", "",
+            f"- median |dz| per frame: median {_num(s.depth_median_mm.median, 'mm')}, "
+            f"max {_num(s.depth_median_mm.max, 'mm')}",
+            f"- p99 |dz| per frame: median {_num(s.depth_p99_mm.median, 'mm')}, max {_num(s.depth_p99_mm.max, 'mm')}",
+            f"- max |dz|: {_num(s.depth_max_mm.max, 'mm')} (edge pixels left out), "
+            f"{_num(s.depth_max_mm.max_including_edges, 'mm')} with them",
+            f"- silhouette IoU: min {_num(s.iou.min)} (edge pixels left out), "
+            f"min {_num(s.iou_all_pixels.min)} over all pixels",
+            f"- pixels where only one sees a surface: {s.only_one_sees.total}, "
+            f"of which {s.only_one_sees.on_edge} have their centre on an edge",
+            f"- pooled best-fit displacement (du, dv): {_num(d.du_px, 'px')}, {_num(d.dv_px, 'px')} "
+            f"(+- {_num(d.stderr_u_px, 'px').lstrip('+')}, {_num(d.stderr_v_px, 'px').lstrip('+')}; "
+            f"{d.pixels} pixels)",
+            f"- projected points: worst p99 |z - z_png| {_num(s.points_p99_mm.max, 'mm')}, "
+            f"lowest recall {_num(s.points_recall.min)}",
+            f"- time: {report.timings_s['total_before_writing']:.1f} s before writing the report "
+            f"({report.timings_s['per_frame'] * 1000:.0f} ms per frame)", "",
+            "Depth of projected points is read from the PNG by bilinear interpolation of 1/z over the four "
+            "pixel centres around (u, v) (exact on planes); edge pixels are those whose centre lies within "
+            f"{report.tolerances.edge_eps_px:g} px of a silhouette or occlusion edge.", ""]
+
+
+def _md_kinds(report: CompareReport) -> list[str]:
+    s = report.summary
+    if not s.kinds:
+        return []
+    lines = ["## Depth kinds", "", f"Strict checks ran on `{report.settings.strict_depth}`; "
+             f"failed: {', '.join(s.failed_kinds) or 'none'}.", ""]
+    for name, fig in s.kinds.items():
+        values = ((f.name, getattr(fig, f.name)) for f in dataclasses.fields(fig))
+        shown = ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in values if v is not None)
+        lines.append(f"- {name}: {shown}")
+    return lines + [""]
+
+
+def _md_frames(report: CompareReport) -> list[str]:
+    lines = ["## Per frame", "", "| frame | median \\|dz\\| | p99 \\|dz\\| | IoU | only one sees (on edge) | "
+             "du, dv px | points p99 | recall | ok |", "|---|---|---|---|---|---|---|---|---|"]
     for f in report.frames:
-        dd, ss, sh, pp = f["depth"], f["silhouette"], f["shift"], f["points"]
-        lines.append(f"| {f['frame']} | {_num(dd['median_mm'], 'mm')} | {_num(dd['p99_mm'], 'mm')} | "
-                     f"{_num(ss['iou'])} | {ss['only_analytic'] + ss['only_rendered']} ({ss['only_one_on_edge']}) | "
-                     f"{_num(sh['du_px'], 'px')}, {_num(sh['dv_px'], 'px')} | "
-                     f"{_num(pp['residual']['p99_mm'], 'mm')} | {_num(pp['recall'])} | "
-                     f"{'ok' if f['ok'] else '**no**'} |")
-    return "\n".join(lines) + "\n"
+        dd, ss, sh, pp = f.figures.depth, f.figures.silhouette, f.figures.shift, f.figures.points
+        lines.append(f"| {f.frame} | {_num(dd.median_mm, 'mm')} | {_num(dd.p99_mm, 'mm')} | "
+                     f"{_num(ss.iou)} | {ss.only_analytic + ss.only_rendered} ({ss.only_one_on_edge}) | "
+                     f"{_num(sh.du_px, 'px')}, {_num(sh.dv_px, 'px')} | "
+                     f"{_num(pp.residual.p99_mm, 'mm')} | {_num(pp.recall)} | "
+                     f"{'ok' if f.ok else '**no**'} |")
+    return lines

@@ -41,6 +41,7 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.compare.figures import MeasuredDepthStats
 from pipeline.geometry.camera import Intrinsics, project_points_cam
 from pipeline.geometry.transforms import invert_transform
 from pipeline.render.noise import depth_edges
@@ -193,7 +194,7 @@ def plain_splat_cracks(z_depth_image: Any, dirs_depth: np.ndarray, color_intrins
     z_depth_image : (H_d, W_d) float
         Analytic z of the depth camera's pixels (metres, 0 = no surface).
     dirs_depth : (H_d * W_d, 3) float64
-        The depth pixels' ray directions with unit z (``DepthCaster._dirs_cam``).
+        The depth pixels' ray directions with unit z (``DepthCaster.dirs_cam``).
     color_intrinsics : Intrinsics
     T_color_depth : (4, 4) float64
     sigma : (H_d, W_d) float, optional
@@ -228,7 +229,7 @@ def plain_splat_cracks(z_depth_image: Any, dirs_depth: np.ndarray, color_intrins
 def measured_depth_statistics(z_measured: Any, z_analytic: Any, budget: np.ndarray, *, sees: np.ndarray,
                               band: np.ndarray, dropout_ok: np.ndarray, sigma: np.ndarray | None,
                               position_slope: np.ndarray | None = None,
-                              cracks: np.ndarray | None = None) -> dict[str, Any]:
+                              cracks: np.ndarray | None = None) -> MeasuredDepthStats:
     """Figures of a measured (aligned or raw) depth image against the ray cast.
 
     Parameters
@@ -253,7 +254,7 @@ def measured_depth_statistics(z_measured: Any, z_analytic: Any, budget: np.ndarr
 
     Returns
     -------
-    dict
+    MeasuredDepthStats
         ``surface_pixels`` (analytic), ``holes``, ``holes_disoccluded``, ``holes_dropout``,
         ``holes_band``, ``holes_splat`` (cracks), ``holes_unexplained`` and ``unexplained_fraction``; ``spurious`` /
         ``spurious_fraction`` (measured sees, analytic does not, band left out); ``count`` of
@@ -276,29 +277,25 @@ def measured_depth_statistics(z_measured: Any, z_analytic: Any, budget: np.ndarr
     n_a = int(hit_a.sum())
     use = hit_a & hit_m & sees & ~band
     dz = zm[use] - za[use]
-    out: dict[str, Any] = {
-        "surface_pixels": n_a, "holes": int(holes.sum()), "holes_disoccluded": int(disoccluded.sum()),
-        "holes_band": int(in_band.sum()), "holes_dropout": int(by_dropout.sum()),
-        "holes_splat": int(by_crack.sum()),
-        "holes_unexplained": int(unexplained.sum()),
-        "unexplained_fraction": float(unexplained.sum() / n_a) if n_a else None,
-        "spurious": int(spurious.sum()), "spurious_fraction": float(spurious.sum() / n_a) if n_a else None,
-        "count": int(dz.size), "median_mm": None, "p99_mm": None,
-        "excess_median_mm": None, "excess_p99_mm": None, "z_median": None, "z_p99": None, "sigma_median_mm": None,
-    }
-    if dz.size == 0:
-        return out
-    out["median_mm"], out["p99_mm"] = (float(x) for x in np.percentile(np.abs(dz), [50, 99]) * MM)
-    if sigma is None:
-        excess = np.maximum(np.abs(dz) - b[use], 0.0)
-        out["excess_median_mm"], out["excess_p99_mm"] = (float(x) for x in np.percentile(excess, [50, 99]) * MM)
-    else:
-        s = np.sqrt(sigma[use] ** 2 + b[use] ** 2)
-        r = dz / s
-        out["z_median"] = float(np.median(r))
-        out["z_p99"] = float(np.percentile(np.abs(r), 99))
-        out["sigma_median_mm"] = float(np.median(sigma[use]) * MM)
-    return out
+    values: dict[str, float] = {}
+    if dz.size:
+        values["median_mm"], values["p99_mm"] = (float(x) for x in np.percentile(np.abs(dz), [50, 99]) * MM)
+        if sigma is None:
+            excess = np.maximum(np.abs(dz) - b[use], 0.0)
+            values["excess_median_mm"], values["excess_p99_mm"] = (
+                float(x) for x in np.percentile(excess, [50, 99]) * MM)
+        else:
+            r = dz / np.sqrt(sigma[use] ** 2 + b[use] ** 2)
+            values["z_median"] = float(np.median(r))
+            values["z_p99"] = float(np.percentile(np.abs(r), 99))
+            values["sigma_median_mm"] = float(np.median(sigma[use]) * MM)
+    return MeasuredDepthStats(
+        surface_pixels=n_a, holes=int(holes.sum()), holes_disoccluded=int(disoccluded.sum()),
+        holes_band=int(in_band.sum()), holes_dropout=int(by_dropout.sum()), holes_splat=int(by_crack.sum()),
+        holes_unexplained=int(unexplained.sum()),
+        unexplained_fraction=float(unexplained.sum() / n_a) if n_a else None,
+        spurious=int(spurious.sum()), spurious_fraction=float(spurious.sum() / n_a) if n_a else None,
+        count=int(dz.size), **values)
 
 
 def lateral_band_radius(z_clean: np.ndarray, intrinsics, lateral: Mapping[str, Any]) -> int:

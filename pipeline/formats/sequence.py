@@ -66,6 +66,7 @@ from pipeline.formats.tum import (
     write_rgb_list,
 )
 from pipeline.geometry.camera import Intrinsics
+from pipeline.geometry.rig import DepthRig
 
 RGB_DIR = "rgb"
 DEPTH_DIR = "depth"
@@ -401,11 +402,9 @@ class Sequence:
         Ground-truth depth of the colour camera (camera.json ``depth_gt_dir``); empty without.
     depth_raw_paths : list of N Path
         The depth sensor's own images (``depth_sensor.depth_raw_dir``); empty without.
-    depth_sensor : Intrinsics or None
-        The depth sensor's camera (camera.json ``depth_sensor``).
-    T_color_depth : (4, 4) float64 or None
-        Its pose in the colour camera frame; the depth camera's world pose is
-        ``T_world_cam @ T_color_depth``.
+    depth_rig : DepthRig or None
+        camera.json ``depth_sensor``: the colour camera (``intrinsics``), the depth sensor's camera
+        and ``T_color_depth``; the depth camera's world pose is ``depth_rig.T_world_depth(T_world_cam)``.
     """
 
     root: Path
@@ -420,8 +419,7 @@ class Sequence:
     camera: dict | None = None
     depth_gt_paths: list[Path] = field(default_factory=list)
     depth_raw_paths: list[Path] = field(default_factory=list)
-    depth_sensor: Intrinsics | None = None
-    T_color_depth: np.ndarray | None = None
+    depth_rig: DepthRig | None = None
 
     def __len__(self) -> int:
         return len(self.depth_paths)
@@ -449,9 +447,9 @@ class Sequence:
 
     def load_depth_raw(self, i: int) -> np.ndarray:
         """The depth sensor's image of frame ``i``: (H_d, W_d) float32 metres."""
-        if not self.depth_raw_paths or self.depth_sensor is None:
+        if not self.depth_raw_paths or self.depth_rig is None:
             raise CamloopError("has no depth-sensor images (camera.json has no depth_sensor)", file=str(self.root))
-        return _load_depth(self.depth_raw_paths[self._index(i)], self.depth_sensor, self.depth_scale)
+        return _load_depth(self.depth_raw_paths[self._index(i)], self.depth_rig.depth, self.depth_scale)
 
 
 def read_sequence(
@@ -494,7 +492,49 @@ def read_sequence(
     if not gt_path.is_file():
         raise CamloopError("not a sequence folder: missing groundtruth.txt", file=str(root))
     assoc = read_associations(root, max_difference=max_difference)
+    camera, intrinsics, depth_scale, size_source = _load_camera(root, intrinsics, depth_scale)
 
+    gt_t, gt_T = read_groundtruth(gt_path)
+    depth_t = np.asarray(assoc.depth_timestamps, dtype=np.float64)
+    if gt_t.shape == depth_t.shape and np.all(np.abs(gt_t - depth_t) <= 1e-6):
+        keep = np.arange(depth_t.size)  # camloop's own layout: one pose per frame, same times
+        T = gt_T
+    else:
+        nearest, diff = nearest_timestamps(depth_t, gt_t)
+        keep = np.flatnonzero(diff < max_difference)
+        if keep.size == 0:
+            raise CamloopError(f"no pose within {max_difference} s of any depth frame", file=str(gt_path))
+        T = gt_T[nearest[keep]]
+
+    rgb_paths = [root / assoc.rgb_files[k] for k in keep]
+    depth_paths = [root / assoc.depth_files[k] for k in keep]
+    listed_in = "associations.txt" if (root / "associations.txt").is_file() else "rgb.txt / depth.txt"
+    for kind, paths in (("rgb", rgb_paths), ("depth", depth_paths)):
+        for path in paths:
+            _check_frame_header(path, kind, intrinsics, size_source, listed_in)
+
+    manifest = _read_json(root / MANIFEST) if (root / MANIFEST).is_file() else None
+    scene_file = manifest.get("scene_file") if manifest else None
+    extra = _sensor_fields(camera, root / "camera.json", root, depth_paths, intrinsics)
+    return Sequence(
+        root=root,
+        intrinsics=intrinsics,
+        depth_scale=depth_scale,
+        timestamps=depth_t[keep],
+        T_world_cam=T,
+        rgb_paths=rgb_paths,
+        depth_paths=depth_paths,
+        scene_file=Path(scene_file) if isinstance(scene_file, str) else None,
+        manifest=manifest,
+        camera=camera,
+        **extra,
+    )
+
+
+def _load_camera(root: Path, intrinsics: Intrinsics | None,
+                 depth_scale: float | None) -> tuple[dict | None, Intrinsics, float, str]:
+    """camera.json (None without), the intrinsics and depth_scale (the given ones win) and where the
+    image size comes from (for error messages)."""
     camera_path = root / "camera.json"
     camera = _read_json(camera_path) if camera_path.is_file() else None
     size_source = "camera.json"
@@ -520,46 +560,13 @@ def read_sequence(
         depth_scale = float(value)
     else:
         depth_scale = DEPTH_SCALE  # TUM's factor: their folders say it only in the documentation
-
-    gt_t, gt_T = read_groundtruth(gt_path)
-    depth_t = np.asarray(assoc.depth_timestamps, dtype=np.float64)
-    if gt_t.shape == depth_t.shape and np.all(np.abs(gt_t - depth_t) <= 1e-6):
-        keep = np.arange(depth_t.size)  # camloop's own layout: one pose per frame, same times
-        T = gt_T
-    else:
-        nearest, diff = nearest_timestamps(depth_t, gt_t)
-        keep = np.flatnonzero(diff < max_difference)
-        if keep.size == 0:
-            raise CamloopError(f"no pose within {max_difference} s of any depth frame", file=str(gt_path))
-        T = gt_T[nearest[keep]]
-
-    rgb_paths = [root / assoc.rgb_files[k] for k in keep]
-    depth_paths = [root / assoc.depth_files[k] for k in keep]
-    listed_in = "associations.txt" if (root / "associations.txt").is_file() else "rgb.txt / depth.txt"
-    for kind, paths in (("rgb", rgb_paths), ("depth", depth_paths)):
-        for path in paths:
-            _check_frame_header(path, kind, intrinsics, size_source, listed_in)
-
-    manifest = _read_json(root / MANIFEST) if (root / MANIFEST).is_file() else None
-    scene_file = manifest.get("scene_file") if manifest else None
-    extra = _sensor_fields(camera, camera_path, root, depth_paths)
-    return Sequence(
-        root=root,
-        intrinsics=intrinsics,
-        depth_scale=depth_scale,
-        timestamps=depth_t[keep],
-        T_world_cam=T,
-        rgb_paths=rgb_paths,
-        depth_paths=depth_paths,
-        scene_file=Path(scene_file) if isinstance(scene_file, str) else None,
-        manifest=manifest,
-        camera=camera,
-        **extra,
-    )
+    return camera, intrinsics, depth_scale, size_source
 
 
-def _sensor_fields(camera: dict | None, camera_path: Path, root: Path, depth_paths: list[Path]) -> dict[str, Any]:
-    """The depth-sensor entries of camera.json (pipeline.render.rig) as Sequence fields."""
+def _sensor_fields(camera: dict | None, camera_path: Path, root: Path, depth_paths: list[Path],
+                   color: Intrinsics) -> dict[str, Any]:
+    """The depth-sensor entries of camera.json (pipeline.render.rig) as Sequence fields; ``color`` is the
+    sequence's camera (the rig's colour camera)."""
     out: dict[str, Any] = {}
     if not camera:
         return out
@@ -576,13 +583,17 @@ def _sensor_fields(camera: dict | None, camera_path: Path, root: Path, depth_pat
         if not isinstance(sensor, dict):
             raise CamloopError(f"must be an object, got {sensor!r}", file=str(camera_path), field="depth_sensor")
         try:
-            out["depth_sensor"] = Intrinsics.from_dict(sensor)
+            depth = Intrinsics.from_dict(sensor)
         except CamloopError as err:
             raise CamloopError(err.message, file=str(camera_path), field=f"depth_sensor.{err.field}") from None
         T = np.asarray(sensor.get("T_color_depth", np.eye(4)), dtype=np.float64)
         if T.shape != (4, 4) or not np.isfinite(T).all():
             raise CamloopError("must be a 4x4 matrix", file=str(camera_path), field="depth_sensor.T_color_depth")
-        out["T_color_depth"] = T
+        try:
+            out["depth_rig"] = DepthRig(color, depth, T)
+        except ValueError as err:
+            raise CamloopError(str(err).removeprefix("T_color_depth: "), file=str(camera_path),
+                               field="depth_sensor.T_color_depth") from None
         folder = sensor.get("depth_raw_dir", DEPTH_RAW_DIR)
         if not isinstance(folder, str) or not folder or "/" in folder or folder.startswith("."):
             raise CamloopError(f"must be a folder name inside the sequence, got {folder!r}",

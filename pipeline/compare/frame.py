@@ -1,0 +1,179 @@
+"""One frame's strict comparison: a depth image against the ray cast of its own camera.
+
+:func:`compare_frame` computes every figure of :class:`~pipeline.compare.figures.StrictFigures`: the
+error budget per pixel, the edge pixels (left out), ``|dz|`` statistics, the silhouettes, the best-fit
+displacement and the projected surface points; and, for a picture, the arrays behind them.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from pipeline.compare.figures import FrameMetrics, StrictFigures
+from pipeline.compare.metrics import (
+    PointsCheck,
+    ShiftEstimate,
+    depth_budget,
+    depth_statistics,
+    edge_pixels,
+    estimate_image_shift,
+    points_check,
+    silhouette_statistics,
+    splat_depth,
+)
+from pipeline.compare.options import Tolerances
+from pipeline.compare.raycast import DepthCaster
+from pipeline.geometry.camera import project
+from pipeline.geometry.transforms import invert_transform
+
+__all__ = ["FrameContext", "FrameArrays", "FrameResult", "FramePicture", "compare_frame", "back_facing",
+           "png_depth_limit"]
+
+
+def png_depth_limit(depth_scale: float) -> float:
+    """Depths at or beyond this (metres) are out of a 16-bit PNG's range (``65535 / depth_scale``, rounded)."""
+    return (65535 - 0.5) / depth_scale
+
+
+@dataclass(frozen=True)
+class FrameContext:
+    """What every frame of one camera is compared with.
+
+    Attributes
+    ----------
+    caster : DepthCaster
+        The camera's ray caster over the scene.
+    points_world : (P, 3) float64
+        Surface samples of the scene, projected each frame.
+    tolerances : Tolerances
+        Resolved (no value left "from the sequence").
+    depth_scale : float
+        Of the PNGs.
+    ignore_back_faces : bool
+        Leave out pixels whose analytic hit is a triangle's back face (a render with back faces
+        culled may legitimately show something else there); counted in ``back_face_pixels``.
+    splat_points : (Q, 3) float64 or None
+        Denser samples for the z-buffered splat picture (the nearest surface covers each pixel);
+        None: ``points_world``.
+    """
+
+    caster: DepthCaster
+    points_world: np.ndarray
+    tolerances: Tolerances
+    depth_scale: float
+    ignore_back_faces: bool = False
+    splat_points: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if not self.tolerances.resolved:
+            raise ValueError("tolerances: planes and position_px must be resolved (resolve_tolerances)")
+
+
+@dataclass(frozen=True)
+class FrameArrays:
+    """The arrays one frame's picture needs (kept for a few frames only); images are (H, W)."""
+
+    z_analytic: np.ndarray     # float64, metres
+    z_rendered: np.ndarray     # float64, metres
+    edge: np.ndarray           # bool
+    excluded: np.ndarray       # bool (edge or out of the PNG's range)
+    points: PointsCheck
+    budget: np.ndarray         # float64, metres: error budget per pixel
+    splat: np.ndarray          # float64, metres
+    splat_points: int
+
+
+@dataclass(frozen=True)
+class FrameResult:
+    figures: StrictFigures
+    shift: ShiftEstimate
+    arrays: FrameArrays | None
+
+
+@dataclass(frozen=True)
+class FramePicture:
+    """A pictured frame: its colour image (H, W, 3) uint8, figures and arrays."""
+
+    index: int
+    rgb: np.ndarray
+    metrics: FrameMetrics
+    depth_scale: float
+    arrays: FrameArrays
+
+
+def compare_frame(ctx: FrameContext, T_world_cam: Any, z_rendered: Any, *,
+                  analytic: tuple[np.ndarray, np.ndarray] | None = None, keep_arrays: bool = False) -> FrameResult:
+    """All strict figures of one frame.
+
+    Parameters
+    ----------
+    ctx : FrameContext
+    T_world_cam : (4, 4) float64
+        The frame's pose (groundtruth.txt).
+    z_rendered : (H, W) float
+        The depth PNG in metres.
+    analytic : ((H, W) float64, (H, W) int64), optional
+        ``ctx.caster.cast_with_faces(T_world_cam)`` when already cast.
+    keep_arrays : bool
+        Also return the arrays a picture needs.
+
+    Returns
+    -------
+    FrameResult
+        Figures, the displacement estimate (for pooling) and the arrays (None unless ``keep_arrays``).
+    """
+    caster, tol = ctx.caster, ctx.tolerances
+    z_a, face_a = analytic if analytic is not None else caster.cast_with_faces(T_world_cam)
+    z_r = np.asarray(z_rendered, dtype=np.float64)
+    z_max = png_depth_limit(ctx.depth_scale)
+    out_of_range = (z_a >= z_max) | (z_r >= z_max)
+    back = np.zeros(z_a.shape, dtype=bool)
+    if ctx.ignore_back_faces:
+        back = back_facing(caster, T_world_cam, face_a)
+        out_of_range |= back
+    hit_a, hit_r = z_a > 0, z_r > 0
+    step = tol.edge_step_mm / 1000.0
+    budget = depth_budget(z_a, ctx.depth_scale, tol.znear_m, tol.zfar_m, tol.position_px)
+    with np.errstate(invalid="ignore"):
+        candidates = ((hit_a != hit_r) | (hit_a & hit_r & (np.abs(z_r - z_a) > np.maximum(step, budget))))
+    candidates &= ~out_of_range
+    edge = edge_pixels(caster, T_world_cam, z_a, candidates, eps_px=max(tol.edge_eps_px, tol.position_px),
+                       step_m=step, face_analytic=face_a)
+    excluded = edge | out_of_range
+    sil = silhouette_statistics(z_a, z_r, excluded)
+    sil = replace(sil, only_one_on_edge=int(np.count_nonzero((hit_a != hit_r) & edge)))
+    shift = estimate_image_shift(z_a, z_r, excluded)
+    pts = points_check(ctx.points_world, T_world_cam, caster.intrinsics, z_r, z_a,
+                       visibility_m=tol.visibility_mm / 1000.0, budget=budget, edge_px=tol.position_px)
+    figures = StrictFigures(
+        depth=depth_statistics(z_a, z_r, excluded, budget=budget), silhouette=sil, shift=shift.figures(),
+        points=pts.figures, edge_pixels=int(edge.sum()), out_of_range_pixels=int((out_of_range & ~back).sum()),
+        back_face_pixels=int(back.sum()))
+    arrays = None
+    if keep_arrays:
+        splat_uv, splat_z = _splat_samples(ctx, T_world_cam, pts)
+        h, w = z_a.shape
+        arrays = FrameArrays(z_analytic=z_a, z_rendered=z_r, edge=edge, excluded=excluded, points=pts,
+                             budget=budget, splat=splat_depth(splat_uv, splat_z, w, h), splat_points=int(len(splat_z)))
+    return FrameResult(figures=figures, shift=shift, arrays=arrays)
+
+
+def _splat_samples(ctx: FrameContext, T_world_cam: Any, pts: PointsCheck) -> tuple[np.ndarray, np.ndarray]:
+    """(Q, 2) pixels and (Q,) depths of the splat picture's points."""
+    if ctx.splat_points is None:
+        return pts.uv, pts.z
+    return project(ctx.splat_points, invert_transform(np.asarray(T_world_cam, dtype=np.float64)),
+                   ctx.caster.intrinsics)
+
+
+def back_facing(caster: DepthCaster, T_world_cam: Any, face: np.ndarray) -> np.ndarray:
+    """(H, W) bool: pixels whose ray hits its triangle from behind (``n . d > 0``, n the winding's normal)."""
+    f = np.asarray(face).reshape(-1)
+    out = np.zeros(f.size, dtype=bool)
+    hit = np.flatnonzero(f >= 0)
+    if hit.size:
+        d_world = caster.dirs_cam[hit] @ np.asarray(T_world_cam, dtype=np.float64)[:3, :3].T
+        out[hit] = np.einsum("ij,ij->i", caster.face_normals[f[hit]], d_world) > 0
+    return out.reshape(np.shape(face))

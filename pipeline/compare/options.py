@@ -1,0 +1,235 @@
+"""The options of ``camloop compare``: :class:`Tolerances` (the verdict's thresholds) inside :class:`CompareOptions`.
+
+Both are frozen and validated on construction (a :class:`~pipeline.errors.CamloopError` naming the
+field); the CLI builds them from its arguments and report.json records them as given. Three
+tolerances default to None, "from the sequence": the clipping planes (manifest.json's ``renderer``
+record, else the renderer's defaults) and the resampling allowance (half a source pixel for a camloop
+render with lens distortion); :func:`resolve_tolerances` fills them in.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline.compare.raycast import BACKENDS
+from pipeline.errors import CamloopError
+from pipeline.render.renderer import DEFAULT_ZFAR, DEFAULT_ZNEAR
+
+__all__ = ["Tolerances", "CompareOptions", "resolve_tolerances", "PLANES_FROM_MANIFEST"]
+
+PLANES_FROM_MANIFEST = "manifest.json renderer"
+_FROM_SEQUENCE = ("znear_m", "zfar_m", "position_px")
+"""Tolerances whose None means "from the sequence"."""
+_MAY_BE_ZERO = ("position_px",)
+_FRACTIONS = ("iou_min", "points_recall_min")
+RESAMPLED_POSITION_PX = 0.5
+"""Allowance of a camloop render with lens distortion: it resamples a wider pinhole render (CONVENTIONS.md)."""
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    """Thresholds of the verdict and the error model of a correct render (README: "camloop compare").
+
+    A correct depth PNG differs from the ray cast by at most the per-pixel *error budget*
+    ``0.5 / depth_scale + 2 dz_24(z) + position_px |grad z|`` (PNG rounding, two steps of the 24-bit
+    depth buffer of a renderer with planes ``znear_m``, ``zfar_m``, and a resampling allowance); the
+    depth checks measure the *excess* ``max(|dz| - budget, 0)``, which is 0 almost everywhere on a
+    correct render whatever the depth range.
+
+    Attributes
+    ----------
+    depth_median_mm : float
+        Largest per-frame median excess (mm): a bias over most of the image.
+    depth_p99_mm : float
+        Largest per-frame 99th percentile of the excess (mm), edge pixels left out.
+    iou_min : float
+        Smallest per-frame silhouette IoU, edge pixels left out. Correct renders: 1.0.
+    shift_px : float
+        Largest best-fit displacement component (pixels), per frame and pooled. Correct: < 0.005 px.
+    points_p99_mm : float
+        Largest per-frame p99 excess of ``|z_projected - z_png(u, v)|`` over visible projected points.
+    points_recall_min : float
+        Smallest fraction of the projected points the camera model sees (first surface, not on an
+        edge) that the depth PNG's z-test also shows as visible.
+    visibility_mm : float
+        z-test tolerance of the projected points (mm).
+    edge_eps_px : float
+        Jitter of the edge test: a pixel is an edge pixel when rays at ``+-edge_eps_px`` disagree.
+    edge_step_mm : float
+        A jittered ray farther than this in z hits another surface (edge test); also the ``|dz|``
+        above which a both-see pixel is tested.
+    position_px : float or None
+        Sample-position allowance (pixels, >= 0) for resampled images (a distorted sequence made by
+        remapping a pinhole render with nearest-neighbour depth: about 0.5 source pixels); widens
+        the budget by ``position_px |grad z|`` and the edge test to ``max(edge_eps_px, position_px)``.
+        None: 0.5 for a camloop render (manifest.json has a ``renderer`` record) with distortion, else 0.
+    znear_m, zfar_m : float or None
+        The renderer's clipping planes, for the depth-buffer term. None: manifest.json's ``renderer``
+        record, else the renderer's defaults (pipeline.render.renderer).
+    aligned_median_mm, aligned_p99_mm : float
+        Noiseless sensor depth (aligned depth/, raw depth_raw/ of a distorted or lower-resolution
+        rig): largest per-frame median / p99 excess over the budget plus half a depth pixel of slope.
+    noise_median_sigma, noise_p99_sigma : float
+        Noisy sensor depth: largest |median| and p99 of ``|r|``, ``r = dz / sigma`` (the noise
+        block's model; a Gaussian has p99 |r| = 2.58).
+    holes_unexplained_max : float
+        Largest fraction of the analytic surface pixels that are holes of the sensor depth no
+        disocclusion, edge band or dropout model explains.
+    spurious_max : float
+        Largest fraction (of the analytic surface pixels) where the sensor depth sees a surface
+        and the ray cast does not (edge band left out).
+    """
+
+    depth_median_mm: float = 0.05
+    depth_p99_mm: float = 0.25
+    iou_min: float = 0.999
+    shift_px: float = 0.05
+    points_p99_mm: float = 0.25
+    points_recall_min: float = 0.99
+    visibility_mm: float = 10.0
+    edge_eps_px: float = 0.01
+    edge_step_mm: float = 1.0
+    position_px: float | None = None
+    znear_m: float | None = None
+    zfar_m: float | None = None
+    aligned_median_mm: float = 0.25
+    aligned_p99_mm: float = 2.0
+    noise_median_sigma: float = 0.25
+    noise_p99_sigma: float = 4.0
+    holes_unexplained_max: float = 0.02
+    spurious_max: float = 0.01
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if value is None and f.name in _FROM_SEQUENCE:
+                continue
+            ok_number = not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
+            if not ok_number or value < 0 or (value == 0 and f.name not in _MAY_BE_ZERO):
+                need = ">= 0" if f.name in _MAY_BE_ZERO else "> 0"
+                raise CamloopError(f"must be a number {need}, got {value!r}", field=f.name)
+            object.__setattr__(self, f.name, float(value))
+        for name in _FRACTIONS:
+            if getattr(self, name) > 1:
+                raise CamloopError(f"must be in (0, 1], got {getattr(self, name)}", field=name)
+        if self.znear_m is not None and self.zfar_m is not None and self.zfar_m <= self.znear_m:
+            raise CamloopError(f"must be > znear_m ({self.znear_m:g}), got {self.zfar_m:g}", field="zfar_m")
+
+    @property
+    def resolved(self) -> bool:
+        """True when nothing is left "from the sequence" (the frame checks need every value)."""
+        return all(getattr(self, name) is not None for name in _FROM_SEQUENCE)
+
+
+def resolve_tolerances(tolerances: Tolerances, renderer: Mapping[str, Any] | None, distorted: bool,
+                       manifest_path: Path) -> tuple[Tolerances, str]:
+    """Fill in the tolerances left "from the sequence" (None).
+
+    Parameters
+    ----------
+    tolerances : Tolerances
+    renderer : mapping or None
+        manifest.json's ``renderer`` record (``znear``, ``zfar``, ``back_faces``); None when the
+        sequence was not rendered by camloop's render job.
+    distorted : bool
+        The sequence's camera has lens distortion.
+    manifest_path : Path
+        Named in the error when the record's planes are unusable.
+
+    Returns
+    -------
+    tolerances : Tolerances
+        Every value set.
+    planes_from : str
+        ``"options"``, ``"manifest.json renderer"`` or ``"defaults"`` (joined by " + " when the two
+        planes came from different places).
+    """
+    renderer = renderer or {}
+    changes: dict[str, float] = {}
+    sources: list[str] = []
+    from_manifest: list[str] = []
+    for name, key, default in (("znear_m", "znear", DEFAULT_ZNEAR), ("zfar_m", "zfar", DEFAULT_ZFAR)):
+        if getattr(tolerances, name) is not None:
+            source = "options"
+        elif key in renderer:
+            changes[name], source = renderer[key], PLANES_FROM_MANIFEST
+            from_manifest.append(name)
+        else:
+            changes[name], source = default, "defaults"
+        if source not in sources:
+            sources.append(source)
+    if tolerances.position_px is None:
+        changes["position_px"] = RESAMPLED_POSITION_PX if renderer and distorted else 0.0
+    try:
+        resolved = dataclasses.replace(tolerances, **changes)
+    except CamloopError as err:
+        if err.field in from_manifest:
+            raise CamloopError(err.message, file=str(manifest_path), field=f"renderer.{err.field[:-2]}") from None
+        raise
+    return resolved, " + ".join(sources)
+
+
+def _check_count(value: Any, name: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+        raise CamloopError(f"must be an integer >= 0, got {value!r}", field=name)
+    return int(value)
+
+
+@dataclass(frozen=True)
+class CompareOptions:
+    """Everything ``camloop compare`` can be told (:func:`pipeline.compare.compare_sequence`).
+
+    Attributes
+    ----------
+    scene : Path or None
+        Scene file to compare against; None: ``scene_file`` of the sequence's manifest.json.
+    out_dir : Path or None
+        Where the report goes; None: ``SEQ_DIR/compare``.
+    pictures : int
+        Frames that get a picture (spread evenly; the worst frame is added when it fails); >= 0.
+    points : int
+        Surface samples projected per frame (area-weighted, seeded); >= 0.
+    backend : {"auto", "embree", "trimesh"}
+        Ray-casting back end.
+    seed : int
+        Seed of the surface sampling; >= 0.
+    write : bool
+        Write report.json, report.md and the pictures (False: compute only, no pictures).
+    progress : bool
+        tqdm progress bar on stderr (only when it is a terminal).
+    tolerances : Tolerances
+        The verdict's thresholds.
+    """
+
+    scene: Path | None = None
+    out_dir: Path | None = None
+    pictures: int = 3
+    points: int = 20000
+    backend: str = "auto"
+    seed: int = 0
+    write: bool = True
+    progress: bool = False
+    tolerances: Tolerances = field(default_factory=Tolerances)
+
+    def __post_init__(self) -> None:
+        for name in ("scene", "out_dir"):
+            value = getattr(self, name)
+            if value is not None:
+                if not isinstance(value, (str, Path)):
+                    raise CamloopError(f"must be a path, got {value!r}", field=name)
+                object.__setattr__(self, name, Path(value))
+        for name in ("pictures", "points", "seed"):
+            object.__setattr__(self, name, _check_count(getattr(self, name), name))
+        if self.backend not in BACKENDS:
+            raise CamloopError(f"must be one of {', '.join(BACKENDS)}, got {self.backend!r}", field="backend")
+        for name in ("write", "progress"):
+            if not isinstance(getattr(self, name), bool):
+                raise CamloopError(f"must be True or False, got {getattr(self, name)!r}", field=name)
+        if not isinstance(self.tolerances, Tolerances):
+            raise CamloopError(f"must be a Tolerances, got {type(self.tolerances).__name__}", field="tolerances")
