@@ -8,9 +8,12 @@ plane geometry in closed form, trimesh's own ray intersector, OpenCV's projectPo
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shutil
+import subprocess
+import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -23,6 +26,7 @@ from hypothesis import strategies as st
 
 from pipeline.cli.main import main
 from pipeline.compare import (
+    CompareOptions,
     DepthCaster,
     Tolerances,
     available_backends,
@@ -32,10 +36,12 @@ from pipeline.compare import (
     sample_depth_bilinear,
     splat_depth,
 )
-from pipeline.compare.check import GL_FLIP
+from pipeline.compare.options import resolve_tolerances
+from pipeline.errors import CamloopError
 from pipeline.formats.io import encode_png
 from pipeline.formats.sequence import SequenceWriter, read_sequence
 from pipeline.geometry.camera import Intrinsics, look_at, pixel_grid, unproject
+from pipeline.geometry.conventions import GL_FLIP, pixel_rays
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_SCENE = REPO / "assets" / "default" / "scene.yaml"
@@ -144,9 +150,9 @@ trajectory:
     assert (bunny_only > 0).sum() > 500                            # the bunny fills part of the frame
     report = compare_sequence(seq, pictures=0, write=False)
     assert report.agrees, report.reasons
-    assert report.settings["triangles"] > 69000
-    assert report.summary["iou"]["min"] >= 0.999
-    assert report.summary["depth_p99_mm"]["max"] <= 0.3     # close range: rounding dominates
+    assert report.settings.triangles > 69000
+    assert report.summary.iou.min >= 0.999
+    assert report.summary.depth_p99_mm.max <= 0.3     # close range: rounding dominates
     assert not (seq / "compare").exists()
 
 
@@ -172,10 +178,10 @@ def test_depth_shifted_one_pixel_fails_named_whole_pixel(default_seq, tmp_path):
     bad = _variant(default_seq, tmp_path, "shift", depth_fn=_shift_right_one_pixel)
     report = compare_sequence(bad, pictures=0, write=False)
     assert not report.agrees
-    assert [c["name"] for c in report.causes] == ["whole_pixel_shift"]
-    d = report.summary["displacement_px"]
-    assert d["du_px"] == pytest.approx(1.0, abs=0.02) and abs(d["dv_px"]) < 0.02
-    failed = {c["name"] for c in report.checks if not c["ok"]}
+    assert [c.name for c in report.causes] == ["whole_pixel_shift"]
+    d = report.summary.displacement_px
+    assert d.du_px == pytest.approx(1.0, abs=0.02) and abs(d.dv_px) < 0.02
+    failed = {c.name for c in report.checks if not c.ok}
     assert {"shift_px", "depth_p99_mm", "iou"} <= failed       # the empty first column drops the IoU
 
 
@@ -184,11 +190,11 @@ def test_wrong_axis_flip_fails_named_axis_flip(default_seq, tmp_path):
     bad = _variant(default_seq, tmp_path, "flip", pose_fn=lambda T: T @ GL_FLIP)
     report = compare_sequence(bad, pictures=0, write=False)
     assert not report.agrees
-    causes = {c["name"]: c for c in report.causes}
+    causes = {c.name: c for c in report.causes}
     assert list(causes) == ["axis_flip"]
-    assert causes["axis_flip"].get("evidence") != "weak"     # in a room the flipped camera sees walls
-    assert causes["axis_flip"]["iou"] >= 0.99
-    failed = {c["name"] for c in report.checks if not c["ok"]}
+    assert causes["axis_flip"].evidence != "weak"     # in a room the flipped camera sees walls
+    assert causes["axis_flip"].iou >= 0.99
+    failed = {c.name for c in report.checks if not c.ok}
     assert {"depth_p99_mm", "points_recall"} <= failed
 
 
@@ -204,8 +210,8 @@ trajectory: {frames: 1, keyframes: [{position: [1.2, 0.4, 0.6], look_at: [0, 0, 
     seq = _render(scene, tmp_path / "seq", poses, SMALL, pose_fn=lambda T: T @ GL_FLIP)
     report = compare_sequence(seq, pictures=0, write=False)
     assert not report.agrees
-    assert [(c["name"], c.get("evidence")) for c in report.causes] == [("axis_flip", "weak")]
-    assert report.summary["iou"]["min"] == 0.0
+    assert [(c.name, c.evidence) for c in report.causes] == [("axis_flip", "weak")]
+    assert report.summary.iou.min == 0.0
 
 
 # ----------------------------------------------------------------------------------- distortion
@@ -240,7 +246,7 @@ def test_distorted_render_agrees_and_pinhole_render_under_distorted_camera_fails
     # Nearest resampling of a 4x render moves samples by up to ~1/8 output px; allow 0.5.
     report = compare_sequence(good, pictures=0, write=False, tolerances=Tolerances(position_px=0.5))
     assert report.agrees, report.reasons
-    assert report.settings["distortion"] == list(intr.distortion)
+    assert report.settings.distortion == intr.distortion
     strict = compare_sequence(good, pictures=0, write=False)
     assert not strict.agrees                                      # the resampling is visible without it
 
@@ -248,7 +254,7 @@ def test_distorted_render_agrees_and_pinhole_render_under_distorted_camera_fails
     bad = _render(seq.scene_file, tmp_path / "pinhole", poses, intr, render_intrinsics=seq.intrinsics)
     report = compare_sequence(bad, pictures=0, write=False, tolerances=Tolerances(position_px=0.5))
     assert not report.agrees
-    assert [c["name"] for c in report.causes] == ["distortion_missing"]
+    assert [c.name for c in report.causes] == ["distortion_missing"]
 
 
 # ----------------------------------------------------------------------------------- bad input
@@ -290,9 +296,111 @@ def test_bad_options_and_missing_scene_exit_2(default_seq, tmp_path, capsys):
     before = _tree(default_seq)
     assert "--pictures" in _assert_bad_input(["compare", str(default_seq), "--pictures", "-1"], capsys)
     assert "--iou-min" in _assert_bad_input(["compare", str(default_seq), "--iou-min", "1.5"], capsys)
+    assert "--seed" in _assert_bad_input(["compare", str(default_seq), "--seed", "-1"], capsys)
+    # The far plane below the near one, both given or the near one from manifest.json: named as the option.
+    assert "--zfar" in _assert_bad_input(["compare", str(default_seq), "--znear", "5", "--zfar", "1"], capsys)
+    assert "--zfar" in _assert_bad_input(["compare", str(default_seq), "--zfar", "0.001"], capsys)
     assert "no such scene" in _assert_bad_input(["compare", str(default_seq), "--scene",
                                                  str(tmp_path / "nope.yaml")], capsys)
     assert _tree(default_seq) == before
+
+
+# ----------------------------------------------------------------------------------- options and the report
+
+def test_cli_options_are_recorded_as_given_and_an_unset_plane_comes_from_the_manifest(default_seq, tmp_path,
+                                                                                      capsys):
+    out = tmp_path / "out"
+    args = ["compare", str(default_seq), "--pictures", "0", "--quiet", "--iou-min", "0.99", "--znear", "0.005",
+            "--out", str(out)]
+    assert main(args) == 0
+    assert capsys.readouterr() == ("", "")                               # --quiet: nothing but errors
+    report = json.loads((out / "report.json").read_text())
+    given = report["options"]
+    assert given["pictures"] == 0 and given["out_dir"] == str(out) and given["progress"] is False
+    assert given["tolerances"]["iou_min"] == 0.99 and given["tolerances"]["znear_m"] == 0.005
+    assert given["tolerances"]["zfar_m"] is None and given["tolerances"]["position_px"] is None
+    # The checks used the resolved values: zfar from manifest.json's renderer record.
+    manifest = json.loads((default_seq / "manifest.json").read_text())
+    assert report["tolerances"]["znear_m"] == 0.005
+    assert report["tolerances"]["zfar_m"] == manifest["renderer"]["zfar"]
+    assert report["tolerances"]["position_px"] == 0.0                   # a pinhole render
+    assert report["settings"]["planes"] == {"znear_m": 0.005, "zfar_m": manifest["renderer"]["zfar"],
+                                            "from": "options + manifest.json renderer"}
+    assert {c["name"]: c["limit"] for c in report["checks"]}["iou"] == 0.99
+    # One flat object per frame, in the keys report.json always had; no sensor keys on a plain sequence.
+    assert set(report["frames"][0]) == {"frame", "timestamp", "depth", "silhouette", "shift", "points",
+                                        "edge_pixels", "out_of_range_pixels", "back_face_pixels", "checks", "ok"}
+    assert report["frames"][0]["checks"]["iou"] == {"value": report["frames"][0]["silhouette"]["iou"], "ok": True}
+    assert report["settings"]["sensor"] is None and "kinds" not in report["summary"]
+    assert report["settings"]["depth_sampling"] == "inverse_depth_bilinear" and report["settings"]["notes"] == []
+
+
+def test_compare_options_and_tolerances_are_validated_on_construction():
+    for make, field in ((lambda: CompareOptions(pictures=-1), "pictures"),
+                        (lambda: CompareOptions(points=2.5), "points"),
+                        (lambda: CompareOptions(seed=True), "seed"),
+                        (lambda: CompareOptions(backend="gpu"), "backend"),
+                        (lambda: CompareOptions(scene=3), "scene"),
+                        (lambda: CompareOptions(tolerances={"iou_min": 0.5}), "tolerances"),
+                        (lambda: Tolerances(iou_min=1.5), "iou_min"),
+                        (lambda: Tolerances(depth_p99_mm=0.0), "depth_p99_mm"),
+                        (lambda: Tolerances(depth_p99_mm=None), "depth_p99_mm"),
+                        (lambda: Tolerances(position_px=-0.1), "position_px"),
+                        (lambda: Tolerances(znear_m=1.0, zfar_m=0.5), "zfar_m")):
+        with pytest.raises(CamloopError) as info:
+            make()
+        assert info.value.field == field
+    options = CompareOptions(scene="scene.yaml", tolerances=Tolerances(position_px=0, znear_m=1))
+    assert options.scene == Path("scene.yaml") and options.tolerances.position_px == 0.0
+    assert options.tolerances.znear_m == 1.0 and not options.tolerances.resolved
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        options.pictures = 5
+
+
+def test_resolve_tolerances_fills_in_only_what_the_options_leave_to_the_sequence(tmp_path):
+    manifest = tmp_path / "manifest.json"
+    renderer = {"znear": 0.05, "zfar": 50.0, "back_faces": "drawn"}
+    tol, source = resolve_tolerances(Tolerances(), renderer, False, manifest)
+    assert (tol.znear_m, tol.zfar_m, tol.position_px, source) == (0.05, 50.0, 0.0, "manifest.json renderer")
+    # An explicit value wins even when it equals the renderer's default.
+    tol, source = resolve_tolerances(Tolerances(znear_m=0.01), renderer, False, manifest)
+    assert (tol.znear_m, tol.zfar_m, source) == (0.01, 50.0, "options + manifest.json renderer")
+    tol, source = resolve_tolerances(Tolerances(znear_m=0.2, zfar_m=20), renderer, False, manifest)
+    assert (tol.znear_m, tol.zfar_m, source) == (0.2, 20.0, "options")
+    tol, source = resolve_tolerances(Tolerances(), None, True, manifest)        # not a camloop render
+    assert (tol.znear_m, tol.zfar_m, tol.position_px, source) == (0.01, 100.0, 0.0, "defaults")
+    # A camloop render with distortion was resampled: half a pixel, unless the options say otherwise.
+    assert resolve_tolerances(Tolerances(), renderer, True, manifest)[0].position_px == 0.5
+    assert resolve_tolerances(Tolerances(position_px=0), renderer, True, manifest)[0].position_px == 0.0
+    with pytest.raises(CamloopError) as info:
+        resolve_tolerances(Tolerances(), {"znear": -1.0, "zfar": 50.0}, False, manifest)
+    assert info.value.file == str(manifest) and info.value.field == "renderer.znear"
+
+
+def test_compare_help_shows_every_option_with_its_default(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["compare", "--help"])
+    assert info.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "None" not in text and "%(" not in text
+    for flag in ("--pictures N", "--points N", "--seed N", "--backend", "--iou-min X", "--position-px X",
+                 "--znear X", "--zfar X"):
+        assert flag in text, flag
+    assert "(default 3)" in text and "(default 0.999)" in text
+    assert "(default manifest.json's renderer record, else 0.01)" in text
+    assert "(default 0.5 for a camloop render with lens distortion, else 0)" in text
+
+
+def test_compare_command_runs_end_to_end_in_a_subprocess(default_seq, tmp_path):
+    env = {**os.environ, "PYTHONPATH": str(REPO), "PYOPENGL_PLATFORM": "osmesa"}
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "pipeline", "compare", str(default_seq), "--pictures", "1",
+                           "--points", "2000", "--out", str(out)], capture_output=True, text=True, env=env)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr.startswith("camloop compare: agrees (3/3 frames)")
+    assert f"wrote {out / 'report.md'}" in proc.stderr
+    assert {"report.json", "report.md", "sequence.png", "frame_000000.png"} <= set(os.listdir(out))
+    assert json.loads((out / "report.json").read_text())["verdict"] == "agrees"
 
 
 # ----------------------------------------------------------------------------------- building blocks
@@ -307,8 +415,10 @@ def test_ray_cast_depth_is_z_of_a_plane_in_closed_form(normal, depth, yaw):
     T = look_at([0.3, -0.2, 1.0], [0.3 + np.sin(yaw), 2.0, 1.0 + 0.1])
     R, t = T[:3, :3], T[:3, 3]
     # A big quad on that plane, in the world.
-    e1 = np.cross(n_cam, [0.0, 1.0, 0.0]); e1 /= np.linalg.norm(e1)
-    e2 = np.cross(n_cam, e1); e2 /= np.linalg.norm(e2)
+    e1 = np.cross(n_cam, [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(n_cam, e1)
+    e2 /= np.linalg.norm(e2)
     centre = n_cam * depth / (n_cam @ n_cam)
     quad_cam = np.array([centre + 50 * (sx * e1 + sy * e2) for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
     mesh = trimesh.Trimesh(quad_cam @ R.T + t, [[0, 1, 2], [0, 2, 3]], process=False)
@@ -402,3 +512,22 @@ def test_edge_test_marks_only_pixels_whose_centre_is_on_the_edge():
     cols = np.flatnonzero(edge.any(axis=0))
     assert list(cols) == [40]
     assert edge[:, 40].all()
+
+
+def test_caster_rays_are_the_pixel_ray_table_with_the_rows_that_have_no_inverse_masked():
+    # Barrel distortion k1 = -0.3 folds at r_d ~ 0.70: the image corners have no undistorted ray.
+    intr = Intrinsics(64, 48, 52.0, 52.0, 31.5, 23.5, distortion=(-0.3, 0.0, 0.0, 0.0))
+    plane = trimesh.Trimesh([[-9, -9, 2.0], [9, -9, 2.0], [9, 9, 2.0], [-9, 9, 2.0]], [[0, 1, 2], [0, 2, 3]])
+    caster = DepthCaster(plane, intr)
+    rays = pixel_rays(intr)
+    valid = np.isfinite(rays).all(axis=1)
+    assert 0 < (~valid).sum() < valid.sum()
+    assert np.array_equal(caster.dirs_valid, valid)
+    assert np.array_equal(caster.dirs_cam[valid], rays[valid])
+    assert (caster.dirs_cam[~valid] == (0.0, 0.0, 1.0)).all()
+    for array in (caster.dirs_cam, caster.dirs_valid, caster.face_normals):
+        assert not array.flags.writeable
+    z = caster.cast(np.eye(4)).reshape(-1)
+    assert np.allclose(z[valid], 2.0) and (z[~valid] == 0).all()
+    # Unnormalised winding normals: twice the triangle area along trimesh's unit normals.
+    assert np.allclose(caster.face_normals, 2 * plane.area_faces[:, None] * plane.face_normals)

@@ -18,8 +18,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from test_rgbd import BASE_YAML, small_room
 
 from pipeline.compare import compare_sequence
+from pipeline.errors import CamloopError
 from pipeline.formats.io import encode_depth_png, write_png
 from pipeline.formats.sequence import read_sequence
+from pipeline.geometry.rig import DepthRig
 
 SENSOR = BASE_YAML.replace("width: 96, height: 72, fx: 76.8", "width: 128, height: 96, fx: 102.4") + """\
 depth_sensor:
@@ -43,13 +45,34 @@ def sensor_seq(tmp_path_factory) -> Path:
 def test_noiseless_sensor_sequence_agrees_on_gt_aligned_and_raw_with_disocclusions_explained(sensor_seq):
     report = compare_sequence(sensor_seq, pictures=0, write=False)
     assert report.agrees, report.reasons
-    kinds = {c["depth_kind"] for c in report.checks}
+    kinds = {c.depth_kind for c in report.checks}
     assert kinds == {"gt", "aligned", "raw"}
-    aligned = report.summary["kinds"]["aligned"]
+    aligned = report.summary.kinds["aligned"]
     # The rig has a baseline: the aligned depth has holes, and every one is explained.
-    assert aligned["holes"] > 0 and aligned["holes_disoccluded"] > 0 and aligned["holes_unexplained"] == 0
-    assert report.settings["strict_depth"] == "depth_gt/"
-    assert report.settings["planes"]["from"] == "manifest.json renderer"
+    assert aligned.holes > 0 and aligned.holes_disoccluded > 0 and aligned.holes_unexplained == 0
+    assert report.settings.strict_depth == "depth_gt/"
+    assert report.settings.planes.from_ == "manifest.json renderer"
+
+
+def test_sequence_reader_gives_the_depth_rig_of_camera_json(sensor_seq):
+    seq = read_sequence(sensor_seq)
+    rig = seq.depth_rig
+    assert isinstance(rig, DepthRig) and rig.color == seq.intrinsics
+    assert (rig.depth.width, rig.depth.height, rig.depth.fx) == (128, 96, 100.0)
+    assert np.allclose(rig.T_color_depth, [[1, 0, 0, -0.025], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
+    assert seq.load_depth_raw(0).shape == (96, 128)
+
+
+def test_camera_json_with_a_non_rigid_T_color_depth_is_refused_naming_the_key(sensor_seq, tmp_path):
+    bad = tmp_path / "bad"
+    shutil.copytree(sensor_seq, bad)
+    camera = json.loads((bad / "camera.json").read_text())
+    camera["depth_sensor"]["T_color_depth"][0][0] = 2.0                  # a scale, not a rotation
+    (bad / "camera.json").write_text(json.dumps(camera))
+    with pytest.raises(CamloopError) as info:
+        read_sequence(bad)
+    assert info.value.file == str(bad.resolve() / "camera.json")
+    assert info.value.field == "depth_sensor.T_color_depth" and "rigid" in info.value.message
 
 
 def test_aligned_depth_replaced_by_shifted_ground_truth_fails_naming_the_aligned_depth(sensor_seq, tmp_path):
@@ -63,7 +86,7 @@ def test_aligned_depth_replaced_by_shifted_ground_truth_fails_naming_the_aligned
         write_png(seq.depth_paths[i], encode_depth_png(shifted, seq.depth_scale))
     report = compare_sequence(bad, pictures=0, write=False)
     assert not report.agrees
-    assert report.summary["failed_kinds"] == ["aligned"]
+    assert report.summary.failed_kinds == ("aligned",)
     assert all(r.startswith("aligned depth (depth/)") for r in report.reasons), report.reasons
 
 
@@ -91,7 +114,7 @@ def test_distorted_kinect_like_render_agrees_with_default_options(tmp_path):
     seq = render_sequence(tmp_path / "scene.yaml", tmp_path / "seq", video=False)
     report = compare_sequence(seq, pictures=0, write=False)
     assert report.agrees, report.reasons
-    assert {c["depth_kind"] for c in report.checks} >= {"gt", "aligned"}
+    assert {c.depth_kind for c in report.checks} >= {"gt", "aligned"}
 
 
 @pytest.fixture(scope="module")
@@ -108,7 +131,7 @@ def noisy_sensor_seq(tmp_path_factory) -> Path:
 
 
 def _aligned_checks(report) -> list[dict]:
-    return [c for c in report.checks if c["depth_kind"] == "aligned"]
+    return [c for c in report.checks if c.depth_kind == "aligned"]
 
 
 def test_noisy_aligned_depth_holes_are_explained_by_plain_splat_cracks(noisy_sensor_seq):
@@ -116,10 +139,10 @@ def test_noisy_aligned_depth_holes_are_explained_by_plain_splat_cracks(noisy_sen
     nearest colour pixel; the cracks that leaves (colour fx 256 > depth fx 250) must count as explained."""
     report = compare_sequence(noisy_sensor_seq, pictures=0, write=False)
     aligned = _aligned_checks(report)
-    assert aligned and all(c["ok"] for c in aligned), [c["message"] for c in aligned if not c["ok"]]
-    kinds = report.summary["kinds"]["aligned"]
-    assert kinds["holes_splat"] > 0
-    assert kinds["unexplained_fraction_max"] <= 0.02
+    assert aligned and all(c.ok for c in aligned), [c.message for c in aligned if not c.ok]
+    kinds = report.summary.kinds["aligned"]
+    assert kinds.holes_splat > 0
+    assert kinds.unexplained_fraction_max <= 0.02
 
 
 def test_noisy_sensor_sequence_agrees_as_a_whole_with_the_lateral_band_the_noise_used(noisy_sensor_seq):
@@ -127,7 +150,7 @@ def test_noisy_sensor_sequence_agrees_as_a_whole_with_the_lateral_band_the_noise
     (ceil(3 max sigma_L) over its edge pixels, which a grazing floor widens), not a fixed guess."""
     report = compare_sequence(noisy_sensor_seq, pictures=0, write=False)
     assert report.agrees, report.reasons
-    assert {c["depth_kind"] for c in report.checks} == {"gt", "aligned", "raw"}
+    assert {c.depth_kind for c in report.checks} == {"gt", "aligned", "raw"}
 
 
 def test_noisy_aligned_depth_fails_when_camera_json_drops_the_noise_block(noisy_sensor_seq, tmp_path):
@@ -138,4 +161,4 @@ def test_noisy_aligned_depth_fails_when_camera_json_drops_the_noise_block(noisy_
     (bad / "camera.json").write_text(json.dumps(camera))
     report = compare_sequence(bad, pictures=0, write=False)
     assert not report.agrees
-    assert any(not c["ok"] for c in _aligned_checks(report))
+    assert any(not c.ok for c in _aligned_checks(report))

@@ -281,8 +281,8 @@ def rerender_depth_figures(mesh: trimesh.Trimesh, intrinsics: Intrinsics, T_worl
             z_mesh = renderer.render_depth(T)
             ds = depth_statistics(depth, z_mesh)
             ss = silhouette_statistics(depth, z_mesh)
-            per_frame.append({"frame": int(i), "median_mm": ds["median_mm"], "p99_mm": ds["p99_mm"],
-                              "iou": ss["iou_all"], "both_pixels": ds["count"]})
+            per_frame.append({"frame": int(i), "median_mm": ds.median_mm, "p99_mm": ds.p99_mm,
+                              "iou": ss.iou_all, "both_pixels": ds.count})
     med = [f["median_mm"] for f in per_frame if f["median_mm"] is not None]
     p99 = [f["p99_mm"] for f in per_frame if f["p99_mm"] is not None]
     ious = [f["iou"] for f in per_frame]
