@@ -552,12 +552,15 @@ class PointsCheck:
     in_front: np.ndarray
 
 
+MODEL_AGREE_M = 1e-4
+"""Tolerance of the camera model's own z-test in :func:`points_check` (projected z vs ray-cast z), metres."""
+
+
 def points_check(points_world: Any, T_world_cam: Any, intrinsics, z_rendered: Any, z_analytic: Any,
-                 visibility_m: float = 0.01, agree_m: float = 1e-4, budget: Any | None = None,
-                 edge_px: float = 0.0) -> PointsCheck:
+                 visibility_m: float = 0.01, budget: Any | None = None, edge_px: float = 0.0) -> PointsCheck:
     """Project surface points with ``pipeline.geometry.camera.project`` and z-test them against a depth PNG.
 
-    A point is *seen by the model* when its projected z agrees (within ``agree_m``) with the ray-cast
+    A point is *seen by the model* when its projected z agrees (within :data:`MODEL_AGREE_M`) with the ray-cast
     depth bilinearly sampled at its ``(u, v)``: it is the first surface there and not on an edge (so
     this also checks ``project`` against ``unproject`` + ray casting). The depth PNG, sampled the same
     way, then z-tests those points: *visible* when ``|z - z_png(u, v)| <= visibility_m``, *occluded*
@@ -574,8 +577,6 @@ def points_check(points_world: Any, T_world_cam: Any, intrinsics, z_rendered: An
         Depth PNG (metres) and ray-cast depth; 0 = no surface.
     visibility_m : float
         z-test tolerance against the PNG.
-    agree_m : float
-        Tolerance of the camera model's own z-test.
     budget : (H, W) float, optional
         Per-pixel error budget (:func:`depth_budget`), read at the nearest pixel: adds
         ``residual_excess`` (p99 of ``max(|z - z_png| - budget, 0)``, mm) and widens the z-test
@@ -612,7 +613,7 @@ def points_check(points_world: Any, T_world_cam: Any, intrinsics, z_rendered: An
     else:
         b = np.zeros(len(z))
     with np.errstate(invalid="ignore"):
-        seen = np.abs(z - za_s) <= agree_m                     # NaN compares False
+        seen = np.abs(z - za_s) <= MODEL_AGREE_M               # NaN compares False
         if edge_px > 0:
             ij_edge = np.clip(np.rint(uv).astype(np.int64), 0, [w - 1, h - 1])
             seen &= ~_near_depth_edge(za, int(np.ceil(edge_px)))[ij_edge[:, 1], ij_edge[:, 0]]

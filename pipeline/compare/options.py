@@ -29,7 +29,8 @@ _FROM_SEQUENCE = ("znear_m", "zfar_m", "position_px")
 _MAY_BE_ZERO = ("position_px",)
 _FRACTIONS = ("iou_min", "points_recall_min")
 RESAMPLED_POSITION_PX = 0.5
-"""Allowance of a camloop render with lens distortion: it resamples a wider pinhole render (CONVENTIONS.md)."""
+"""Allowance of a camloop render with lens distortion: it resamples a wider pinhole render
+(docs/CONVENTIONS.md)."""
 
 
 @dataclass(frozen=True)

@@ -59,19 +59,13 @@ def frame_figure(pic: FramePicture, tolerances: Tolerances) -> bytes:
     Parameters
     ----------
     pic : FramePicture
-        Arrays of the frame (rgb, z_analytic, z_rendered, edge, excluded, points, splat, metrics).
+        The frame's colour, figures and arrays (z_analytic, z_rendered, edge, excluded, points, splat).
     tolerances : Tolerances
         Thresholds drawn on the colour bars.
     """
-    from matplotlib.colors import LogNorm, Normalize
-    from matplotlib.patches import Patch
-
-    arrays = pic.arrays
-    za, zr = arrays.z_analytic, arrays.z_rendered
-    h, w = za.shape
+    h, w = pic.arrays.z_analytic.shape
     m = pic.metrics
-    aspect = h / w
-    fig = _figure(13.0, 13.0 * aspect * 0.98 + 0.9)
+    fig = _figure(13.0, 13.0 * (h / w) * 0.98 + 0.9)
     axes = fig.subplots(2, 2)
     for ax in axes.flat:
         ax.set_xticks([])
@@ -79,11 +73,20 @@ def frame_figure(pic: FramePicture, tolerances: Tolerances) -> bytes:
     status = "agrees" if m.ok else "DISAGREES"
     fig.suptitle(f"frame {pic.index} (t = {m.timestamp:.3f} s): {status}", fontsize=13,
                  color="black" if m.ok else "#b2182b", fontweight="bold")
+    _points_panel(fig, axes[0, 0], pic)
+    _dz_panel(fig, axes[0, 1], pic)
+    _silhouette_panel(axes[1, 0], pic)
+    _splat_panel(fig, axes[1, 1], pic)
+    return _png_bytes(fig)
 
-    # 1. projected points over the rendered colour
-    ax = axes[0, 0]
+
+def _points_panel(fig, ax, pic: FramePicture) -> None:
+    """Projected points over the rendered colour, coloured by |z - z_png|; those the PNG hides in magenta."""
+    from matplotlib.colors import Normalize
+
+    h, w = pic.arrays.z_analytic.shape
     ax.imshow(pic.rgb, interpolation="nearest")
-    p = arrays.points
+    p = pic.arrays.points
     seen, vis = p.seen, p.visible
     hidden = seen & ~vis
     ax.scatter(p.uv[hidden, 0], p.uv[hidden, 1], s=3, c="#ff00ff", marker="x", linewidths=0.6,
@@ -103,8 +106,14 @@ def frame_figure(pic: FramePicture, tolerances: Tolerances) -> bytes:
     if hidden.any():
         ax.legend(loc="lower right", fontsize=7.5, framealpha=0.8, markerscale=3)
 
-    # 2. |dz| heat map (log colour scale: PNG rounding at 0.1 mm and a bug at 10 cm both readable)
-    ax = axes[0, 1]
+
+def _dz_panel(fig, ax, pic: FramePicture) -> None:
+    """|dz| heat map (log colour scale: PNG rounding at 0.1 mm and a bug at 10 cm both readable)."""
+    from matplotlib.colors import LogNorm
+
+    arrays = pic.arrays
+    za, zr = arrays.z_analytic, arrays.z_rendered
+    h, w = za.shape
     both = (za > 0) & (zr > 0)
     dz_mm = np.where(both, np.abs(zr - za) * 1000.0, np.nan)
     inner = dz_mm[both & ~arrays.excluded]
@@ -119,7 +128,7 @@ def frame_figure(pic: FramePicture, tolerances: Tolerances) -> bytes:
         overlay = np.zeros((h, w, 4))
         overlay[edge_both] = (0.0, 0.85, 0.95, 1.0)
         ax.imshow(overlay, interpolation="nearest")
-    d = m.figures.depth
+    d = pic.metrics.figures.depth
     ax.set_title(f"|z PNG - z ray cast| where both see a surface (grey: not both)\nmedian {_mm(d.median_mm)}, "
                  f"p99 {_mm(d.p99_mm)} (budget p99 {_mm(d.budget_p99_mm)}), "
                  f"beyond budget: p99 {_mm(d.excess_p99_mm)}", fontsize=9.5)
@@ -127,17 +136,21 @@ def frame_figure(pic: FramePicture, tolerances: Tolerances) -> bytes:
     cb.set_label("|dz| [mm], log (white: PNG rounding; cyan: edge pixel)")
     cb.ax.axhline(0.5 / pic.depth_scale * 1000.0, color="white", lw=1.5)
 
-    # 3. silhouette disagreement
-    ax = axes[1, 0]
-    ha, hr = za > 0, zr > 0
-    img = np.empty((h, w, 3))
+
+def _silhouette_panel(ax, pic: FramePicture) -> None:
+    """Where only the camera model, only the PNG sees a surface, and the edge pixels among them."""
+    from matplotlib.patches import Patch
+
+    arrays = pic.arrays
+    ha, hr = arrays.z_analytic > 0, arrays.z_rendered > 0
+    img = np.empty(ha.shape + (3,))
     img[:] = _SIL_COLOURS["neither"]
     img[ha & hr] = _SIL_COLOURS["both"]
     img[ha & ~hr] = _SIL_COLOURS["only_model"]
     img[hr & ~ha] = _SIL_COLOURS["only_png"]
     img[arrays.edge & (ha != hr)] = _SIL_COLOURS["edge"]
     ax.imshow(img, interpolation="nearest")
-    s = m.figures.silhouette
+    s = pic.metrics.figures.silhouette
     ax.set_title(f"silhouettes: IoU {s.iou:.5f} (edges left out), {s.iou_all:.5f} (all pixels)\n"
                  f"only the model sees: {s.only_analytic} px, only the PNG: {s.only_rendered} px, "
                  f"{s.only_one_on_edge} of them on an edge", fontsize=9.5)
@@ -146,20 +159,21 @@ def frame_figure(pic: FramePicture, tolerances: Tolerances) -> bytes:
         ("only_png", "only the depth PNG"), ("edge", "pixel centre on an edge"))]
     ax.legend(handles=handles, loc="lower right", fontsize=7.5, framealpha=0.85)
 
-    # 4. z-buffered splat of the projected points
-    ax = axes[1, 1]
+
+def _splat_panel(fig, ax, pic: FramePicture) -> None:
+    """The z-buffered splat of the projected points, on the depth PNG's colour scale."""
+    zr = pic.arrays.z_rendered
     valid = zr[zr > 0]
     dmin, dmax = (float(valid.min()), float(valid.max())) if valid.size else (0.0, 1.0)
-    splat = _fill_holes(arrays.splat)
+    splat = _fill_holes(pic.arrays.splat)
     im = ax.imshow(np.where(splat > 0, splat, np.nan), cmap=_cmap("turbo").with_extremes(bad="black"),
                    vmin=dmin, vmax=max(dmax, dmin + 1e-6), interpolation="antialiased")
-    sh = m.figures.shift
-    ax.set_title(f"z-buffered splat of {arrays.splat_points} projected points (nearest pixel, 1-px holes filled)\n"
-                 f"best-fit displacement of the PNG: du {figure_text(sh.du_px, '+.3f', ' px')}, "
+    sh = pic.metrics.figures.shift
+    ax.set_title(f"z-buffered splat of {pic.arrays.splat_points} projected points (nearest pixel, 1-px holes "
+                 f"filled)\nbest-fit displacement of the PNG: du {figure_text(sh.du_px, '+.3f', ' px')}, "
                  f"dv {figure_text(sh.dv_px, '+.3f', ' px')}", fontsize=9.5)
     cb = fig.colorbar(im, ax=ax, shrink=0.85, pad=0.01)
     cb.set_label("z  [m] (colour scale of the depth PNG)")
-    return _png_bytes(fig)
 
 
 def _fill_holes(splat: np.ndarray) -> np.ndarray:

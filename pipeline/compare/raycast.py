@@ -11,9 +11,10 @@ float64 on that triangle's plane (ray-plane intersection):
 
     s = n . (a - o) / (n . d_world),     z = s * d_cam_z = s
 
-because ``d_cam`` has unit z: the ray parameter *is* the depth along the optical axis (CONVENTIONS.md
-"Depth"), not the distance along the ray (that would be ``s * |d_cam|``). float32 only decides which
-triangle is hit, which matters only for rays that graze an edge to within ~1e-7 of the scene size.
+because ``d_cam`` has unit z: the ray parameter *is* the depth along the optical axis
+(docs/CONVENTIONS.md "Depth"), not the distance along the ray (that would be ``s * |d_cam|``). float32
+only decides which triangle is hit, which matters only for rays that graze an edge to within ~1e-7 of
+the scene size.
 """
 from __future__ import annotations
 

@@ -228,7 +228,6 @@ def plain_splat_cracks(z_depth_image: Any, dirs_depth: np.ndarray, color_intrins
 
 def measured_depth_statistics(z_measured: Any, z_analytic: Any, budget: np.ndarray, *, sees: np.ndarray,
                               band: np.ndarray, dropout_ok: np.ndarray, sigma: np.ndarray | None,
-                              position_slope: np.ndarray | None = None,
                               cracks: np.ndarray | None = None) -> MeasuredDepthStats:
     """Figures of a measured (aligned or raw) depth image against the ray cast.
 
@@ -237,7 +236,8 @@ def measured_depth_statistics(z_measured: Any, z_analytic: Any, budget: np.ndarr
     z_measured, z_analytic : (H, W) float
         Metres, 0 = no surface.
     budget : (H, W) float64
-        Error budget of a correct image (metres, :func:`pipeline.compare.metrics.depth_budget`).
+        Error budget of a correct image (metres, :func:`pipeline.compare.metrics.depth_budget`, plus the
+        alignment's half-pixel slope allowance for an aligned image).
     sees : (H, W) bool
         Pixels whose analytic surface point the measuring camera sees.
     band : (H, W) bool
@@ -246,8 +246,6 @@ def measured_depth_statistics(z_measured: Any, z_analytic: Any, budget: np.ndarr
         Holes an enabled dropout model explains.
     sigma : (H, W) float64 or None
         Noise standard deviation (metres); None = noiseless: the excess over the budget is used.
-    position_slope : (H, W) float64, optional
-        Added to the budget (the alignment's half-pixel slope allowance).
     cracks : (H, W) bool, optional
         Holes the alignment's plain splat explains (noisy depth without surfels), counted after the
         dropout models.
@@ -265,7 +263,6 @@ def measured_depth_statistics(z_measured: Any, z_analytic: Any, budget: np.ndarr
     zm = np.asarray(z_measured, dtype=np.float64)
     za = np.asarray(z_analytic, dtype=np.float64)
     hit_a, hit_m = za > 0, zm > 0
-    b = budget if position_slope is None else budget + position_slope
     holes = hit_a & ~hit_m
     disoccluded = holes & ~sees
     in_band = holes & sees & band
@@ -281,11 +278,11 @@ def measured_depth_statistics(z_measured: Any, z_analytic: Any, budget: np.ndarr
     if dz.size:
         values["median_mm"], values["p99_mm"] = (float(x) for x in np.percentile(np.abs(dz), [50, 99]) * MM)
         if sigma is None:
-            excess = np.maximum(np.abs(dz) - b[use], 0.0)
+            excess = np.maximum(np.abs(dz) - budget[use], 0.0)
             values["excess_median_mm"], values["excess_p99_mm"] = (
                 float(x) for x in np.percentile(excess, [50, 99]) * MM)
         else:
-            r = dz / np.sqrt(sigma[use] ** 2 + b[use] ** 2)
+            r = dz / np.sqrt(sigma[use] ** 2 + budget[use] ** 2)
             values["z_median"] = float(np.median(r))
             values["z_p99"] = float(np.percentile(np.abs(r), 99))
             values["sigma_median_mm"] = float(np.median(sigma[use]) * MM)

@@ -105,8 +105,8 @@ class SensorCheck:
         tol = self.ctx.tolerances
         budget = depth_budget(z_a, self.ctx.depth_scale, tol.znear_m, tol.zfar_m, tol.position_px)
         slope = 0.5 * self.radius * depth_gradient_norm(z_a)
-        stats = measured_depth_statistics(z_aligned, z_a, budget, sees=sees, band=band, dropout_ok=dropout_ok,
-                                          sigma=sigma, position_slope=slope, cracks=cracks)
+        stats = measured_depth_statistics(z_aligned, z_a, budget + slope, sees=sees, band=band,
+                                          dropout_ok=dropout_ok, sigma=sigma, cracks=cracks)
         return checked(stats, sensor_frame_checks(stats, tol, self.noisy))
 
     def _seen_by_depth_camera(self, T_world_cam: np.ndarray, z_a: np.ndarray,
