@@ -19,14 +19,17 @@ displacement ``(du, dv)``
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from pipeline.compare.figures import DepthStats, ErrorStats, PointsFigures, ShiftFigures, SilhouetteStats
-from pipeline.geometry.camera import project
+from pipeline.geometry.camera import Intrinsics, project
 from pipeline.geometry.transforms import invert_transform
 from pipeline.render.noise import depth_edges
+
+if TYPE_CHECKING:
+    from pipeline.compare.raycast import DepthCaster
 
 __all__ = [
     "PointsCheck",
@@ -64,7 +67,7 @@ def _stats_mm(values_m: np.ndarray) -> ErrorStats:
 
 # --------------------------------------------------------------------------------------------- edges
 
-def edge_pixels(caster, T_world_cam: Any, z_analytic: np.ndarray, candidates: np.ndarray,
+def edge_pixels(caster: DepthCaster, T_world_cam: Any, z_analytic: np.ndarray, candidates: np.ndarray,
                 eps_px: float = 0.01, step_m: float = 1e-3, face_analytic: np.ndarray | None = None) -> np.ndarray:
     """Which candidate pixels have their centre on an edge (to within ``eps_px``).
 
@@ -130,7 +133,8 @@ def edge_pixels(caster, T_world_cam: Any, z_analytic: np.ndarray, candidates: np
     return edge
 
 
-def _next_to_discontinuity(caster, T_world_cam, za, face, rows, cols, step_m):
+def _next_to_discontinuity(caster: DepthCaster, T_world_cam: Any, za: np.ndarray, face: np.ndarray,
+                           rows: np.ndarray, cols: np.ndarray, step_m: float) -> tuple[np.ndarray, np.ndarray]:
     """The (rows, cols) with a 4-neighbour that misses where they hit (or the reverse), or whose
     triangle's plane the pixel's own ray meets more than ``step_m`` from its hit."""
     h, w = za.shape
@@ -556,7 +560,7 @@ MODEL_AGREE_M = 1e-4
 """Tolerance of the camera model's own z-test in :func:`points_check` (projected z vs ray-cast z), metres."""
 
 
-def points_check(points_world: Any, T_world_cam: Any, intrinsics, z_rendered: Any, z_analytic: Any,
+def points_check(points_world: Any, T_world_cam: Any, intrinsics: Intrinsics, z_rendered: Any, z_analytic: Any,
                  visibility_m: float = 0.01, budget: Any | None = None, edge_px: float = 0.0) -> PointsCheck:
     """Project surface points with ``pipeline.geometry.camera.project`` and z-test them against a depth PNG.
 

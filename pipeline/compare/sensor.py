@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -45,6 +45,9 @@ from pipeline.compare.figures import MeasuredDepthStats
 from pipeline.geometry.camera import Intrinsics, project_points_cam
 from pipeline.geometry.transforms import invert_transform
 from pipeline.render.noise import depth_edges
+
+if TYPE_CHECKING:
+    from pipeline.compare.raycast import DepthCaster
 
 __all__ = ["DROPOUT_MODELS", "noise_sigma", "depth_camera_sees", "discontinuities", "dilate",
            "measured_depth_statistics", "dropout_mask", "plain_splat_cracks", "surfel_normals_unreliable"]
@@ -111,7 +114,7 @@ def dilate(mask: np.ndarray, radius: int) -> np.ndarray:
 
 
 def depth_camera_sees(points_color: np.ndarray, T_world_cam: np.ndarray, T_color_depth: np.ndarray,
-                      depth_caster, tol_rel: float = 1e-3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                      depth_caster: DepthCaster, tol_rel: float = 1e-3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Whether the depth camera sees each point: ray cast from its centre to the point.
 
     Parameters
@@ -295,7 +298,7 @@ def measured_depth_statistics(z_measured: Any, z_analytic: Any, budget: np.ndarr
         count=int(dz.size), **values)
 
 
-def lateral_band_radius(z_clean: np.ndarray, intrinsics, lateral: Mapping[str, Any]) -> int:
+def lateral_band_radius(z_clean: np.ndarray, intrinsics: Intrinsics, lateral: Mapping[str, Any]) -> int:
     """Pixels of the band in which the lateral model jittered a depth camera image.
 
     The same rule as :func:`pipeline.render.noise.add_lateral_noise` inside ``apply_noise``:
