@@ -30,12 +30,12 @@ import numpy as np
 import trimesh
 
 from pipeline.compare.causes import find_causes
-from pipeline.compare.figures import FrameMetrics, Planes, Settings
+from pipeline.compare.figures import FrameMetrics, Planes, SequenceCheck, Settings
 from pipeline.compare.frame import FrameArrays, FrameContext, FramePicture, compare_frame
 from pipeline.compare.metrics import ShiftEstimate, combine_shift_estimates
 from pipeline.compare.options import CompareOptions, resolve_tolerances
 from pipeline.compare.raycast import DepthCaster
-from pipeline.compare.report import CompareReport
+from pipeline.compare.report import CompareReport, write_report
 from pipeline.compare.sensor_check import SensorCheck
 from pipeline.compare.summary import kind_summaries, summarize
 from pipeline.compare.verdict import CHECKS, SENSOR_CHECKS, Verdict, frame_checks, sequence_checks
@@ -107,8 +107,6 @@ def compare_sequence(seq_dir: str | Path, options: CompareOptions | None = None,
         out_dir=run.out if options.write else None, pictures=pictures)
     report.timings_s["total_before_writing"] = time.perf_counter() - t_start
     if options.write:
-        from pipeline.compare.report import write_report
-
         write_report(report, run.out)
     report.timings_s["total"] = time.perf_counter() - t_start
     return report
@@ -246,7 +244,7 @@ def _compare_one(run: _Run, i: int) -> tuple[FrameMetrics, ShiftEstimate, ShiftE
 # --------------------------------------------------------------------------------------------- verdict
 
 def _verdicts(run: _Run, frames: list[FrameMetrics], pooled: ShiftEstimate,
-              raw_shifts: list[ShiftEstimate]) -> tuple[Verdict, list, list[str]]:
+              raw_shifts: list[ShiftEstimate]) -> tuple[Verdict, list[SequenceCheck], list[str]]:
     """The strict verdict, every check over the sequence, and the depth kinds that failed."""
     tol = run.ctx.tolerances
     strict = sequence_checks(frames, pooled, tol, depth_kind=run.strict_kind)
