@@ -43,3 +43,12 @@ def as_array(x, name: str, item_shape: tuple[int, ...]) -> np.ndarray:
         index = first_index(bad)
         raise ValueError(f"{label(name, index)}: must be finite, got {format_value(a[index])}")
     return a
+
+
+def check_intrinsics(intrinsics, name: str = "intrinsics"):
+    """``intrinsics`` itself when it is a :class:`pipeline.geometry.camera.Intrinsics`, else ValueError."""
+    from pipeline.geometry.camera import Intrinsics  # camera imports this module
+
+    if not isinstance(intrinsics, Intrinsics):
+        raise ValueError(f"{name}: must be an Intrinsics, got {type(intrinsics).__name__}")
+    return intrinsics

@@ -21,10 +21,10 @@ and camera.json says so: ``depth_gt_dir``, ``depth_sensor`` (intrinsics, K, T_co
 ``depth_raw_dir``) and ``noise`` (seed and the parameters of every model on).
 
 Resume works per frame: each PNG is written atomically, the extra depth images first and rgb last,
-so ``frame_done(i)`` (rgb and depth exist) means frame i is complete. The metadata is written only by :meth:`SequenceWriter.finish`, manifest.json
-last, so a folder with a manifest is a finished sequence. Every JSON file is
-``json.dumps(indent=2, sort_keys=True) + "\\n"`` and nothing records wall-clock time: the same
-frames and poses give byte-identical folders.
+so ``frame_done(i)`` (rgb and depth exist) means frame i is complete. The metadata is written only
+by :meth:`SequenceWriter.finish`, manifest.json last, so a folder with a manifest is a finished
+sequence. Every JSON file is ``json.dumps(indent=2, sort_keys=True) + "\\n"`` and nothing records
+wall-clock time: the same frames and poses give byte-identical folders.
 
 :func:`read_sequence` also reads TUM RGB-D folders as TUM publishes them (no camera.json, no
 associations.txt, ground truth at a higher rate than the frames) when given the intrinsics.
@@ -66,6 +66,7 @@ from pipeline.formats.tum import (
     write_rgb_list,
 )
 from pipeline.geometry.camera import Intrinsics
+from pipeline.geometry.rig import DepthRig
 
 RGB_DIR = "rgb"
 DEPTH_DIR = "depth"
@@ -193,25 +194,28 @@ class SequenceWriter:
         Camera of every frame; frames must be ``(height, width)``.
     depth_scale : float
         Raw depth-PNG units per metre (TUM: 5000).
-    depth_sensor : Intrinsics or None
-        The depth sensor's camera: frames may then carry ``depth_raw`` of its size.
+    depth_rig : DepthRig or None
+        The colour camera (``intrinsics``) and the depth camera: frames may then carry
+        ``depth_raw`` of the depth camera's size.
     camera_extra : dict or None
         More camera.json keys (:func:`camera_dict`'s ``extra``).
     """
 
     def __init__(self, out_dir: str | os.PathLike, intrinsics: Intrinsics, depth_scale: float = DEPTH_SCALE,
-                 depth_sensor: Intrinsics | None = None, camera_extra: dict[str, Any] | None = None):
+                 depth_rig: DepthRig | None = None, camera_extra: dict[str, Any] | None = None):
         if not isinstance(intrinsics, Intrinsics):
             raise ValueError(f"intrinsics: must be an Intrinsics, got {type(intrinsics).__name__}")
-        if depth_sensor is not None and not isinstance(depth_sensor, Intrinsics):
-            raise ValueError(f"depth_sensor: must be an Intrinsics or None, got {type(depth_sensor).__name__}")
+        if depth_rig is not None and not isinstance(depth_rig, DepthRig):
+            raise ValueError(f"depth_rig: must be a DepthRig or None, got {type(depth_rig).__name__}")
+        if depth_rig is not None and depth_rig.color != intrinsics:
+            raise ValueError("depth_rig.color: must be the sequence's camera (intrinsics)")
         depth_scale = float(depth_scale)
         if not np.isfinite(depth_scale) or depth_scale <= 0:
             raise ValueError(f"depth_scale: must be a finite number > 0, got {depth_scale}")
         self.root = Path(out_dir)
         self.intrinsics = intrinsics
         self.depth_scale = depth_scale
-        self.depth_sensor = depth_sensor
+        self.depth_rig = depth_rig
         self.camera_extra = dict(camera_extra) if camera_extra else None
         if self.camera_extra:
             camera_dict(intrinsics, depth_scale, self.camera_extra)   # clashing keys fail now
@@ -248,7 +252,7 @@ class SequenceWriter:
         depth_gt : (H, W) float, optional
             Ground-truth depth of the colour camera -> depth_gt/.
         depth_raw : (H_d, W_d) float, optional
-            The depth sensor's image (``depth_sensor``'s size) -> depth_raw/.
+            The depth camera's image (``depth_rig.depth``'s size) -> depth_raw/.
         """
         h, w = self.intrinsics.height, self.intrinsics.width
         color = np.asarray(color)
@@ -264,9 +268,9 @@ class SequenceWriter:
                 raise ValueError(f"depth_gt: expected ({h}, {w}) float metres, got {depth_gt.shape} {depth_gt.dtype}")
             extras.append((self.depth_gt_path(i), depth_gt))
         if depth_raw is not None:
-            if self.depth_sensor is None:
-                raise ValueError("depth_raw: the writer has no depth_sensor intrinsics")
-            hd, wd = self.depth_sensor.height, self.depth_sensor.width
+            if self.depth_rig is None:
+                raise ValueError("depth_raw: the writer has no depth_rig")
+            hd, wd = self.depth_rig.depth.height, self.depth_rig.depth.width
             depth_raw = np.asarray(depth_raw)
             if depth_raw.shape != (hd, wd) or not np.issubdtype(depth_raw.dtype, np.floating):
                 raise ValueError(f"depth_raw: expected ({hd}, {wd}) float metres, got {depth_raw.shape} "

@@ -1,22 +1,24 @@
 """The render job: scene file -> RGB-D sequence folder (+ flythrough video), resumable and reproducible.
 
-Used by ``camloop render`` and ``camloop demo``. Everything that can be wrong with the input (scene file,
-trajectory, resolution, output folder) is checked *before* the output folder is touched, so bad input
-leaves nothing behind.
+Used by ``camloop render`` and ``camloop demo``. Everything that can be wrong with the input (options,
+scene file, trajectory, resolution, output folder) is checked *before* the output folder is touched, so
+bad input leaves nothing behind.
 
 Reproducibility and resume:
 - every file is written atomically (temporary name, then rename), so a file that exists is complete;
-- a job file ``.camloop-job.json`` records what is being rendered (scene bytes, overrides, seed); ``--resume``
-  refuses to continue a different job, skips the frames whose PNGs exist and renders the rest;
+- a job file ``.camloop-job.json`` records what is being rendered (scene bytes, the recorded options,
+  resolved); ``--resume`` refuses to continue a different job, skips the frames whose PNGs exist and
+  renders the rest;
 - the metadata (TUM lists, camera.json, transforms.json, manifest.json) and the video are written only at
   the end, from the trajectory and the PNGs on disk; the job file is removed last. So a run that was killed
   and resumed ends byte-identical to one that never stopped.
 
-The sensor (pipeline.render.rig.SensorRenderer) takes over when the scene asks for more than a pinhole camera:
-camera distortion (render wider, resample), a ``depth_sensor`` (depth rendered from its own pose
-``T_world_cam @ T_color_depth`` and intrinsics, written to depth_raw/, aligned into colour for depth/),
-``noise`` (seeded per frame from ``(seed, frame index)``, so resumed and parallel runs match). Then
-depth_gt/ holds the exact depth of the colour camera. A plain scene takes the plain path, unchanged.
+Every frame is drawn by :class:`pipeline.render.renderer.Renderer`. A scene that asks for more than a
+pinhole camera gets its :class:`pipeline.render.rig.SensorModel`: camera distortion (render wider,
+resample), a ``depth_sensor`` (depth rendered from its own pose ``T_world_cam @ T_color_depth`` and
+intrinsics, written to depth_raw/, aligned into colour for depth/), ``noise`` (seeded per frame from
+``(seed, frame index)``, so resumed and parallel runs match). Then depth_gt/ holds the exact depth of the
+colour camera. A plain scene renders without a sensor, unchanged.
 """
 from __future__ import annotations
 
@@ -24,9 +26,11 @@ import hashlib
 import json
 import os
 import shutil
+from collections.abc import Iterable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -34,87 +38,170 @@ from pipeline.errors import CamloopError
 from pipeline.formats.io import atomic_write_text
 from pipeline.formats.sequence import SequenceWriter
 from pipeline.geometry.camera import Intrinsics
+from pipeline.geometry.rig import DepthRig
 from pipeline.progress import progress_bar
 from pipeline.render.noise import NOISE_MODELS
-from pipeline.render.renderer import DEFAULT_ZFAR, DEFAULT_ZNEAR
+from pipeline.render.options import RenderOptions
+from pipeline.render.renderer import DEFAULT_ZFAR, DEFAULT_ZNEAR, Renderer
+from pipeline.render.rig import SensorModel, noise_enabled
 from pipeline.scene.loader import Scene, load_scene
 from pipeline.scene.trajectory import Trajectory, trajectory_from_spec
 
 JOB_FILE = ".camloop-job.json"
 VIDEO_NAME = "flythrough.mp4"
 MAX_PIXELS = 8192 * 8192
+ALIGNMENT = "surfel_splat_zbuffer"
+"""camera.json ``depth_sensor.alignment``: :func:`pipeline.render.rig.align_depth_to_color` with
+``subpixel=True`` (docs/CONVENTIONS.md, camera.json)."""
 
 
 @dataclass(frozen=True)
 class RenderPlan:
-    """Everything a render job needs, validated; cheap to pickle to worker processes."""
+    """Everything a render job needs, validated; cheap to pickle to worker processes.
+
+    Attributes
+    ----------
+    scene_path : Path
+        The scene file, absolute.
+    out_dir : Path
+        The sequence folder.
+    options : RenderOptions
+    intrinsics : Intrinsics
+        The colour camera, after ``--width/--height``.
+    trajectory : Trajectory
+    job : dict
+        The content of the job file (what a resume must match).
+    sensor : SensorModel or None
+        None: the plain renderer (pinhole camera, no depth sensor, no noise).
+    camera_extra : dict or None
+        The camera.json blocks that describe the sensor.
+    """
 
     scene_path: Path
-    root: Path | None
     out_dir: Path
+    options: RenderOptions
     intrinsics: Intrinsics
     trajectory: Trajectory
-    seed: int
-    video: bool
     job: dict
-    sensor: bool = False
-    depth_sensor: Intrinsics | None = None
+    sensor: SensorModel | None = None
     camera_extra: dict | None = None
-    cull_back_faces: bool = False
+
+    @property
+    def depth_rig(self) -> DepthRig | None:
+        """The colour and depth cameras when the scene has a depth sensor."""
+        return self.sensor.rig if self.sensor is not None else None
 
 
-def plan_render(scene_path, out_dir, *, frames=None, fps=None, width=None, height=None, seed=0,
-                video=True, overwrite=False, resume=False, root=None,
-                cull_back_faces=False) -> tuple[RenderPlan, Scene]:
-    """Validate the input and build the plan; touches nothing on disk. Raises CamloopError."""
+def _options(options: RenderOptions | None, changes: dict[str, Any]) -> RenderOptions:
+    if options is not None and not isinstance(options, RenderOptions):
+        raise ValueError(f"options: must be a RenderOptions or None, got {type(options).__name__}")
+    if options is None:
+        return RenderOptions(**changes)
+    return options.replace(**changes) if changes else options
+
+
+def plan_render(scene_path: str | os.PathLike, out_dir: str | os.PathLike, options: RenderOptions | None = None,
+                **changes: Any) -> tuple[RenderPlan, Scene]:
+    """Validate the input and build the plan; touches nothing on disk. Raises CamloopError.
+
+    ``changes`` are :class:`RenderOptions` fields, applied to ``options`` (default: the defaults).
+    """
+    options = _options(options, changes)
     scene_path = Path(scene_path)
-    scene = load_scene(scene_path, root=root)
-    intrinsics = _override_resolution(scene.camera, width, height)
-    if frames is not None and not (1 <= int(frames) <= 100_000):
-        raise CamloopError(f"must be between 1 and 100000, got {frames}", field="--frames")
-    if fps is not None and not (np.isfinite(fps) and fps > 0):
-        raise CamloopError(f"must be > 0, got {fps}", field="--fps")
-    try:
-        trajectory = trajectory_from_spec(scene.trajectory, frames=frames, seed=seed, fps=fps)
-    except CamloopError:
-        raise
-    except ValueError as err:
-        raise CamloopError(str(err), file=scene_path.name) from None
-
-    sensor, camera_extra = _sensor_plan(scene, intrinsics, int(seed), scene_path.name)
-
-    out_dir = Path(out_dir)
+    scene = load_scene(scene_path, root=options.root)
+    intrinsics = _override_resolution(scene.camera, options.width, options.height)
+    trajectory = _trajectory(scene, options, scene_path.name)
+    _check_lenses(scene, intrinsics, scene_path.name)
+    sensor = _sensor(scene, intrinsics, options.seed)
     job = {
+        **options.recorded(),
         "scene_sha256": hashlib.sha256(scene_path.read_bytes()).hexdigest(),
         "frames": len(trajectory),
-        "fps": fps,
         "width": intrinsics.width,
         "height": intrinsics.height,
-        "seed": int(seed),
-        "video": bool(video),
-        "cull_back_faces": bool(cull_back_faces),
     }
-    _check_out_dir(out_dir, job, overwrite=overwrite, resume=resume)
-    plan = RenderPlan(scene_path.resolve(), Path(root).resolve() if root else None, out_dir, intrinsics,
-                      trajectory, int(seed), bool(video), job, sensor=sensor,
-                      depth_sensor=scene.depth_sensor.intrinsics if scene.depth_sensor else None,
-                      camera_extra=camera_extra, cull_back_faces=bool(cull_back_faces))
+    out_dir = Path(out_dir)
+    _check_out_dir(out_dir, job, overwrite=options.overwrite, resume=options.resume)
+    plan = RenderPlan(scene_path.resolve(), out_dir, options, intrinsics, trajectory, job, sensor=sensor,
+                      camera_extra=_camera_extra(scene, sensor))
     return plan, scene
 
 
-def _noise_on(noise) -> bool:
-    return bool(noise) and any(noise.get(name) for name in NOISE_MODELS)
+def render_sequence(scene_path: str | os.PathLike, out_dir: str | os.PathLike, options: RenderOptions | None = None,
+                    *, progress: bool = False, **changes: Any) -> Path:
+    """Render a scene's trajectory into a sequence folder (docs/CONVENTIONS.md layout). Returns out_dir.
 
-
-def _sensor_plan(scene: Scene, intrinsics: Intrinsics, seed: int, file: str) -> tuple[bool, dict | None]:
-    """Whether the sensor path is needed, and the camera.json blocks that describe it.
-
-    Checks here, before anything is written, that each distorted camera can be resampled (its
-    undistorted footprint fits a render).
+    Parameters
+    ----------
+    scene_path : path of the YAML scene file.
+    out_dir : the sequence folder; refused when non-empty unless ``overwrite`` or ``resume``.
+    options : RenderOptions, optional
+        Default: ``RenderOptions()``.
+    progress : show a progress bar on a terminal.
+    **changes : RenderOptions fields applied to ``options``, e.g. ``frames=3, video=False``.
     """
+    plan, scene = plan_render(scene_path, out_dir, options, **changes)
+    out = _start_job(plan)
+    writer = _writer(plan)
+    n = len(plan.trajectory)
+    todo = [i for i in range(n) if not writer.frame_done(i)]
+    bar = progress_bar(n, "render", progress, initial=n - len(todo))
+    if todo:
+        if plan.options.workers == 1:
+            _render_in_process(plan, scene, writer, todo, bar)
+        else:
+            _render_in_workers(plan, todo, bar)
+    bar.close()
+    if plan.options.video:
+        _write_video(out, writer, n, plan.trajectory)
+    writer.finish(plan.trajectory.timestamps, plan.trajectory.T_world_cam, scene_file=plan.scene_path,
+                  scene_text=plan.scene_path.read_text(), seed=plan.options.seed, extra=_manifest_extra(plan))
+    (out / JOB_FILE).unlink()
+    return out
+
+
+def _manifest_extra(plan: RenderPlan) -> dict[str, Any]:
+    """manifest.json's record of the renderer (compare's error budget depends on znear/zfar; culling
+    reaches every camera, colour and depth) and of the options as given."""
+    return {
+        "renderer": {"znear": DEFAULT_ZNEAR, "zfar": DEFAULT_ZFAR,
+                     "back_faces": "culled" if plan.options.cull_back_faces else "drawn"},
+        "render_options": plan.options.recorded(),
+    }
+
+
+# --------------------------------------------------------------------------------------------- checks
+
+def _override_resolution(camera: Intrinsics, width: int | None, height: int | None) -> Intrinsics:
+    """The camera resized by ``--width/--height`` (range-checked by RenderOptions)."""
+    if width is None and height is None:
+        return camera
+    if width is None:
+        width = round(camera.width * height / camera.height)
+    if height is None:
+        height = round(camera.height * width / camera.width)
+    if width * height > MAX_PIXELS:
+        raise CamloopError(f"{width}x{height} is more than {MAX_PIXELS} pixels", field="--width/--height")
+    try:
+        return camera.resized(width, height)
+    except ValueError as err:
+        raise CamloopError(str(err), field="--width/--height") from None
+
+
+def _trajectory(scene: Scene, options: RenderOptions, file: str) -> Trajectory:
+    try:
+        return trajectory_from_spec(scene.trajectory, frames=options.frames, seed=options.seed, fps=options.fps)
+    except CamloopError:
+        raise
+    except ValueError as err:
+        raise CamloopError(str(err), file=file) from None
+
+
+def _check_lenses(scene: Scene, intrinsics: Intrinsics, file: str) -> None:
+    """Each distorted camera can be resampled (its undistorted footprint fits a render)."""
     from pipeline.render.lens import render_intrinsics
 
-    ds, noise_on = scene.depth_sensor, _noise_on(scene.noise)
+    ds = scene.depth_sensor
     for key, intr in (("camera", intrinsics), ("depth_sensor", ds.intrinsics if ds else None)):
         if intr is not None and intr.distortion is not None:
             try:
@@ -123,114 +210,9 @@ def _sensor_plan(scene: Scene, intrinsics: Intrinsics, seed: int, file: str) -> 
                 raise CamloopError(err.message, file=file, field=f"{key}.{err.field}") from None
             except ValueError as err:
                 raise CamloopError(str(err), file=file, field=key) from None
-    sensor = intrinsics.distortion is not None or ds is not None or noise_on
-    if ds is None and not noise_on:
-        return sensor, None
-    extra: dict = {"depth_gt_dir": "depth_gt"}
-    if ds is not None:
-        block = ds.intrinsics.to_dict()
-        block.update({
-            "K": (ds.intrinsics.K + 0.0).tolist(),
-            "T_color_depth": (np.asarray(ds.T_color_depth) + 0.0).tolist(),
-            "depth_raw_dir": "depth_raw",
-            "preset": ds.preset,
-            "hole_filling": ds.hole_filling,
-            "alignment": "depth pixels back-projected (depth intrinsics), moved by T_color_depth, projected "
-                         "(colour intrinsics), surfel-splatted (each colour pixel takes the depth pixel whose "
-                         "plane its ray meets inside that pixel), z-buffered (nearest surface wins); pixels no "
-                         "depth pixel reaches are 0 (pipeline.render.rig.align_depth_to_color)",
-        })
-        extra["depth_sensor"] = block
-    if noise_on:
-        noise = scene.noise
-        order = [name for name in NOISE_MODELS if noise.get(name)]
-        extra["noise"] = {
-            "seed": seed if noise.get("seed") is None else int(noise["seed"]),
-            "preset": noise.get("preset"),
-            "models": {name: dict(noise[name]) for name in order},
-            "order": order,
-            "random_streams": "numpy.random.default_rng([seed, frame, k]), k = 1 + index in ("
-                              + ", ".join(NOISE_MODELS) + ")",
-        }
-    extra["depth_contents"] = (
-        ("depth/: the depth sensor's measurement aligned to rgb" if ds is not None else
-         "depth/: the colour camera's depth") + (" with noise" if noise_on else "")
-        + "; depth_gt/: the exact depth of the colour camera"
-        + (("; depth_raw/: the depth sensor's own image" + (" with noise" if noise_on else "")) if ds else ""))
-    return sensor, extra
-
-
-def render_sequence(scene_path, out_dir, *, frames=None, fps=None, width=None, height=None, seed=0,
-                    video=True, workers=1, overwrite=False, resume=False, root=None,
-                    progress=False, cull_back_faces=False) -> Path:
-    """Render a scene's trajectory into a sequence folder (CONVENTIONS.md layout). Returns out_dir.
-
-    Parameters
-    ----------
-    scene_path : path of the YAML scene file.
-    out_dir : the sequence folder; refused when non-empty unless ``overwrite`` or ``resume``.
-    frames, fps : override the trajectory's frame count and frame rate.
-    width, height : override the resolution; intrinsics are rescaled exactly (one given: aspect kept).
-    seed : seeds the random pose samplers (same seed -> same bytes).
-    workers : number of render processes (one OSMesa context each).
-    cull_back_faces : cull back faces like stock OpenGL (faster; exact for closed meshes seen from
-        outside) instead of drawing two-sided surfaces as ``camloop compare`` ray-casts them.
-    """
-    if int(workers) < 1:
-        raise CamloopError(f"must be >= 1, got {workers}", field="--workers")
-    plan, scene = plan_render(scene_path, out_dir, frames=frames, fps=fps, width=width, height=height,
-                              seed=seed, video=video, overwrite=overwrite, resume=resume, root=root,
-                              cull_back_faces=cull_back_faces)
-    out = plan.out_dir
-    if overwrite and out.exists():
-        shutil.rmtree(out)
-    out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out / JOB_FILE, json.dumps(plan.job, indent=2, sort_keys=True) + "\n")
-
-    writer = _writer(plan)
-    todo = [i for i in range(len(plan.trajectory)) if not writer.frame_done(i)]
-    bar = progress_bar(len(plan.trajectory), "render", progress, initial=len(plan.trajectory) - len(todo))
-    if todo:
-        if int(workers) == 1:
-            _render_in_process(plan, scene, writer, todo, bar)
-        else:
-            _render_in_workers(plan, todo, int(workers), bar)
-    bar.close()
-
-    # What the depth buffer was made with: compare's error budget depends on znear/zfar.
-    extra = {"renderer": {"znear": DEFAULT_ZNEAR, "zfar": DEFAULT_ZFAR,
-                          "back_faces": "culled" if plan.cull_back_faces else "drawn"}}
-    if plan.video:
-        _write_video(out, writer, len(plan.trajectory), plan.trajectory)
-    writer.finish(plan.trajectory.timestamps, plan.trajectory.T_world_cam, scene_file=plan.scene_path,
-                  scene_text=plan.scene_path.read_text(), seed=plan.seed, extra=extra or None)
-    (out / JOB_FILE).unlink()
-    return out
-
-
-# --------------------------------------------------------------------------------------------- checks
-
-def _override_resolution(camera: Intrinsics, width, height) -> Intrinsics:
-    if width is None and height is None:
-        return camera
-    for name, value in (("--width", width), ("--height", height)):
-        if value is not None and not (1 <= int(value) <= 16384):
-            raise CamloopError(f"must be between 1 and 16384, got {value}", field=name)
-    if width is None:
-        width = round(camera.width * int(height) / camera.height)
-    if height is None:
-        height = round(camera.height * int(width) / camera.width)
-    if int(width) * int(height) > MAX_PIXELS:
-        raise CamloopError(f"{width}x{height} is more than {MAX_PIXELS} pixels", field="--width/--height")
-    try:
-        return camera.resized(int(width), int(height))
-    except ValueError as err:
-        raise CamloopError(str(err), field="--width/--height") from None
 
 
 def _check_out_dir(out: Path, job: dict, *, overwrite: bool, resume: bool) -> None:
-    if overwrite and resume:
-        raise CamloopError("choose one of --overwrite and --resume", field="--resume")
     if out.exists() and not out.is_dir():
         raise CamloopError("exists and is not a folder", file=str(out))
     if not out.exists() or not any(out.iterdir()):
@@ -258,92 +240,130 @@ def _check_out_dir(out: Path, job: dict, *, overwrite: bool, resume: bool) -> No
                        file=str(out))
 
 
+# --------------------------------------------------------------------------------------------- sensor
+
+def _sensor(scene: Scene, intrinsics: Intrinsics, seed: int) -> SensorModel | None:
+    """The scene's sensor, or None when a pinhole camera without depth sensor or noise is enough."""
+    if intrinsics.distortion is None and scene.depth_sensor is None and not noise_enabled(scene.noise):
+        return None
+    return SensorModel.from_scene(scene, intrinsics, seed)
+
+
+def _camera_extra(scene: Scene, sensor: SensorModel | None) -> dict | None:
+    """The camera.json blocks that describe a depth sensor and noise (None for neither)."""
+    if sensor is None or not sensor.measures_extra_depth:
+        return None
+    extra: dict = {"depth_gt_dir": "depth_gt"}
+    if sensor.rig is not None:
+        extra["depth_sensor"] = _depth_sensor_block(sensor.rig, scene.depth_sensor.preset, sensor.hole_filling)
+    if sensor.noise is not None:
+        extra["noise"] = _noise_block(sensor.noise, sensor.seed)
+    noisy = " with noise" if sensor.noise is not None else ""
+    extra["depth_contents"] = (
+        ("depth/: the depth sensor's measurement aligned to rgb" if sensor.rig is not None else
+         "depth/: the colour camera's depth") + noisy
+        + "; depth_gt/: the exact depth of the colour camera"
+        + ("; depth_raw/: the depth sensor's own image" + noisy if sensor.rig is not None else ""))
+    return extra
+
+
+def _depth_sensor_block(rig: DepthRig, preset: str | None, hole_filling: dict | None) -> dict:
+    """camera.json ``depth_sensor``: the depth camera's intrinsics, K, pose, folder and processing."""
+    block = rig.depth.to_dict()
+    block.update({
+        "K": (rig.depth.K + 0.0).tolist(),
+        "T_color_depth": (np.asarray(rig.T_color_depth) + 0.0).tolist(),
+        "depth_raw_dir": "depth_raw",
+        "preset": preset,
+        "hole_filling": None if hole_filling is None else dict(hole_filling),
+        "alignment": ALIGNMENT,
+    })
+    return block
+
+
+def _noise_block(noise: dict, seed: int) -> dict:
+    """camera.json ``noise``: the seed and the parameters of every model on, in the order applied."""
+    order = [name for name in NOISE_MODELS if noise.get(name)]
+    return {
+        "seed": seed,
+        "preset": noise.get("preset"),
+        "models": {name: dict(noise[name]) for name in order},
+        "order": order,
+        "random_streams": "numpy.random.default_rng([seed, frame, k]), k = 1 + index in ("
+                          + ", ".join(NOISE_MODELS) + ")",
+    }
+
+
 # -------------------------------------------------------------------------------------------- rendering
 
+def _start_job(plan: RenderPlan) -> Path:
+    """Create (or clear, with --overwrite) the folder and write the job file; returns the folder."""
+    out = plan.out_dir
+    if plan.options.overwrite and out.exists():
+        shutil.rmtree(out)
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out / JOB_FILE, json.dumps(plan.job, indent=2, sort_keys=True) + "\n")
+    return out
+
+
 def _writer(plan: RenderPlan) -> SequenceWriter:
-    return SequenceWriter(plan.out_dir, plan.intrinsics, depth_sensor=plan.depth_sensor,
-                          camera_extra=plan.camera_extra)
+    return SequenceWriter(plan.out_dir, plan.intrinsics, depth_rig=plan.depth_rig, camera_extra=plan.camera_extra)
 
 
-class _FrameMaker:
-    """Renders frame i of a plan: the plain Renderer for a pinhole camera without depth sensor or
-    noise (the default output, unchanged), else the RGB-D sensor of pipeline.render.rig."""
-
-    def __init__(self, plan: RenderPlan, scene: Scene):
-        self.plan = plan
-        self._sensor = self._renderer = None
-        if plan.sensor:
-            from pipeline.render.rig import SensorRenderer
-
-            self._sensor = SensorRenderer(scene, plan.intrinsics, seed=plan.seed)
-        else:
-            from pipeline.render.renderer import Renderer
-
-            self._renderer = Renderer(scene, plan.intrinsics, cull_back_faces=plan.cull_back_faces)
-
-    def render(self, i: int) -> tuple[tuple, dict]:
-        """The arguments of ``SequenceWriter.write_frame`` for frame i: ``(args, kwargs)``."""
-        T_world_cam = self.plan.trajectory.T_world_cam[i]
-        if self._renderer is not None:
-            result = self._renderer.render(T_world_cam)
-            return (i, result.color, result.depth), {}
-        frame = self._sensor.render(T_world_cam, i)
-        kwargs = {"depth_gt": frame.depth_gt, "depth_raw": frame.depth_raw} if self._sensor.writes_extra_depth else {}
-        return (i, frame.color, frame.depth), kwargs
-
-    def close(self) -> None:
-        (self._renderer or self._sensor).close()
+def _renderer(plan: RenderPlan, scene: Scene) -> Renderer:
+    return Renderer(scene, plan.intrinsics, cull_back_faces=plan.options.cull_back_faces, sensor=plan.sensor)
 
 
-def _render_in_process(plan: RenderPlan, scene: Scene, writer: SequenceWriter, todo, bar) -> None:
+def _render_frame(renderer: Renderer, plan: RenderPlan, i: int) -> tuple[tuple, dict]:
+    """Frame i rendered, as the arguments of ``writer.write_frame``: ``(args, kwargs)``."""
+    result = renderer.render(plan.trajectory.T_world_cam[i], frame=i)
+    return (i, result.color, result.depth), {"depth_gt": result.depth_gt, "depth_raw": result.depth_raw}
+
+
+def _render_in_process(plan: RenderPlan, scene: Scene, writer: SequenceWriter, todo: Iterable[int], bar) -> None:
     from concurrent.futures import ThreadPoolExecutor
 
     # PNG encoding (zlib in OpenCV) releases the GIL: encode frame i on a thread while frame i + 1
     # renders. At most two frames are in flight, so memory stays bounded.
     pending = []
-    maker = _FrameMaker(plan, scene)
-    try:
-        with ThreadPoolExecutor(max_workers=1) as io_pool:
-            for i in todo:
-                args, kwargs = maker.render(i)
-                pending.append(io_pool.submit(writer.write_frame, *args, **kwargs))
-                if len(pending) > 1:
-                    pending.pop(0).result()
-                    bar.update(1)
-            for future in pending:
-                future.result()
+    with _renderer(plan, scene) as renderer, ThreadPoolExecutor(max_workers=1) as io_pool:
+        for i in todo:
+            args, kwargs = _render_frame(renderer, plan, i)
+            pending.append(io_pool.submit(writer.write_frame, *args, **kwargs))
+            if len(pending) > 1:
+                pending.pop(0).result()
                 bar.update(1)
-    finally:
-        maker.close()
+        for future in pending:
+            future.result()
+            bar.update(1)
 
 
-_WORKER: dict = {}
+_WORKER: dict = {}   # per worker process: its renderer, writer and plan (set by _worker_init)
 
 
 def _worker_init(plan: RenderPlan) -> None:
-    # Each worker process owns one OSMesa context; pyrender is imported here, never in the parent.
+    # Each worker process owns one OSMesa context per camera; pyrender is imported here, never in the parent.
     os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
     # One rasteriser thread per worker: the workers themselves are the parallelism (llvmpipe would
     # otherwise start one thread per core in every process and they would fight over the cores).
     os.environ.setdefault("LP_NUM_THREADS", "1")
 
-    scene = load_scene(plan.scene_path, root=plan.root)
-    _WORKER["maker"] = _FrameMaker(plan, scene)
-    _WORKER["writer"] = _writer(plan)
+    scene = load_scene(plan.scene_path, root=plan.options.root)
+    _WORKER.update(renderer=_renderer(plan, scene), writer=_writer(plan), plan=plan)
 
 
 def _worker_render(i: int) -> int:
-    args, kwargs = _WORKER["maker"].render(i)
+    args, kwargs = _render_frame(_WORKER["renderer"], _WORKER["plan"], i)
     _WORKER["writer"].write_frame(*args, **kwargs)
     return i
 
 
-def _render_in_workers(plan: RenderPlan, todo, workers: int, bar) -> None:
+def _render_in_workers(plan: RenderPlan, todo: list[int], bar) -> None:
     import multiprocessing
 
     # spawn, not fork: a forked GL context is undefined behaviour.
     ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init,
+    with ProcessPoolExecutor(max_workers=plan.options.workers, mp_context=ctx, initializer=_worker_init,
                              initargs=(plan,)) as pool:
         for _ in pool.map(_worker_render, todo, chunksize=1):
             bar.update(1)

@@ -47,6 +47,7 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.checks import check_intrinsics
 from pipeline.errors import CamloopError
 from pipeline.geometry.camera import (
     MAX_IMAGE_SIDE,
@@ -78,12 +79,6 @@ DEFAULT_MARGIN_PX = 2
 _MAX_RENDER_PIXELS = 8192 * 8192
 _FOLD_SAMPLES = 64                 # samples per ray from the centre to a border pixel's preimage
 _FD_STEP = 1e-6                    # central-difference step of the Jacobian (normalized units)
-
-
-def _check_intrinsics(intrinsics: Any, name: str = "intrinsics") -> Intrinsics:
-    if not isinstance(intrinsics, Intrinsics):
-        raise ValueError(f"{name}: must be an Intrinsics, got {type(intrinsics).__name__}")
-    return intrinsics
 
 
 def _coeffs_text(intr: Intrinsics) -> str:
@@ -130,7 +125,7 @@ def check_distortion_folds(intrinsics: Intrinsics, samples_per_ray: int = _FOLD_
     CamloopError
         ``field="distortion"``, one line: where the map folds and the coefficients.
     """
-    intr = _check_intrinsics(intrinsics)
+    intr = check_intrinsics(intrinsics)
     if intr.distortion is None:
         return
     if isinstance(samples_per_ray, bool) or not isinstance(samples_per_ray, int) or samples_per_ray < 2:
@@ -179,7 +174,7 @@ def distort_pixels(uv_pinhole: Any, intrinsics: Intrinsics) -> np.ndarray:
     uv_distorted : (N, 2) float64
         ``K d(K^-1 uv)`` with ``d`` OpenCV's distortion (cv2.projectPoints' model).
     """
-    intr = _check_intrinsics(intrinsics)
+    intr = check_intrinsics(intrinsics)
     pinhole = Intrinsics(intr.width, intr.height, intr.fx, intr.fy, intr.cx, intr.cy, skew=intr.skew)
     rays = unproject(uv_pinhole, 1.0, pinhole)
     return project_points_cam(rays, intr)[0]
@@ -193,7 +188,7 @@ def undistort_pixels(uv_distorted: Any, intrinsics: Intrinsics) -> np.ndarray:
     uv_pinhole : (N, 2) float64
         NaN where the distortion has no inverse (past the fold).
     """
-    intr = _check_intrinsics(intrinsics)
+    intr = check_intrinsics(intrinsics)
     pinhole = Intrinsics(intr.width, intr.height, intr.fx, intr.fy, intr.cx, intr.cy, skew=intr.skew)
     rays = unproject(uv_distorted, 1.0, intr)
     return project_points_cam(rays, pinhole)[0]
@@ -226,7 +221,7 @@ def render_intrinsics(intrinsics: Intrinsics, margin_px: int = DEFAULT_MARGIN_PX
         ``field="distortion"``: a footprint the model folds over (NaN preimages), or one needing a
         render larger than 16384 pixels a side / 8192^2 pixels.
     """
-    intr = _check_intrinsics(intrinsics)
+    intr = check_intrinsics(intrinsics)
     if intr.skew != 0.0:
         raise ValueError(f"intrinsics.skew: a distorted image is resampled from a pyrender image, "
                          f"which has no skew, got {intr.skew}")
@@ -274,8 +269,8 @@ def distortion_maps(intrinsics: Intrinsics, render: Intrinsics) -> tuple[np.ndar
         Pixel coordinates in the render (integers at pixel centres); -1 where the distortion has no
         inverse (remap then writes 0).
     """
-    intr = _check_intrinsics(intrinsics)
-    render = _check_intrinsics(render, "render")
+    intr = check_intrinsics(intrinsics)
+    render = check_intrinsics(render, "render")
     if render.distortion is not None or render.skew != 0.0:
         raise ValueError("render: must be a pinhole camera (no distortion, no skew)")
     xy = _undistorted_rays(intr)
@@ -305,8 +300,8 @@ def undistortion_maps(intrinsics: Intrinsics, new_intrinsics: Intrinsics) -> tup
     map_x, map_y : (H_new, W_new) float64
         Pixel coordinates in the distorted image; -1 for rays behind the camera.
     """
-    intr = _check_intrinsics(intrinsics)
-    new = _check_intrinsics(new_intrinsics, "new_intrinsics")
+    intr = check_intrinsics(intrinsics)
+    new = check_intrinsics(new_intrinsics, "new_intrinsics")
     if new.distortion is not None:
         raise ValueError("new_intrinsics: must be a pinhole camera (no distortion)")
     rays = unproject(pixel_grid(new.width, new.height), 1.0, new)
@@ -397,27 +392,29 @@ def _one_sided_extrapolation(inv: np.ndarray, mx: np.ndarray, my: np.ndarray, to
     cx = np.clip(np.rint(mx), 0, w - 1).astype(np.int64)
     cy = np.clip(np.rint(my), 0, h - 1).astype(np.int64)
     wc = inv[cy, cx]
+    floor = _PLANAR_FLOOR * wc
     total = wc.copy()
-    for offset, axis_len, along in ((mx - cx, w, "x"), (my - cy, h, "y")):
-        def at(k: int) -> np.ndarray:
-            if along == "x":
-                idx = cx + k
-                good = (idx >= 0) & (idx < axis_len)
-                return np.where(good, inv[cy, np.clip(idx, 0, axis_len - 1)], 0.0)
-            idx = cy + k
-            good = (idx >= 0) & (idx < axis_len)
-            return np.where(good, inv[np.clip(idx, 0, axis_len - 1), cx], 0.0)
-
-        m2, m1, p1, p2 = at(-2), at(-1), at(1), at(2)
-        floor = _PLANAR_FLOOR * wc
+    for offset, axis in ((mx - cx, 1), (my - cy, 0)):
+        m2, m1, p1, p2 = (_neighbour(inv, cy, cx, axis, k) for k in (-2, -1, 1, 2))
         fwd, bwd = p1 - wc, wc - m1
-        straight_f = (p1 > 0) & (p2 > 0) & (np.abs(p2 - 2 * p1 + wc) <= tolerance * np.maximum(np.abs(fwd), np.abs(p2 - p1)) + floor)
-        straight_b = (m1 > 0) & (m2 > 0) & (np.abs(wc - 2 * m1 + m2) <= tolerance * np.maximum(np.abs(bwd), np.abs(m1 - m2)) + floor)
+        straight_f = (p1 > 0) & (p2 > 0) & (
+            np.abs(p2 - 2 * p1 + wc) <= tolerance * np.maximum(np.abs(fwd), np.abs(p2 - p1)) + floor)
+        straight_b = (m1 > 0) & (m2 > 0) & (
+            np.abs(wc - 2 * m1 + m2) <= tolerance * np.maximum(np.abs(bwd), np.abs(m1 - m2)) + floor)
         toward_f = offset >= 0
         slope = np.where(toward_f, np.where(straight_f, fwd, np.where(straight_b, bwd, 0.0)),
                          np.where(straight_b, bwd, np.where(straight_f, fwd, 0.0)))
         total += slope * offset
     return np.where((wc > 0) & (total > 0), total, 0.0)
+
+
+def _neighbour(inv: np.ndarray, row: np.ndarray, col: np.ndarray, axis: int, k: int) -> np.ndarray:
+    """``inv`` at (row, col) moved ``k`` pixels along ``axis`` (1: columns, 0: rows); 0 outside the image."""
+    idx = (col if axis == 1 else row) + k
+    size = inv.shape[axis]
+    inside = (idx >= 0) & (idx < size)
+    idx = np.clip(idx, 0, size - 1)
+    return np.where(inside, inv[row, idx] if axis == 1 else inv[idx, col], 0.0)
 
 
 def remap(image: Any, map_x: np.ndarray, map_y: np.ndarray, interpolation: str = "linear") -> np.ndarray:
@@ -490,7 +487,7 @@ class LensResampler:
     @classmethod
     def for_camera(cls, intrinsics: Intrinsics, margin_px: int = DEFAULT_MARGIN_PX) -> LensResampler:
         """Render camera and maps for ``intrinsics`` (checked for folds first)."""
-        intr = _check_intrinsics(intrinsics)
+        intr = check_intrinsics(intrinsics)
         check_distortion_folds(intr)
         render = render_intrinsics(intr, margin_px)
         map_x, map_y = distortion_maps(intr, render)
@@ -546,7 +543,7 @@ def undistort(image: Any, intrinsics: Intrinsics, new_intrinsics: Intrinsics | N
         0 where the output ray falls outside the input image.
     new_intrinsics : Intrinsics
     """
-    intr = _check_intrinsics(intrinsics)
+    intr = check_intrinsics(intrinsics)
     if new_intrinsics is None:
         new_intrinsics = Intrinsics(intr.width, intr.height, intr.fx, intr.fy, intr.cx, intr.cy, skew=intr.skew)
     arr = np.asarray(image)

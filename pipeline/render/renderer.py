@@ -1,16 +1,20 @@
-"""Rendering: pyrender on OSMesa (CPU, no display) -> colour, z-depth and instance masks per pose.
+"""The frame renderer: pyrender on OSMesa (CPU, no display) -> colour, z-depth and instance masks per pose.
 
-One :class:`Renderer` holds one ``pyrender.OffscreenRenderer`` (one GL context) and one
+:class:`Renderer` is the one frame renderer. Its plain case is a pinhole camera -- no lens, no depth
+sensor, no noise -- drawn by one ``pyrender.OffscreenRenderer`` (one GL context) and one
 ``pyrender.Scene``; rendering a frame only moves the camera node (and the lights attached to the
-camera). Use it as a context manager, or call :meth:`Renderer.close`, to release the GL context.
+camera). With a :class:`pipeline.render.rig.SensorModel` it is an RGB-D sensor: a second GL context
+draws the depth camera, and the lens (:mod:`pipeline.render.lens`), noise (:mod:`pipeline.render.noise`),
+alignment and hole filling (:mod:`pipeline.render.rig`) follow. Culling and segmentation apply to every
+camera it draws. Use it as a context manager, or call :meth:`Renderer.close`, to release the GL contexts.
 
 Conventions
 -----------
 - Poses are OpenCV camera poses ``T_world_cam`` (+X right, +Y down, +Z forward), world +Z up.
-  The OpenGL boundary is crossed in one place, :meth:`Renderer._camera_node_pose` (and the
-  intrinsics in :meth:`Renderer.__init__`), through :func:`pipeline.geometry.conventions.opengl_from_opencv`
-  and :func:`pipeline.geometry.conventions.pyrender_camera_params` (principal point + 0.5: pyrender's pixel
-  origin is the image corner, ours the first pixel centre).
+  The OpenGL boundary is crossed in one place, :meth:`_CameraView._place` (and the intrinsics in
+  :class:`_CameraView`), through :func:`pipeline.geometry.conventions.opengl_from_opencv` and
+  :func:`pipeline.geometry.conventions.pyrender_camera_params` (principal point + 0.5: pyrender's
+  pixel origin is the image corner, ours the first pixel centre).
 - ``depth`` is z along the optical axis in metres (float32), 0 where nothing was hit. It comes
   from a 24-bit depth buffer: with near/far planes n, f the quantisation step at depth z is
   ``dz = z^2 (f - n) / (n f) 2^-24`` (2.4e-5 m at z = 2 m for n = 0.01, f = 100; 2.4e-6 m for
@@ -21,17 +25,16 @@ Conventions
 - Lights: pyrender's PBR shading (point, spot, directional lights; ``Scene.ambient``); a light
   with ``frame == "camera"`` is re-posed with the camera every frame. Shadows are off.
 - ``instance`` (with ``segmentation=True``) is uint16: 0 = background, ``i + 1`` = scene mesh i.
-- Only the pinhole part of the camera is rendered (distortion is applied afterwards by the
-  depth-sensor/distortion stage, CONVENTIONS.md); skew cannot be rendered (ValueError).
-- Surfaces are two-sided (back-face culling off in every pass, see
-  :func:`_install_culling_switch`), like the ray casting the project uses as ground truth: an
-  open surface (a wall, a leaf) is seen and labelled from both sides, identically in the colour,
-  depth and instance passes, and lit from both sides with its own normal (see
-  :func:`_two_sided_lighting`).
+- Without a sensor only the pinhole part of the camera is rendered; with one, distortion is applied
+  by resampling a wider render (docs/CONVENTIONS.md). Skew cannot be rendered (ValueError).
+- Surfaces are two-sided (back-face culling off in every pass), like the ray casting the project
+  uses as ground truth: an open surface (a wall, a leaf) is seen and labelled from both sides,
+  identically in the colour, depth and instance passes, and lit from both sides with its own normal
+  (:mod:`pipeline.render.pyrender_patches`, patches 2 and 3).
 - Colour is deterministic, run to run and process to process (OSMesa software rasterisation,
-  no multisampling, pyrender's node order pinned, see :func:`_add_node`). Textures and vertex
-  colours are kept (``pyrender.Mesh.from_trimesh``); both are taken as sRGB (vertex colours are
-  linearised like texels, so they show as authored); meshes without visuals are light grey.
+  no multisampling, pyrender's node order pinned: patch 4). Textures and vertex colours are kept
+  (``pyrender.Mesh.from_trimesh``); both are taken as sRGB (vertex colours are linearised like
+  texels, so they show as authored); meshes without visuals are light grey.
 
 pyrender (and so OpenGL) is imported lazily, inside :class:`Renderer`, after
 ``os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")``: a parent process may import this module
@@ -39,6 +42,8 @@ and start worker processes that each create their own OSMesa context.
 """
 from __future__ import annotations
 
+import dataclasses
+import itertools
 import math
 import os
 from collections.abc import Sequence
@@ -48,9 +53,13 @@ from typing import Any
 import numpy as np
 import trimesh
 
+from pipeline.checks import check_intrinsics
 from pipeline.geometry import conventions as _conventions
 from pipeline.geometry.camera import Intrinsics
 from pipeline.geometry.transforms import check_rigid_transform
+from pipeline.render.lens import LensResampler
+from pipeline.render.noise import apply_noise
+from pipeline.render.rig import SensorModel, align_depth_to_color, fill_holes
 from pipeline.scene.loader import Scene, SceneLight
 
 __all__ = ["Renderer", "RenderResult", "depth_resolution", "DEFAULT_ZNEAR", "DEFAULT_ZFAR"]
@@ -74,11 +83,18 @@ class RenderResult:
     instance : (H, W) uint16 or None
         0 = background, ``i + 1`` = scene mesh i; None unless the renderer was made with
         ``segmentation=True``.
+    depth_gt : (H, W) float32 or None
+        With a sensor whose depth is measured (a depth camera or noise): the colour camera's exact
+        depth, registered to ``color`` (``depth`` is then the measurement); else None.
+    depth_raw : (H_d, W_d) float32 or None
+        With a depth camera: its own image (its intrinsics and pose, noisy), before alignment.
     """
 
     color: np.ndarray
     depth: np.ndarray
     instance: np.ndarray | None = None
+    depth_gt: np.ndarray | None = None
+    depth_raw: np.ndarray | None = None
 
 
 def depth_resolution(z: Any, znear: float = DEFAULT_ZNEAR, zfar: float = DEFAULT_ZFAR) -> np.ndarray:
@@ -173,125 +189,135 @@ def _merge_untextured(parts: Sequence[trimesh.Trimesh]) -> list[trimesh.Trimesh]
     return keep + [trimesh.util.concatenate(coloured)]
 
 
-_CULLING = {"allowed": True}   # set per pass by Renderer: False while a two-sided renderer draws
+def _pyrender_light(pyrender: Any, light: SceneLight) -> Any:
+    if light.type == "directional":
+        return pyrender.DirectionalLight(color=light.color, intensity=light.intensity, name=light.name)
+    if light.type == "point":
+        return pyrender.PointLight(color=light.color, intensity=light.intensity, range=light.range, name=light.name)
+    return pyrender.SpotLight(color=light.color, intensity=light.intensity, range=light.range, name=light.name,
+                              innerConeAngle=light.inner_cone, outerConeAngle=light.outer_cone)
 
 
-def _install_culling_switch(pyrender: Any) -> None:
-    """Let a two-sided Renderer keep ``GL_CULL_FACE`` off in every pyrender pass (installed once).
+def _mesh_primitives(pyrender: Any, scene_mesh: Any, default_material: Any, double_sided: bool) -> list:
+    """The pyrender primitives of one scene mesh (untextured parts merged, vertex colours linearised)."""
+    primitives = []
+    for part in _merge_untextured(scene_mesh.parts):
+        material = None if part.visual.defined else default_material
+        # pyrender cannot interpolate per-face colours: those parts are drawn flat.
+        smooth = part.visual.kind != "face"
+        for primitive in pyrender.Mesh.from_trimesh(part, material=material, smooth=smooth).primitives:
+            primitive.material.doubleSided = double_sided
+            if primitive.color_0 is not None:
+                # Vertex colours (PLY scans, trimesh) are sRGB bytes, but pyrender multiplies
+                # them into its linear result before the display gamma: linearise them, as
+                # it does texture texels, so they show as authored instead of washed out.
+                colour = primitive.color_0.astype(np.float64)
+                colour[:, :3] = _srgb_to_linear(colour[:, :3])
+                primitive.color_0 = colour.astype(np.float32)
+            primitives.append(primitive)
+    return primitives
 
-    pyrender enables back-face culling in its depth-only and segmentation passes whatever the
-    flags and materials say, so a surface seen from behind (an open wall, a scan with holes) would
-    vanish there but not in colour. While a two-sided renderer draws, the switch is filtered out of
-    pyrender's ``glEnable`` calls. (Uploading every triangle with both windings does the same with
-    stock pyrender, at 1.5x the render time: llvmpipe's vertex stage is single-threaded.)
+
+class _CameraView:
+    """One pinhole camera's pyrender scene and GL context: the drawing unit of :class:`Renderer`.
+
+    ``intrinsics`` is drawn as a pinhole camera (its distortion, if any, is the caller's business).
     """
-    module = pyrender.renderer
-    if getattr(module, "_camloop_culling_switch", False):
-        return
-    from OpenGL.GL import GL_CULL_FACE
 
-    gl_enable = module.glEnable
+    def __init__(self, scene: Scene, intrinsics: Intrinsics, *, segmentation: bool, znear: float, zfar: float,
+                 cull_back_faces: bool):
+        cam_params = _conventions.pyrender_camera_params(intrinsics)   # OpenCV -> pyrender principal point
+        os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
+        import pyrender  # lazy: OpenGL picks its platform at import (see module docstring)
 
-    def glEnable(cap):
-        if cap != GL_CULL_FACE or _CULLING["allowed"]:
-            gl_enable(cap)
+        from pipeline.render import pyrender_patches
 
-    module.glEnable = glEnable
-    module._camloop_culling_switch = True
+        self._pyrender = pyrender
+        self._patches = pyrender_patches
+        self.segmentation = segmentation
+        self.cull_back_faces = cull_back_faces
+        node_class = pyrender_patches.ordered_node_class(pyrender)
+        order = itertools.count()   # insertion index = node hash: the same set order in every process
 
+        self._pr_scene = pyrender.Scene(bg_color=np.asarray(scene.background, dtype=np.float64),
+                                        ambient_light=np.asarray(scene.ambient, dtype=np.float64))
 
-_FRONT_NORMAL_LINE = "vec3 n = normalize(get_normal());"
+        def add_node(pose: np.ndarray, **content: Any) -> Any:
+            node = node_class(next(order), matrix=pose, **content)
+            self._pr_scene.add_node(node)
+            return node
 
+        default_material = pyrender.MetallicRoughnessMaterial(
+            baseColorFactor=_UNTEXTURED_RGBA, metallicFactor=0.0, roughnessFactor=0.8)
+        mesh_nodes = []
+        for scene_mesh in scene.meshes:
+            primitives = _mesh_primitives(pyrender, scene_mesh, default_material, not cull_back_faces)
+            mesh_nodes.append(add_node(scene_mesh.T_world_mesh, name=scene_mesh.name,
+                                       mesh=pyrender.Mesh(primitives=primitives, name=scene_mesh.name)))
+        # Instance i + 1 encoded in the segmentation colour as (low byte, high byte, 0).
+        self._seg_node_map = {node: ((i + 1) & 0xFF, (i + 1) >> 8, 0) for i, node in enumerate(mesh_nodes)}
+        self._camera_lights: list[tuple[Any, np.ndarray]] = []   # (node, T_cam_light)
+        for light in scene.lights:
+            T_light = _light_pose(light.position, light.direction)
+            node = add_node(T_light, light=_pyrender_light(pyrender, light))
+            if light.frame == "camera":
+                self._camera_lights.append((node, T_light))
+        self._camera_node = add_node(np.eye(4), camera=pyrender.IntrinsicsCamera(znear=znear, zfar=zfar,
+                                                                                 **cam_params))
+        self._flags = pyrender.RenderFlags.NONE if cull_back_faces else pyrender.RenderFlags.SKIP_CULL_FACES
+        self._offscreen = pyrender.OffscreenRenderer(viewport_width=intrinsics.width,
+                                                     viewport_height=intrinsics.height)
+        pyrender_patches.install(self._offscreen)
 
-def _two_sided_lighting(offscreen: Any, pyrender: Any) -> None:
-    """Shade the back of a surface with its own (negated) normal: two-sided lighting.
+    @property
+    def closed(self) -> bool:
+        return self._offscreen is None
 
-    pyrender's fragment shader lights every fragment with the front face's normal, so with
-    culling off the back of an open surface would show only the ambient term. The renderer's
-    shader cache is pointed at a copy of pyrender's own shaders (made from the installed files
-    at run time, nothing vendored) whose ``mesh.frag`` flips the normal where ``gl_FrontFacing``
-    is false. Left alone, with stock shaders, if the line to patch is not found.
-    """
-    import hashlib
-    import tempfile
-    from pathlib import Path
+    def _place(self, T_world_cam: np.ndarray) -> None:
+        """The camera (and camera-attached lights) at the validated OpenCV pose ``T_world_cam``."""
+        self._pr_scene.set_pose(self._camera_node, _conventions.opengl_from_opencv(T_world_cam))
+        for node, T_cam_light in self._camera_lights:
+            self._pr_scene.set_pose(node, T_world_cam @ T_cam_light)   # lights have no camera-axis convention
 
-    cache = getattr(getattr(offscreen, "_renderer", None), "_program_cache", None)
-    source = Path(pyrender.__file__).parent / "shaders"
-    if cache is None or not (source / "mesh.frag").is_file():
-        return
-    mesh_frag = (source / "mesh.frag").read_text()
-    if _FRONT_NORMAL_LINE not in mesh_frag:
-        return
-    patched = mesh_frag.replace(_FRONT_NORMAL_LINE, _FRONT_NORMAL_LINE + " if (!gl_FrontFacing) n = -n;")
-    digest = hashlib.sha256(patched.encode()).hexdigest()[:16]
-    target = Path(tempfile.gettempdir()) / f"camloop-shaders-{digest}"
-    target.mkdir(exist_ok=True)
-    for shader in source.iterdir():
-        if shader.is_file() and not (target / shader.name).exists():
-            text = patched if shader.name == "mesh.frag" else shader.read_text()
-            tmp = target / f".{shader.name}.{os.getpid()}"
-            tmp.write_text(text)
-            os.replace(tmp, target / shader.name)       # atomic: worker processes may race here
-    cache.shader_dir = str(target)
+    def _draw(self, flags: Any, **kwargs: Any) -> Any:
+        """One pyrender pass, with back-face culling as this view wants it in every pass."""
+        if self.cull_back_faces:
+            return self._offscreen.render(self._pr_scene, flags=flags, **kwargs)
+        with self._patches.culling_disabled(self._pyrender):
+            return self._offscreen.render(self._pr_scene, flags=flags, **kwargs)
 
+    def frame(self, T_world_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """``(color (H, W, 3) uint8, depth (H, W) float32, instance (H, W) uint16 or None)``."""
+        self._place(T_world_cam)
+        color, depth = self._draw(self._flags)
+        instance = None
+        if self.segmentation:
+            seg, _ = self._draw(self._flags | self._pyrender.RenderFlags.SEG, seg_node_map=self._seg_node_map)
+            instance = seg[..., 0].astype(np.uint16) | (seg[..., 1].astype(np.uint16) << 8)
+        return (np.ascontiguousarray(color[..., :3], dtype=np.uint8), np.ascontiguousarray(depth, dtype=np.float32),
+                instance)
 
-def _stabilise_program_cache(offscreen: Any) -> None:
-    """Make pyrender reuse its compiled shader programs (a workaround for a pyrender bug on OSMesa).
+    def depth(self, T_world_cam: np.ndarray) -> np.ndarray:
+        """Depth only (no shading; faster): (H, W) float32."""
+        self._place(T_world_cam)
+        depth = self._draw(self._flags | self._pyrender.RenderFlags.DEPTH_ONLY)
+        return np.ascontiguousarray(depth, dtype=np.float32)
 
-    pyrender keys its program cache by ``OpenGL.contextdata.getContext()``, which on OSMesa is a new
-    ctypes pointer object at every call (equal hashes, never ``==``): every draw call compiled and
-    linked its shaders again, about 3 ms each, and kept the new program forever (a GL leak growing
-    with every frame). One cache belongs to one renderer and one context, so the context can be
-    left out of the key.
-    """
-    cache = getattr(getattr(offscreen, "_renderer", None), "_program_cache", None)
-    if cache is None or not hasattr(cache, "get_program"):
-        return                                   # another pyrender layout: leave it alone
-    original = cache.get_program
-    programs: dict[tuple, Any] = {}
-
-    def get_program(vertex_shader, fragment_shader, geometry_shader=None, defines=None):
-        key = (vertex_shader, fragment_shader, geometry_shader, tuple(sorted((defines or {}).items())))
-        if key not in programs:
-            programs[key] = original(vertex_shader, fragment_shader, geometry_shader, defines)
-        return programs[key]
-
-    cache.get_program = get_program
-
-
-def _add_node(pr_scene: Any, pyrender: Any, order: int, pose: np.ndarray, **content: Any) -> Any:
-    """Add a pyrender node whose hash is ``order``, so pyrender's node sets iterate the same way
-    in every process.
-
-    pyrender keeps nodes in sets, and a plain node hashes by its memory address: the lights were
-    then summed in the shader in an order that changed from process to process, and a few pixels
-    per frame differed by one grey level between two runs (float addition is not associative).
-    Small integer hashes make the set order a function of the insertion order alone.
-    """
-    node = _ordered_node_class(pyrender)(matrix=pose, **content)
-    node._camloop_order = order
-    pr_scene.add_node(node)
-    return node
-
-
-_ORDERED_NODE: dict[int, type] = {}
-
-
-def _ordered_node_class(pyrender: Any) -> type:
-    if id(pyrender) not in _ORDERED_NODE:
-        class OrderedNode(pyrender.Node):
-            __eq__ = object.__eq__
-
-            def __hash__(self) -> int:
-                return self._camloop_order
-
-        _ORDERED_NODE[id(pyrender)] = OrderedNode
-    return _ORDERED_NODE[id(pyrender)]
+    def close(self) -> None:
+        if self._offscreen is not None:
+            self._offscreen.delete()
+            self._offscreen = None
 
 
 class Renderer:
-    """Render a scene from OpenCV camera poses (see the module docstring for conventions).
+    """The frame renderer: colour, depth and instance masks of a scene from OpenCV camera poses.
+
+    Its plain case (``sensor=None``) is a pinhole camera: no lens, no depth sensor, no noise; a
+    camera's distortion is then ignored (the pinhole part is drawn). With a
+    :class:`pipeline.render.rig.SensorModel` every stage of the RGB-D sensor runs: distorted cameras
+    are rendered wider and resampled, depth is measured by the rig's depth camera and aligned to
+    colour, noise is added, holes are filled. Back-face culling and segmentation apply to every camera
+    the renderer draws. See the module docstring for the conventions.
 
     Parameters
     ----------
@@ -299,16 +325,19 @@ class Renderer:
         A :class:`pipeline.scene.Scene` (its meshes at their ``T_world_mesh``, its lights, ambient
         and background), or meshes already in world coordinates (default lights).
     intrinsics : Intrinsics, optional
-        The camera (image size and K); default: the scene's camera.
+        The (colour) camera: image size and K; default: the scene's camera.
     segmentation : bool
-        Also render the instance mask (a second, unlit pass per frame).
+        Also render the instance mask (a second, unlit pass per frame; resampled nearest through
+        the lens).
     znear, zfar : float
-        Clipping planes in metres (0 < znear < zfar); see :func:`depth_resolution`.
+        Clipping planes in metres (0 < znear < zfar), of every camera; see :func:`depth_resolution`.
     cull_back_faces : bool
         False (default): surfaces are two-sided, as the ray casting of ``camloop compare`` sees
-        them. True: back faces are culled like stock pyrender/OpenGL, which is faster (about 1.3x
-        here) and exact for closed meshes seen from outside, but shows holes where an open
-        surface or the inside of a mesh is seen from behind.
+        them. True: back faces are culled like stock pyrender/OpenGL, in every pass of every camera,
+        which is faster (about 1.3x here) and exact for closed meshes seen from outside, but shows
+        holes where an open surface or the inside of a mesh is seen from behind.
+    sensor : SensorModel, optional
+        The RGB-D sensor's stages; its rig's colour camera must be ``intrinsics``.
 
     Examples
     --------
@@ -318,148 +347,130 @@ class Renderer:
 
     def __init__(self, scene_or_meshes: Scene | Sequence[trimesh.Trimesh], intrinsics: Intrinsics | None = None,
                  segmentation: bool = False, znear: float = DEFAULT_ZNEAR, zfar: float = DEFAULT_ZFAR,
-                 cull_back_faces: bool = False):
-        if isinstance(scene_or_meshes, Scene):
-            scene = scene_or_meshes
-        elif isinstance(scene_or_meshes, trimesh.Trimesh):
-            raise ValueError("scene_or_meshes: pass a Scene or a list of trimesh.Trimesh, got one Trimesh")
-        else:
-            meshes = list(scene_or_meshes)
-            if not all(isinstance(m, trimesh.Trimesh) for m in meshes):
-                bad = next(type(m).__name__ for m in meshes if not isinstance(m, trimesh.Trimesh))
-                raise ValueError(f"scene_or_meshes: must be a Scene or a list of trimesh.Trimesh, got a {bad}")
-            if intrinsics is None:
-                raise ValueError("intrinsics: required when rendering a list of meshes")
-            scene = Scene.from_meshes(meshes, intrinsics)
-        if len(scene.meshes) > 0xFFFF:
-            raise ValueError(f"scene_or_meshes: at most 65535 meshes (uint16 instance ids), got {len(scene.meshes)}")
-        intr = scene.camera if intrinsics is None else intrinsics
-        if not isinstance(intr, Intrinsics):
-            raise ValueError(f"intrinsics: must be a pipeline.geometry.camera.Intrinsics, got {type(intr).__name__}")
+                 cull_back_faces: bool = False, sensor: SensorModel | None = None):
+        scene = _as_scene(scene_or_meshes, intrinsics)
+        intr = check_intrinsics(scene.camera if intrinsics is None else intrinsics)
         znear, zfar = float(znear), float(zfar)
         if not (math.isfinite(znear) and znear > 0):
             raise ValueError(f"znear: must be > 0, got {znear}")
         if not (math.isfinite(zfar) and zfar > znear):
             raise ValueError(f"zfar: must be finite and > znear ({znear}), got {zfar}")
-        cam_params = _conventions.pyrender_camera_params(intr)   # OpenCV -> pyrender principal point
-
-        os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
-        import pyrender  # lazy: OpenGL picks its platform at import (see module docstring)
-
-        self._pyrender = pyrender
+        if sensor is not None and not isinstance(sensor, SensorModel):
+            raise ValueError(f"sensor: must be a pipeline.render.rig.SensorModel or None, got {type(sensor).__name__}")
+        if sensor is not None and sensor.rig is not None and sensor.rig.color != intr:
+            raise ValueError("sensor.rig.color: must be the renderer's camera (use DepthRig.with_color)")
+        _conventions.pyrender_camera_params(intr)                 # no skew: fail before any GL work
         self.scene = scene
-        self.cull_back_faces = bool(cull_back_faces)
         self.intrinsics = intr
         self.segmentation = bool(segmentation)
         self.znear, self.zfar = znear, zfar
+        self.cull_back_faces = bool(cull_back_faces)
+        self.sensor = sensor
+        self.rig = sensor.rig if sensor is not None else None
+        self._color_lens = _lens_for(intr) if sensor is not None else None
+        self._depth_lens = _lens_for(self.rig.depth) if self.rig is not None else None
+        self._views: list[_CameraView] = []
+        self._color_view = self._view(self._color_lens.render if self._color_lens else intr, self.segmentation)
+        self._depth_view = None
+        if self.rig is not None:
+            self._depth_view = self._view(self._depth_lens.render if self._depth_lens else self.rig.depth, False)
 
-        self._pr_scene = pyrender.Scene(bg_color=np.asarray(scene.background, dtype=np.float64),
-                                        ambient_light=np.asarray(scene.ambient, dtype=np.float64))
-        default_material = pyrender.MetallicRoughnessMaterial(
-            baseColorFactor=_UNTEXTURED_RGBA, metallicFactor=0.0, roughnessFactor=0.8)
-        self._mesh_nodes = []
-        for scene_mesh in scene.meshes:
-            primitives = []
-            for part in _merge_untextured(scene_mesh.parts):
-                material = None if part.visual.defined else default_material
-                # pyrender cannot interpolate per-face colours: those parts are drawn flat.
-                smooth = part.visual.kind != "face"
-                for primitive in pyrender.Mesh.from_trimesh(part, material=material, smooth=smooth).primitives:
-                    primitive.material.doubleSided = not self.cull_back_faces
-                    if primitive.color_0 is not None:
-                        # Vertex colours (PLY scans, trimesh) are sRGB bytes, but pyrender multiplies
-                        # them into its linear result before the display gamma: linearise them, as
-                        # it does texture texels, so they show as authored instead of washed out.
-                        colour = primitive.color_0.astype(np.float64)
-                        colour[:, :3] = _srgb_to_linear(colour[:, :3])
-                        primitive.color_0 = colour.astype(np.float32)
-                    primitives.append(primitive)
-            node = _add_node(self._pr_scene, pyrender, len(self._mesh_nodes), scene_mesh.T_world_mesh,
-                             mesh=pyrender.Mesh(primitives=primitives, name=scene_mesh.name), name=scene_mesh.name)
-            self._mesh_nodes.append(node)
-        # Instance i + 1 encoded in the segmentation colour as (low byte, high byte, 0).
-        self._seg_node_map = {node: ((i + 1) & 0xFF, (i + 1) >> 8, 0) for i, node in enumerate(self._mesh_nodes)}
+    def _view(self, intrinsics: Intrinsics, segmentation: bool) -> _CameraView:
+        view = _CameraView(self.scene, intrinsics, segmentation=segmentation, znear=self.znear, zfar=self.zfar,
+                           cull_back_faces=self.cull_back_faces)
+        self._views.append(view)
+        return view
 
-        self._camera_lights: list[tuple[Any, np.ndarray]] = []   # (node, T_cam_light)
-        for k, light in enumerate(scene.lights):
-            node = _add_node(self._pr_scene, pyrender, len(self._mesh_nodes) + k,
-                             _light_pose(light.position, light.direction), light=self._pyrender_light(light))
-            if light.frame == "camera":
-                self._camera_lights.append((node, _light_pose(light.position, light.direction)))
-
-        self._camera_node = _add_node(self._pr_scene, pyrender, len(self._mesh_nodes) + len(scene.lights), np.eye(4),
-                                      camera=pyrender.IntrinsicsCamera(znear=znear, zfar=zfar, **cam_params))
-        _install_culling_switch(pyrender)
-        self._flags = pyrender.RenderFlags.NONE if self.cull_back_faces else pyrender.RenderFlags.SKIP_CULL_FACES
-        self._renderer = pyrender.OffscreenRenderer(viewport_width=intr.width, viewport_height=intr.height)
-        _stabilise_program_cache(self._renderer)
-        _two_sided_lighting(self._renderer, pyrender)
-
-    # -- set-up helpers
-    def _pyrender_light(self, light: SceneLight) -> Any:
-        pr = self._pyrender
-        if light.type == "directional":
-            return pr.DirectionalLight(color=light.color, intensity=light.intensity, name=light.name)
-        if light.type == "point":
-            return pr.PointLight(color=light.color, intensity=light.intensity, range=light.range, name=light.name)
-        return pr.SpotLight(color=light.color, intensity=light.intensity, range=light.range, name=light.name,
-                            innerConeAngle=light.inner_cone, outerConeAngle=light.outer_cone)
-
-    def _camera_node_pose(self, T_world_cam: Any) -> np.ndarray:
-        """Place the camera (and camera-attached lights) at the OpenCV pose ``T_world_cam``."""
+    def _check_pose(self, T_world_cam: Any) -> np.ndarray:
         T = check_rigid_transform(T_world_cam, "T_world_cam")
         if T.shape != (4, 4):
             raise ValueError(f"T_world_cam: must have shape (4, 4), got shape {T.shape}")
-        if self._renderer is None:
+        if self._color_view.closed:
             raise RuntimeError("Renderer: used after close()")
-        self._pr_scene.set_pose(self._camera_node, _conventions.opengl_from_opencv(T))
-        for node, T_cam_light in self._camera_lights:
-            self._pr_scene.set_pose(node, T @ T_cam_light)   # lights have no camera-axis convention
         return T
 
     # -- rendering
-    def _draw(self, flags: Any, **kwargs: Any) -> Any:
-        """One pyrender pass, with back-face culling as this renderer wants it."""
-        _CULLING["allowed"] = self.cull_back_faces
-        try:
-            return self._renderer.render(self._pr_scene, flags=flags, **kwargs)
-        finally:
-            _CULLING["allowed"] = True
+    def render(self, T_world_cam: Any, frame: int = 0) -> RenderResult:
+        """Render one frame from the (colour) camera pose ``T_world_cam`` (4, 4), OpenCV axes.
 
-    def render(self, T_world_cam: Any) -> RenderResult:
-        """Render one frame from the camera pose ``T_world_cam`` (4, 4), OpenCV axes.
+        ``frame`` selects the noise streams (``noise_rng(seed, frame, model)``), so frames can be
+        rendered in any order and in any process.
 
         Returns
         -------
         RenderResult
-            ``color`` (H, W, 3) uint8, ``depth`` (H, W) float32 z in metres (0 = nothing),
-            ``instance`` (H, W) uint16 or None.
+            ``color``, ``depth``, ``instance``; with a sensor also ``depth_gt`` and ``depth_raw``.
         """
-        self._camera_node_pose(T_world_cam)
-        color, depth = self._draw(self._flags)
-        instance = None
-        if self.segmentation:
-            seg, _ = self._draw(self._flags | self._pyrender.RenderFlags.SEG, seg_node_map=self._seg_node_map)
-            instance = seg[..., 0].astype(np.uint16) | (seg[..., 1].astype(np.uint16) << 8)
-        return RenderResult(color=np.ascontiguousarray(color[..., :3], dtype=np.uint8),
-                            depth=np.ascontiguousarray(depth, dtype=np.float32),
-                            instance=instance)
+        T = self._check_pose(T_world_cam)
+        color, depth, instance = self._color_view.frame(T)
+        if self.sensor is None:
+            return RenderResult(color=color, depth=depth, instance=instance)
+        if self._color_lens is not None:
+            color, depth = self._color_lens.color(color), self._color_lens.depth(depth)
+            instance = None if instance is None else self._color_lens.labels(instance)
+        return self._measure(T, frame, RenderResult(color=color, depth=depth, instance=instance))
+
+    def _measure(self, T_world_cam: np.ndarray, frame: int, exact: RenderResult) -> RenderResult:
+        """The sensor's depth for a frame whose colour camera image is ``exact``."""
+        sensor = self.sensor
+        if self.rig is None:
+            clean, sensor_color, intr = exact.depth, exact.color, self.intrinsics
+        else:
+            T_world_depth = T_world_cam @ self.rig.T_color_depth
+            if sensor.depth_camera_needs_color:
+                sensor_color, clean, _ = self._depth_view.frame(T_world_depth)
+            else:
+                clean, sensor_color = self._depth_view.depth(T_world_depth), None
+            if self._depth_lens is not None:
+                clean = self._depth_lens.depth(clean)
+                sensor_color = None if sensor_color is None else self._depth_lens.color(sensor_color)
+            intr = self.rig.depth
+        raw = clean if sensor.noise is None else apply_noise(clean, sensor.noise, intr, seed=sensor.seed,
+                                                             frame=frame, color=sensor_color)
+        raw = np.asarray(raw, dtype=np.float32)
+        depth_gt = np.asarray(exact.depth, dtype=np.float32) if sensor.measures_extra_depth else None
+        if self.rig is None:
+            return dataclasses.replace(exact, depth=raw, depth_gt=depth_gt)
+        aligned = align_depth_to_color(raw, self.rig.depth, self.rig.color, self.rig.T_color_depth)
+        if sensor.hole_filling:
+            aligned = fill_holes(aligned, **sensor.hole_filling)
+        return dataclasses.replace(exact, depth=aligned, depth_gt=depth_gt, depth_raw=raw)
 
     def render_depth(self, T_world_cam: Any) -> np.ndarray:
-        """Depth only (no shading; faster): (H, W) float32 z in metres, 0 = nothing."""
-        self._camera_node_pose(T_world_cam)
-        depth = self._draw(self._flags | self._pyrender.RenderFlags.DEPTH_ONLY)
-        return np.ascontiguousarray(depth, dtype=np.float32)
+        """The (colour) camera's exact depth only (no shading; faster): (H, W) float32 z in metres, 0 = nothing."""
+        depth = self._color_view.depth(self._check_pose(T_world_cam))
+        return depth if self._color_lens is None else self._color_lens.depth(depth)
 
     # -- life cycle
     def close(self) -> None:
-        """Release the GL context (idempotent)."""
-        if getattr(self, "_renderer", None) is not None:
-            self._renderer.delete()
-            self._renderer = None
+        """Release the GL contexts (idempotent)."""
+        for view in getattr(self, "_views", ()):
+            view.close()
 
     def __enter__(self) -> Renderer:
         return self
 
     def __exit__(self, *exc: Any) -> None:
         self.close()
+
+
+def _as_scene(scene_or_meshes: Any, intrinsics: Intrinsics | None) -> Scene:
+    if isinstance(scene_or_meshes, Scene):
+        scene = scene_or_meshes
+    elif isinstance(scene_or_meshes, trimesh.Trimesh):
+        raise ValueError("scene_or_meshes: pass a Scene or a list of trimesh.Trimesh, got one Trimesh")
+    else:
+        meshes = list(scene_or_meshes)
+        if not all(isinstance(m, trimesh.Trimesh) for m in meshes):
+            bad = next(type(m).__name__ for m in meshes if not isinstance(m, trimesh.Trimesh))
+            raise ValueError(f"scene_or_meshes: must be a Scene or a list of trimesh.Trimesh, got a {bad}")
+        if intrinsics is None:
+            raise ValueError("intrinsics: required when rendering a list of meshes")
+        scene = Scene.from_meshes(meshes, intrinsics)
+    if len(scene.meshes) > 0xFFFF:
+        raise ValueError(f"scene_or_meshes: at most 65535 meshes (uint16 instance ids), got {len(scene.meshes)}")
+    return scene
+
+
+def _lens_for(intrinsics: Intrinsics) -> LensResampler | None:
+    return LensResampler.for_camera(intrinsics) if intrinsics.distortion is not None else None

@@ -41,13 +41,13 @@ Holes remain where the depth camera has clearly fewer pixels than the colour cam
 named and optional step, is for. Around silhouettes a surface's edge can move by up to half a
 pixel either way (the depth pixel on the silhouette covers both sides).
 
-:class:`SensorRenderer` puts it together for the render job: colour (and the ground-truth depth)
-from the colour camera, depth from the depth camera, lens distortion by resampling
-(:mod:`pipeline.render.lens`), noise (:mod:`pipeline.render.noise`), alignment, hole filling.
+:class:`SensorModel` names these stages for :class:`pipeline.render.renderer.Renderer`, the one frame
+renderer, which puts them together: colour (and the ground-truth depth) from the colour camera, depth
+from the depth camera, lens distortion by resampling (:mod:`pipeline.render.lens`), noise
+(:mod:`pipeline.render.noise`), alignment, hole filling.
 """
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -56,16 +56,16 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.checks import check_intrinsics
 from pipeline.geometry.camera import Intrinsics, project_points_cam
+from pipeline.geometry.conventions import pixel_rays
 from pipeline.geometry.rig import DepthRig
 from pipeline.geometry.transforms import check_rigid_transform, invert_transform
-from pipeline.render.lens import LensResampler
-from pipeline.render.noise import NOISE_MODELS, apply_noise, normals_from_depth, pixel_rays
-from pipeline.scene.loader import DepthSensor, Scene
+from pipeline.render.noise import NOISE_MODELS, normals_from_depth
+from pipeline.scene.loader import Scene
 
 __all__ = [
-    "SensorFrame",
-    "SensorRenderer",
+    "SensorModel",
     "align_depth_to_color",
     "fill_holes",
     "occlusion_mask",
@@ -81,12 +81,6 @@ _FOOTPRINT_SLACK = 0.05                    # a surfel covers its depth pixel, +-
 _SURFACE_TOL = 0.02                        # samples within 2 % of the nearest z belong to its surface
 
 
-def _check_intrinsics(intr: Any, name: str) -> Intrinsics:
-    if not isinstance(intr, Intrinsics):
-        raise ValueError(f"{name}: must be an Intrinsics, got {type(intr).__name__}")
-    return intr
-
-
 def _check_depth(depth: Any, intr: Intrinsics, name: str) -> np.ndarray:
     arr = np.asarray(depth)
     if arr.shape != (intr.height, intr.width) or not np.issubdtype(arr.dtype, np.floating):
@@ -96,13 +90,6 @@ def _check_depth(depth: Any, intr: Intrinsics, name: str) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- alignment
-
-@functools.lru_cache(maxsize=8)
-def _flat_rays(intr: Intrinsics) -> np.ndarray:
-    rays = np.ascontiguousarray(pixel_rays(intr).reshape(-1, 3))
-    rays.setflags(write=False)
-    return rays
-
 
 def _pixel_uv(flat_index: np.ndarray, width: int) -> np.ndarray:
     return np.stack([flat_index % width, flat_index // width], axis=1).astype(np.float64)
@@ -130,8 +117,8 @@ def align_depth_to_color(depth: Any, depth_intrinsics: Intrinsics, color_intrins
         z along the colour camera's axis at each colour pixel; 0 where no depth pixel reaches it
         (disocclusions, splat holes, no surface).
     """
-    d_intr = _check_intrinsics(depth_intrinsics, "depth_intrinsics")
-    c_intr = _check_intrinsics(color_intrinsics, "color_intrinsics")
+    d_intr = check_intrinsics(depth_intrinsics, "depth_intrinsics")
+    c_intr = check_intrinsics(color_intrinsics, "color_intrinsics")
     z = _check_depth(depth, d_intr, "depth").astype(np.float64)
     T = check_rigid_transform(T_color_depth, "T_color_depth")
     if T.shape != (4, 4):
@@ -142,7 +129,7 @@ def align_depth_to_color(depth: Any, depth_intrinsics: Intrinsics, color_intrins
     # 1-3: back-project, move into the colour frame, project.
     z_flat = z.reshape(-1)
     valid = np.flatnonzero(np.isfinite(z_flat) & (z_flat > 0))
-    P_c = (_flat_rays(d_intr)[valid] * z_flat[valid, None]) @ R.T + t
+    P_c = (pixel_rays(d_intr)[valid] * z_flat[valid, None]) @ R.T + t
     finite = np.isfinite(P_c).all(axis=1)
     uv, z_c = project_points_cam(np.where(finite[:, None], P_c, 0.0), c_intr)
     ok = finite & (z_c > 0) & np.isfinite(uv).all(axis=1)
@@ -170,7 +157,7 @@ def align_depth_to_color(depth: Any, depth_intrinsics: Intrinsics, color_intrins
         src = _pixel_uv(valid[has_normal], d_intr.width)
         base = np.floor(uv[has_normal])
         passed = np.zeros(has_normal.size, dtype=bool)
-        rays_c = _flat_rays(c_intr)
+        rays_c = pixel_rays(c_intr)
         n_dot_p = np.einsum("ij,ij->i", n_c[has_normal], P_c[has_normal])
         for dx, dy in ((0, 0), (1, 0), (0, 1), (1, 1)):
             col, row = base[:, 0] + dx, base[:, 1] + dy
@@ -278,13 +265,13 @@ def occlusion_mask(depth_color: Any, color_intrinsics: Intrinsics, depth_sensor_
     occluded : (H_c, W_c) bool
         False where the colour camera sees no surface.
     """
-    c_intr = _check_intrinsics(color_intrinsics, "color_intrinsics")
-    d_intr = _check_intrinsics(depth_intrinsics, "depth_intrinsics")
+    c_intr = check_intrinsics(color_intrinsics, "color_intrinsics")
+    d_intr = check_intrinsics(depth_intrinsics, "depth_intrinsics")
     zc = _check_depth(depth_color, c_intr, "depth_color").astype(np.float64).reshape(-1)
     zd = _check_depth(depth_sensor_depth, d_intr, "depth_sensor_depth").astype(np.float64)
     T_depth_color = invert_transform(check_rigid_transform(T_color_depth, "T_color_depth"))
     seen = np.flatnonzero(zc > 0)
-    P_d = (_flat_rays(c_intr)[seen] * zc[seen, None]) @ T_depth_color[:3, :3].T + T_depth_color[:3, 3]
+    P_d = (pixel_rays(c_intr)[seen] * zc[seen, None]) @ T_depth_color[:3, :3].T + T_depth_color[:3, 3]
     uv, z_d = project_points_cam(P_d, d_intr)
     col, row = np.rint(uv[:, 0]), np.rint(uv[:, 1])
     inside = np.isfinite(uv).all(axis=1) & (col >= 0) & (col < d_intr.width) & (row >= 0) & (row < d_intr.height)
@@ -346,123 +333,70 @@ def save_alignment_picture(path: str | Path, aligned: Any, reference: Any, tol_m
 
 # ----------------------------------------------------------------------------- the sensor
 
-@dataclass
-class SensorFrame:
-    """One frame of the RGB-D sensor.
-
-    Attributes
-    ----------
-    color : (H, W, 3) uint8
-        The colour camera's image (distorted when its intrinsics have distortion).
-    depth : (H, W) float32
-        Registered to ``color`` (what a sequence's depth/ holds): the depth sensor's measurement
-        aligned to colour when the rig has a depth sensor, else the colour camera's depth, noisy
-        when noise is on.
-    depth_gt : (H, W) float32
-        The exact depth of the colour camera (ground truth, registered to ``color``).
-    depth_raw : (H_d, W_d) float32 or None
-        The depth sensor's own image (its intrinsics and pose, noisy); None without a depth sensor.
-    """
-
-    color: np.ndarray
-    depth: np.ndarray
-    depth_gt: np.ndarray
-    depth_raw: np.ndarray | None = None
-
-
 def noise_enabled(noise: Mapping[str, Any] | None) -> bool:
     """True when a validated ``noise:`` section turns on at least one model."""
     return bool(noise) and any(noise.get(name) for name in NOISE_MODELS)
 
 
-class SensorRenderer:
-    """Render RGB-D frames as the scene's sensor sees them (distortion, depth camera, noise, alignment).
+@dataclass(frozen=True, eq=False)
+class SensorModel:
+    """What an RGB-D frame is beyond the pinhole render: lens, depth camera, noise, hole filling.
 
-    Parameters
+    Given to :class:`pipeline.render.renderer.Renderer` (``sensor=``), it turns on every stage: each
+    camera with distortion is rendered wider and resampled (:mod:`pipeline.render.lens`), depth is
+    measured by ``rig.depth`` and aligned to colour, noise is added.
+
+    Attributes
     ----------
-    scene : Scene
-        Its ``depth_sensor`` (or None: depth from the colour camera) and ``noise`` (or None).
-    color_intrinsics : Intrinsics, optional
-        The colour camera (default ``scene.camera``).
+    rig : DepthRig or None
+        The colour and depth cameras; None: the colour camera measures depth.
+    noise : mapping or None
+        A validated ``noise:`` section (:attr:`pipeline.scene.loader.Scene.noise`); None, or a
+        section with every model off, is noiseless (stored as None).
     seed : int
-        Noise seed when the scene's ``noise.seed`` is not set.
-
-    Each camera with distortion is rendered through a :class:`pipeline.render.lens.LensResampler`; one
-    :class:`pipeline.render.Renderer` (one GL context) per camera.
+        Seed of the noise streams (``noise_rng(seed, frame, model)``).
+    hole_filling : mapping or None
+        Keyword arguments of :func:`fill_holes` for the aligned depth; None = off.
     """
 
-    def __init__(self, scene: Scene, color_intrinsics: Intrinsics | None = None, *, seed: int = 0):
-        from pipeline.render.renderer import Renderer
+    rig: DepthRig | None = None
+    noise: Mapping[str, Any] | None = None
+    seed: int = 0
+    hole_filling: Mapping[str, Any] | None = None
 
+    def __post_init__(self) -> None:
+        if self.rig is not None and not isinstance(self.rig, DepthRig):
+            raise ValueError(f"rig: must be a DepthRig or None, got {type(self.rig).__name__}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)):
+            raise ValueError(f"seed: must be an integer, got {self.seed!r}")
+        object.__setattr__(self, "seed", int(self.seed))
+        object.__setattr__(self, "noise", self.noise if noise_enabled(self.noise) else None)
+        if self.hole_filling is not None and self.rig is None:
+            raise ValueError("hole_filling: fills the aligned depth of a depth camera; the sensor has no rig")
+
+    @classmethod
+    def from_scene(cls, scene: Scene, color: Intrinsics | None = None, seed: int = 0) -> SensorModel:
+        """The scene's sensor (``depth_sensor`` and ``noise``), with ``color`` as the colour camera.
+
+        ``seed`` seeds the noise when the scene's ``noise.seed`` is not set.
+        """
         if not isinstance(scene, Scene):
             raise ValueError(f"scene: must be a Scene, got {type(scene).__name__}")
-        self.scene = scene
-        self.color_intrinsics = scene.camera if color_intrinsics is None else _check_intrinsics(color_intrinsics, "color_intrinsics")
-        self.rig = scene.depth_rig.with_color(self.color_intrinsics) if scene.depth_rig else DepthRig(
-            self.color_intrinsics, self.color_intrinsics, np.eye(4))
-        self.sensor: DepthSensor | None = scene.depth_sensor
-        self.noise = scene.noise if noise_enabled(scene.noise) else None
-        seed_ = self.noise.get("seed") if self.noise else None
-        self.seed = int(seed if seed_ is None else seed_)
-        self._color_lens = _lens_for(self.color_intrinsics)
-        self._renderers = []
-        self._color_r = Renderer(scene, self._color_lens.render if self._color_lens else self.color_intrinsics)
-        self._renderers.append(self._color_r)
-        self._depth_lens = None
-        self._depth_r = None
-        self._depth_needs_color = bool(self.noise and self.noise.get("dark"))
-        if self.sensor is not None:
-            self._depth_lens = _lens_for(self.rig.depth)
-            self._depth_r = Renderer(scene, self._depth_lens.render if self._depth_lens else self.rig.depth)
-            self._renderers.append(self._depth_r)
+        rig = scene.depth_rig
+        if rig is not None and color is not None:
+            rig = rig.with_color(check_intrinsics(color, "color"))
+        noise = scene.noise if noise_enabled(scene.noise) else None
+        noise_seed = noise.get("seed") if noise else None
+        sensor = scene.depth_sensor
+        return cls(rig=rig, noise=noise, seed=int(seed if noise_seed is None else noise_seed),
+                   hole_filling=sensor.hole_filling if sensor is not None else None)
 
     @property
-    def writes_extra_depth(self) -> bool:
-        """True when frames carry depth that differs from depth/ (a depth sensor or noise)."""
-        return self.sensor is not None or self.noise is not None
+    def measures_extra_depth(self) -> bool:
+        """True when a frame's depth differs from the colour camera's exact depth (a rig or noise)."""
+        return self.rig is not None or self.noise is not None
 
-    def render(self, T_world_cam: Any, frame: int) -> SensorFrame:
-        """Frame ``frame`` (selects the noise streams) with the colour camera at ``T_world_cam``."""
-        T = check_rigid_transform(T_world_cam, "T_world_cam")
-        result = self._color_r.render(T)
-        color, depth_gt = result.color, result.depth
-        if self._color_lens is not None:
-            color, depth_gt = self._color_lens.color(color), self._color_lens.depth(depth_gt)
-        if self.sensor is None:
-            clean, sensor_color, intr = depth_gt, color, self.color_intrinsics
-        else:
-            T_world_depth = T @ self.rig.T_color_depth
-            if self._depth_needs_color:
-                d = self._depth_r.render(T_world_depth)
-                clean, sensor_color = d.depth, d.color
-            else:
-                clean, sensor_color = self._depth_r.render_depth(T_world_depth), None
-            if self._depth_lens is not None:
-                clean = self._depth_lens.depth(clean)
-                sensor_color = None if sensor_color is None else self._depth_lens.color(sensor_color)
-            intr = self.rig.depth
-        raw = clean if self.noise is None else apply_noise(clean, self.noise, intr, seed=self.seed, frame=frame,
-                                                            color=sensor_color)
-        raw = np.asarray(raw, dtype=np.float32)
-        if self.sensor is None:
-            return SensorFrame(color=color, depth=raw, depth_gt=np.asarray(depth_gt, dtype=np.float32))
-        aligned = align_depth_to_color(raw, self.rig.depth, self.rig.color, self.rig.T_color_depth)
-        if self.sensor.hole_filling:
-            aligned = fill_holes(aligned, **self.sensor.hole_filling)
-        return SensorFrame(color=color, depth=aligned, depth_gt=np.asarray(depth_gt, dtype=np.float32),
-                           depth_raw=raw)
-
-    def close(self) -> None:
-        """Release the GL contexts (idempotent)."""
-        for r in self._renderers:
-            r.close()
-
-    def __enter__(self) -> SensorRenderer:
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        self.close()
-
-
-def _lens_for(intr: Intrinsics) -> LensResampler | None:
-    return LensResampler.for_camera(intr) if intr.distortion is not None else None
+    @property
+    def depth_camera_needs_color(self) -> bool:
+        """True when a noise model reads the depth camera's colour image (``dark``)."""
+        return bool(self.noise and self.noise.get("dark"))

@@ -1,0 +1,151 @@
+"""camloop's patches to pyrender, all in one place; each names the pyrender behaviour it works around.
+
+Nothing here keeps state between calls, and nothing rewrites pyrender's files. Every patch is guarded by
+a test (tests/test_gl_stack.py) that checks stock pyrender still behaves the way the patch assumes, so
+an upgrade that changes it fails there first.
+
+1. Program cache (:func:`install`). pyrender keys its shader-program cache by
+   ``OpenGL.contextdata.getContext()``, which on OSMesa is a new ctypes pointer object at every call
+   (equal hashes, never ``==``): every draw call compiled and linked its shaders again, about 3 ms
+   each, and kept the new program forever (a GL leak growing with every frame). One cache belongs to
+   one renderer and one context, so the context is left out of the key.
+2. Two-sided lighting (:func:`install`). pyrender's fragment shader lights every fragment with the
+   front face's normal, so with culling off the back of an open surface would show only the ambient
+   term. The renderer's shader cache is pointed at a copy of pyrender's own shaders (made from the
+   installed files at run time, nothing vendored) whose ``mesh.frag`` flips the normal where
+   ``gl_FrontFacing`` is false.
+3. Culling (:func:`culling_disabled`). pyrender enables ``GL_CULL_FACE`` in its depth-only and
+   segmentation passes whatever the flags and materials say, so a surface seen from behind would
+   vanish there but not in colour. While the context manager is active, that switch is filtered out
+   of pyrender's ``glEnable`` calls. (Uploading every triangle with both windings does the same with
+   stock pyrender, at 1.5x the render time: llvmpipe's vertex stage is single-threaded.)
+4. Node order (:func:`ordered_node_class`). pyrender keeps nodes in sets, and a plain node hashes by
+   its memory address: the lights were then summed in the shader in an order that changed from
+   process to process, and a few pixels per frame differed by one grey level between two runs (float
+   addition is not associative). Small integer hashes make the set order a function of the insertion
+   order alone.
+
+pyrender (and so OpenGL) is imported by the caller; these functions take what they patch as arguments.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+__all__ = ["install", "two_sided_shader_dir", "culling_disabled", "ordered_node_class", "FRONT_NORMAL_LINE"]
+
+FRONT_NORMAL_LINE = "vec3 n = normalize(get_normal());"
+"""The line of pyrender's ``shaders/mesh.frag`` that the two-sided lighting patch extends."""
+_BACK_FACE_FLIP = " if (!gl_FrontFacing) n = -n;"
+
+
+def install(offscreen: Any) -> None:
+    """Patch one ``pyrender.OffscreenRenderer`` (idempotent): program cache and two-sided lighting.
+
+    Call it right after creating the renderer, before its first draw (the shaders are read when a
+    program is first compiled). Leaves a renderer whose layout it does not recognise unchanged.
+    """
+    cache = getattr(getattr(offscreen, "_renderer", None), "_program_cache", None)
+    if cache is None or not hasattr(cache, "get_program"):
+        return
+    _key_programs_without_context(cache)
+    _use_two_sided_shaders(cache)
+
+
+def _key_programs_without_context(cache: Any) -> None:
+    """Patch 1: ``cache.get_program`` memoised on its arguments alone (the cache is one context's)."""
+    original = cache.get_program
+    if getattr(original, "_camloop_patch", False):
+        return
+    programs: dict[tuple, Any] = {}
+
+    def get_program(vertex_shader, fragment_shader, geometry_shader=None, defines=None):
+        key = (vertex_shader, fragment_shader, geometry_shader, tuple(sorted((defines or {}).items())))
+        if key not in programs:
+            programs[key] = original(vertex_shader, fragment_shader, geometry_shader, defines)
+        return programs[key]
+
+    get_program._camloop_patch = True
+    cache.get_program = get_program
+
+
+def two_sided_shader_dir(shader_dir: str | os.PathLike) -> Path | None:
+    """Patch 2: a copy of the shader folder whose ``mesh.frag`` lights back faces with their own normal.
+
+    Returns the copy's path (a temporary folder named by the patched source's digest, so every process
+    shares it), or None when ``mesh.frag`` has no :data:`FRONT_NORMAL_LINE` to extend.
+    """
+    source = Path(shader_dir)
+    if not (source / "mesh.frag").is_file():
+        return None
+    mesh_frag = (source / "mesh.frag").read_text()
+    if FRONT_NORMAL_LINE not in mesh_frag:
+        return None
+    patched = mesh_frag.replace(FRONT_NORMAL_LINE, FRONT_NORMAL_LINE + _BACK_FACE_FLIP)
+    digest = hashlib.sha256(patched.encode()).hexdigest()[:16]
+    target = Path(tempfile.gettempdir()) / f"camloop-shaders-{digest}"
+    target.mkdir(exist_ok=True)
+    for shader in source.iterdir():
+        if shader.is_file() and not (target / shader.name).exists():
+            text = patched if shader.name == "mesh.frag" else shader.read_text()
+            tmp = target / f".{shader.name}.{os.getpid()}"
+            tmp.write_text(text)
+            os.replace(tmp, target / shader.name)       # atomic: worker processes may race here
+    return target
+
+
+def _use_two_sided_shaders(cache: Any) -> None:
+    shader_dir = getattr(cache, "shader_dir", None)
+    if shader_dir is None or Path(shader_dir).name.startswith("camloop-shaders-"):
+        return
+    target = two_sided_shader_dir(shader_dir)
+    if target is not None:
+        cache.shader_dir = str(target)
+
+
+@contextmanager
+def culling_disabled(pyrender: Any) -> Iterator[None]:
+    """Patch 3: within the block, pyrender's ``glEnable(GL_CULL_FACE)`` calls do nothing.
+
+    Wrap the draw calls of a two-sided renderer (``RenderFlags.SKIP_CULL_FACES`` covers the colour
+    pass only). pyrender's module attribute is restored on exit, so other renderers are not affected.
+    """
+    from OpenGL.GL import GL_CULL_FACE
+
+    module = pyrender.renderer
+    stock = module.glEnable
+
+    def glEnable(cap):
+        if cap != GL_CULL_FACE:
+            stock(cap)
+
+    module.glEnable = glEnable
+    try:
+        yield
+    finally:
+        module.glEnable = stock
+
+
+def ordered_node_class(pyrender: Any) -> type:
+    """Patch 4: a ``pyrender.Node`` subclass hashed by an ``order`` integer given at construction.
+
+    ``OrderedNode(order, matrix=..., mesh=...)``; give each node of a scene its insertion index, so
+    pyrender's node sets iterate in the same order in every process.
+    """
+
+    class OrderedNode(pyrender.Node):
+        __eq__ = object.__eq__
+
+        def __init__(self, order: int, **kwargs: Any):
+            self._camloop_order = int(order)
+            super().__init__(**kwargs)
+
+        def __hash__(self) -> int:
+            return self._camloop_order
+
+    return OrderedNode
