@@ -16,9 +16,10 @@ an upgrade that changes it fails there first.
    ``gl_FrontFacing`` is false.
 3. Culling (:func:`culling_disabled`). pyrender enables ``GL_CULL_FACE`` in its depth-only and
    segmentation passes whatever the flags and materials say, so a surface seen from behind would
-   vanish there but not in colour. While the context manager is active, that switch is filtered out
-   of pyrender's ``glEnable`` calls. (Uploading every triangle with both windings does the same with
-   stock pyrender, at 1.5x the render time: llvmpipe's vertex stage is single-threaded.)
+   vanish there but not in colour. While the context manager is active, pyrender's
+   ``glEnable(GL_CULL_FACE)`` calls turn culling off instead. (Uploading every triangle with both
+   windings does the same with stock pyrender, at 1.5x the render time: llvmpipe's vertex stage is
+   single-threaded.)
 4. Node order (:func:`ordered_node_class`). pyrender keeps nodes in sets, and a plain node hashes by
    its memory address: the lights were then summed in the shader in an order that changed from
    process to process, and a few pixels per frame differed by one grey level between two runs (float
@@ -110,18 +111,21 @@ def _use_two_sided_shaders(cache: Any) -> None:
 
 @contextmanager
 def culling_disabled(pyrender: Any) -> Iterator[None]:
-    """Patch 3: within the block, pyrender's ``glEnable(GL_CULL_FACE)`` calls do nothing.
+    """Patch 3: within the block, pyrender's ``glEnable(GL_CULL_FACE)`` calls disable culling instead.
 
     Wrap the draw calls of a two-sided renderer (``RenderFlags.SKIP_CULL_FACES`` covers the colour
     pass only). pyrender's module attribute is restored on exit, so other renderers are not affected.
     """
-    from OpenGL.GL import GL_CULL_FACE
+    from OpenGL.GL import GL_CULL_FACE, glDisable
 
     module = pyrender.renderer
     stock = module.glEnable
 
     def glEnable(cap):
-        if cap != GL_CULL_FACE:
+        # Disable rather than skip: the context may hold culling from a draw outside the block.
+        if cap == GL_CULL_FACE:
+            glDisable(cap)
+        else:
             stock(cap)
 
     module.glEnable = glEnable
