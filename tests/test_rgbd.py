@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -393,3 +394,55 @@ def test_kinect_room_example_scene_loads_with_its_presets():
     scene = load_scene(path)
     assert scene.depth_sensor.preset == "kinect_v1" and scene.noise["preset"] == "kinect_v1"
     assert scene.camera.has_distortion
+
+
+def _panel_behind_the_room(folder: Path) -> None:
+    """An open quad at x = -1.2 whose winding normal points -x: every camera of the path sees its back."""
+    panel = trimesh.Trimesh([[-1.2, -1.5, 0.0], [-1.2, -1.5, 1.5], [-1.2, 1.5, 1.5], [-1.2, 1.5, 0.0]],
+                            [[0, 1, 2], [0, 2, 3]], process=False)
+    assert panel.face_normals[0][0] < -0.99
+    panel.export(folder / "panel.ply")
+
+
+def test_cull_back_faces_culls_every_camera_of_a_sensor_scene_is_recorded_and_compare_agrees(tmp_path):
+    from pipeline.cli.main import main
+    from pipeline.compare.check import compare_sequence
+    from pipeline.formats.sequence import read_sequence
+
+    small_room(tmp_path)
+    _panel_behind_the_room(tmp_path)
+    scene = tmp_path / "scene.yaml"
+    scene.write_text(SENSOR_YAML.replace("meshes: [{path: room.ply}]", "meshes: [{path: room.ply}, {path: panel.ply}]"))
+    assert main(["render", str(scene), "--out", str(tmp_path / "two_sided"), "--no-video"]) == 0
+    assert main(["render", str(scene), "--out", str(tmp_path / "culled"), "--no-video", "--cull-back-faces"]) == 0
+    drawn, culled = read_sequence(tmp_path / "two_sided"), read_sequence(tmp_path / "culled")
+
+    # Culled in every camera: where the two-sided render sees the panel, the culled one sees past it
+    # (the floor behind, or nothing), in the colour camera's exact depth, the depth camera's own
+    # image and the aligned depth alike.
+    for load in ("load_depth_gt", "load_depth_raw", "load_depth"):
+        for i in range(len(drawn)):
+            z_drawn, z_culled = getattr(drawn, load)(i), getattr(culled, load)(i)
+            panel = np.abs(z_culled - z_drawn) > 0.01
+            assert panel.mean() > 0.05, (load, i)                       # the panel is in view
+            farther = (z_culled[panel] > z_drawn[panel]) | (z_culled[panel] == 0)
+            # (a few pixels on the panel's outline resample their neighbours differently)
+            assert farther.mean() >= (1.0 if load == "load_depth_gt" else 0.98), (load, i)
+            assert (z_culled[~panel] == z_drawn[~panel]).mean() > 0.99, (load, i)
+    # Recorded as done, and compare (which leaves out back-face pixels of culled renders) agrees.
+    assert culled.manifest["renderer"]["back_faces"] == "culled"
+    assert culled.manifest["render_options"]["cull_back_faces"] is True
+    assert drawn.manifest["renderer"]["back_faces"] == "drawn"
+    for seq in (drawn, culled):
+        report = compare_sequence(seq.root, pictures=0, write=False)
+        assert report.agrees, report.reasons
+        assert {c["depth_kind"] for c in report.checks} == {"gt", "aligned", "raw"}
+    assert report.settings["back_faces"] == "culled"
+    # The record matters: the same frames recorded as two-sided are caught missing the panel.
+    misrecorded = tmp_path / "misrecorded"
+    shutil.copytree(culled.root, misrecorded)
+    manifest = json.loads((misrecorded / "manifest.json").read_text())
+    manifest["renderer"]["back_faces"] = "drawn"
+    (misrecorded / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+    report = compare_sequence(misrecorded, pictures=0, write=False)
+    assert not report.agrees and set(report.summary["failed_kinds"]) == {"gt", "aligned", "raw"}

@@ -252,7 +252,8 @@ def compare_frame(caster: DepthCaster, T_world_cam: np.ndarray, z_rendered: np.n
     sil = silhouette_statistics(z_a, z_r, excluded)
     sil["only_one_on_edge"] = int(np.count_nonzero((hit_a != hit_r) & edge))
     shift = estimate_image_shift(z_a, z_r, excluded)
-    pts = points_check(points_world, T_world_cam, caster.intrinsics, z_r, z_a,
+    # Surface points on a back face are not expected in a culled render either.
+    pts = points_check(points_world, T_world_cam, caster.intrinsics, z_r, np.where(back, 0.0, z_a),
                        visibility_m=tol.visibility_mm / 1000.0, budget=budget, edge_px=tol.position_px)
     metrics = {
         "depth": depth, "silhouette": sil, "shift": shift.to_dict(),
@@ -360,6 +361,8 @@ class SensorCheck:
         self.depth_caster = DepthCaster(mesh, seq.depth_sensor, backend) if self.has_sensor else None
         self.has_raw = self.has_sensor and bool(seq.depth_raw_paths)
         self.hole_filling = bool(((seq.camera or {}).get("depth_sensor") or {}).get("hole_filling"))
+        # Culling reaches the depth camera too: its back-face pixels are left out like the colour camera's.
+        self.culled = ((seq.manifest or {}).get("renderer") or {}).get("back_faces") == "culled"
         d_intr = seq.depth_sensor or seq.intrinsics
         # Colour pixels per depth pixel: the width of a depth pixel's footprint in the colour image.
         self.radius = max(1, int(math.ceil(seq.intrinsics.fx / d_intr.fx - 1e-9)))
@@ -405,6 +408,8 @@ class SensorCheck:
         sees, z_depth, theta = sees.reshape(shape), z_depth.reshape(shape), theta.reshape(shape)
         disc = discontinuities(z_a)
         band = dilate((z_a > 0) & ~sees, self.radius) | dilate(disc, self.radius)
+        if self.culled:
+            band |= back_facing(caster, T, face_a)
         sigma = noise_sigma(z_depth, self.models, theta, self.depth_fx) if self.noisy else None
         dropout_ok, lateral = dropout_mask(self.models, z_depth, theta, disc, sigma)
         if lateral:
@@ -443,7 +448,8 @@ class SensorCheck:
         dc = self.depth_caster
         z_a, face = dc.cast_with_faces(T_wd)
         if not self.noisy:
-            metrics, shift, _ = compare_frame(dc, T_wd, z_raw, points_world, tol, depth_scale, analytic=(z_a, face))
+            metrics, shift, _ = compare_frame(dc, T_wd, z_raw, points_world, tol, depth_scale, analytic=(z_a, face),
+                                              ignore_back_faces=self.culled)
             checks = frame_checks(metrics, tol)
             metrics["checks"] = {k: {"value": v, "ok": ok} for k, (v, ok) in checks.items()}
             metrics["ok"] = all(ok for _, ok in checks.values())
@@ -461,6 +467,8 @@ class SensorCheck:
         theta = theta.reshape(z_a.shape)
         disc = discontinuities(z_a)
         band = dilate(disc, 1)
+        if self.culled:
+            band |= back_facing(dc, T_wd, face)
         sigma = noise_sigma(z_a, self.models, theta, dc.intrinsics.fx)
         dropout_ok, lateral = dropout_mask(self.models, z_a, theta, disc, sigma)
         if lateral:
