@@ -21,6 +21,7 @@ from pipeline.geometry import conventions
 from pipeline.geometry.camera import Intrinsics, look_at, pixel_grid, project, unproject
 from pipeline.geometry.transforms import invert_transform, transform_points
 from pipeline.render.renderer import Renderer, depth_resolution
+from pipeline.render.rig import SensorModel
 from pipeline.scene.loader import Scene, SceneLight, load_scene
 
 REPO = Path(__file__).resolve().parents[1]
@@ -434,3 +435,55 @@ def test_back_faces_are_drawn_unless_culling_is_asked_for():
         assert (culled.render_depth(below) == 0).all()
     assert (seen.depth > 0).all() and seen.color.mean() > 60
     assert (hidden.depth == 0).all()
+
+
+# ----------------------------------------------------------------------------- the sensor stages
+
+def test_the_plain_case_is_the_sensor_renderer_with_every_stage_off():
+    sphere = trimesh.creation.icosphere(subdivisions=2, radius=0.4)
+    box = trimesh.creation.box(extents=(3, 3, 0.1))
+    box.apply_translation([0, 0, -0.6])
+    T = look_at([1.5, -1.0, 1.0], [0, 0, 0])
+    with Renderer([sphere, box], INTR, segmentation=True) as plain, \
+            Renderer([sphere, box], INTR, segmentation=True, sensor=SensorModel()) as sensor:
+        a, b = plain.render(T), sensor.render(T, frame=5)
+    for name in ("color", "depth", "instance"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    assert b.depth_gt is None and b.depth_raw is None          # nothing measured: depth is exact
+
+
+def test_segmentation_goes_through_the_lens_to_where_the_distorted_camera_projects():
+    # Two fronto-parallel squares; with barrel distortion each centre must carry its id and depth at
+    # the pixel where pipeline.geometry.camera.project (OpenCV's model) puts it.
+    distorted = Intrinsics(160, 120, 150.0, 150.0, 79.5, 59.5, distortion=(-0.25, 0.08, 0.001, -0.0005))
+    T = np.eye(4)
+    squares = [_quad_world(_rectangle(5.25, 5.25, 45.25, 45.25), 2.0, T_world_cam=T),
+               _quad_world(_rectangle(100.25, 60.25, 150.25, 110.25), 3.0, T_world_cam=T)]
+    with Renderer(squares, distorted, segmentation=True, sensor=SensorModel()) as renderer:
+        frame = renderer.render(T)
+    assert frame.instance.shape == (120, 160) and frame.color.shape == (120, 160, 3)
+    for label, square in enumerate(squares, start=1):
+        centre = square.vertices.mean(axis=0)
+        uv, z = project(centre[None], np.eye(4), distorted)
+        u, v = np.rint(uv[0]).astype(int)
+        assert frame.instance[v, u] == label
+        assert abs(frame.depth[v, u] - z[0]) < 1e-3
+    assert frame.instance[0, 0] == 0
+
+
+def test_back_face_culling_reaches_the_depth_camera_of_a_sensor():
+    from pipeline.geometry.rig import DepthRig
+    from pipeline.geometry.transforms import transform_from
+
+    plane = trimesh.Trimesh([[-5, -5, 0], [5, -5, 0], [5, 5, 0], [-5, 5, 0]], [[0, 1, 2], [0, 2, 3]])  # normal +Z
+    below = look_at([0.3, 0.2, -2.0], [0.0, 0.0, 0.0])
+    depth_camera = Intrinsics(80, 60, 70.0, 70.0, 39.5, 29.5, distortion=(0.05, -0.02, 0.0, 0.0))
+    rig = DepthRig(INTR, depth_camera, transform_from(np.eye(3), [-0.025, 0.0, 0.0]))
+    frames = {}
+    for cull in (False, True):
+        with Renderer([plane], INTR, cull_back_faces=cull, sensor=SensorModel(rig=rig)) as renderer:
+            frames[cull] = renderer.render(below)
+    seen, hidden = frames[False], frames[True]
+    assert (seen.depth_gt > 0).all() and (seen.depth_raw > 0).all() and (seen.depth > 0).mean() > 0.8
+    assert hidden.depth_raw.shape == (60, 80)
+    assert (hidden.depth_gt == 0).all() and (hidden.depth_raw == 0).all() and (hidden.depth == 0).all()

@@ -1,6 +1,7 @@
 """The render job end to end, through the real CLI: files, reproducibility, resume after kill -9, bad input."""
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
@@ -14,7 +15,9 @@ import numpy as np
 import pytest
 from scenes import write_small_room
 
-from pipeline.cli.main import main
+from pipeline.cli.main import build_parser, main
+from pipeline.errors import CamloopError
+from pipeline.render.options import RenderOptions
 
 SCENE_YAML = """\
 meshes:
@@ -62,6 +65,9 @@ def test_render_writes_the_conventions_folder_layout(tmp_path):
     assert sorted(p.name for p in (out / "rgb").iterdir()) == [f"{i:06d}.png" for i in range(6)]
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["seed"] == 0
+    # What was done and what was asked: two-sided surfaces, the default options as given.
+    assert manifest["renderer"] == {"znear": 0.01, "zfar": 100.0, "back_faces": "drawn"}
+    assert manifest["render_options"] == RenderOptions().recorded()
     # Every file but the manifest is checksummed, and the checksums are right.
     digest = tree_digest(out)
     digest.pop("manifest.json")
@@ -196,3 +202,42 @@ def test_rendered_depth_png_matches_the_known_floor_distance(tmp_path):
     # rotation_wxyz (0, 1, 0, 0) is 180 deg about x: camera +Z points down the world -Z axis.
     # The floor's top face is at z = 0, so depth is 1.5 m = 7500 in TUM units everywhere.
     assert np.all(raw == 7500)
+
+
+@pytest.mark.parametrize(
+    "fields, option",
+    [({"frames": 0}, "--frames"), ({"frames": 2.5}, "--frames"), ({"fps": -1.0}, "--fps"),
+     ({"fps": float("nan")}, "--fps"), ({"width": 0}, "--width"), ({"height": 20000}, "--height"),
+     ({"workers": 0}, "--workers"), ({"seed": "1"}, "--seed"), ({"video": "no"}, "--video"),
+     ({"overwrite": True, "resume": True}, "--resume")],
+)
+def test_render_options_are_validated_on_construction_naming_the_option(fields, option):
+    with pytest.raises(CamloopError) as err:
+        RenderOptions(**fields)
+    assert err.value.field == option
+
+
+def test_render_options_are_frozen_and_replace_validates_again():
+    options = RenderOptions(frames=3, fps=15)
+    assert options.fps == 15.0 and isinstance(options.fps, float)
+    with pytest.raises(AttributeError):
+        options.frames = 4
+    assert options.replace(frames=4).frames == 4
+    with pytest.raises(CamloopError, match="--workers"):
+        options.replace(workers=-1)
+
+
+def test_render_options_come_from_the_command_line_and_only_output_options_are_recorded():
+    parser = build_parser()
+    args = parser.parse_args(["render", "s.yaml", "--out", "o", "--frames", "4", "--workers", "2",
+                              "--cull-back-faces", "--no-video", "--root", "meshes"])
+    options = RenderOptions.from_args(args)
+    assert options == RenderOptions(frames=4, workers=2, cull_back_faces=True, video=False, root=Path("meshes"))
+    # Options that only say how to run do not change the output files, so the manifest leaves them out.
+    assert options.recorded() == {"frames": 4, "fps": None, "width": None, "height": None, "seed": 0,
+                                  "video": False, "cull_back_faces": True}
+    # Every field is a command-line option of render and demo, with the dataclass's default.
+    for command in (["render", "s.yaml", "--out", "o"], ["demo"]):
+        args = parser.parse_args(command)
+        assert {f.name for f in dataclasses.fields(RenderOptions)} <= set(vars(args))
+        assert RenderOptions.from_args(args) == RenderOptions()
