@@ -43,16 +43,13 @@ from pipeline.progress import progress_bar
 from pipeline.render.noise import NOISE_MODELS
 from pipeline.render.options import RenderOptions
 from pipeline.render.renderer import DEFAULT_ZFAR, DEFAULT_ZNEAR, Renderer
-from pipeline.render.rig import SensorModel, noise_enabled
+from pipeline.render.rig import ALIGNMENT, SensorModel, noise_enabled
 from pipeline.scene.loader import Scene, load_scene
 from pipeline.scene.trajectory import Trajectory, trajectory_from_spec
 
 JOB_FILE = ".camloop-job.json"
 VIDEO_NAME = "flythrough.mp4"
 MAX_PIXELS = 8192 * 8192
-ALIGNMENT = "surfel_splat_zbuffer"
-"""camera.json ``depth_sensor.alignment``: :func:`pipeline.render.rig.align_depth_to_color` with
-``subpixel=True`` (docs/CONVENTIONS.md, camera.json)."""
 
 
 @dataclass(frozen=True)

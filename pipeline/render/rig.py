@@ -73,9 +73,13 @@ __all__ = [
     "save_alignment_picture",
     "noise_enabled",
     "HOLE_FILLING_MODES",
+    "ALIGNMENT",
 ]
 
 HOLE_FILLING_MODES = ("farthest", "nearest")
+ALIGNMENT = "surfel_splat_zbuffer"
+"""What camera.json's ``depth_sensor.alignment`` names: :func:`align_depth_to_color` with
+``subpixel=True`` -- surfel splat into the colour camera, then the z-buffer (docs/CONVENTIONS.md)."""
 _SURFEL_MAX_ANGLE = math.radians(80.0)     # beyond it the surfel's plane is too oblique to trust
 _FOOTPRINT_SLACK = 0.05                    # a surfel covers its depth pixel, +-0.5 px, and this slack
 _SURFACE_TOL = 0.02                        # samples within 2 % of the nearest z belong to its surface
@@ -135,74 +139,92 @@ def align_depth_to_color(depth: Any, depth_intrinsics: Intrinsics, color_intrins
     ok = finite & (z_c > 0) & np.isfinite(uv).all(axis=1)
     valid, P_c, uv, z_c = valid[ok], P_c[ok], uv[ok], z_c[ok]
 
-    cand_lin, cand_z, cand_rank = [], [], []
-
-    def add_nearest(rows: np.ndarray, rank_offset: float) -> None:
-        """Candidates at each point's nearest colour pixel with the point's own z."""
-        col, row = np.rint(uv[rows, 0]), np.rint(uv[rows, 1])
-        inside = (col >= 0) & (col < wc) & (row >= 0) & (row < hc)
-        rows, col, row = rows[inside], col[inside], row[inside]
-        cand_lin.append((row * wc + col).astype(np.int64))
-        cand_z.append(z_c[rows])
-        cand_rank.append(rank_offset + np.hypot(uv[rows, 0] - col, uv[rows, 1] - row))
-
     if not subpixel:
-        add_nearest(np.arange(valid.size), 0.0)
+        candidates = [_nearest_candidates(uv, z_c, np.arange(valid.size), 0.0, c_intr)]
     else:
-        # Surfels: a depth pixel's plane (normal from one face), offered to the 4 colour pixels
-        # around its projection; a colour pixel takes it when its ray meets the plane inside that
-        # depth pixel (Chebyshev offset <= 0.5 px + slack); rank = the offset.
-        n_c = normals_from_depth(z, d_intr, strict=True).reshape(-1, 3)[valid] @ R.T
-        has_normal = np.flatnonzero(np.isfinite(n_c).all(axis=1))
-        src = _pixel_uv(valid[has_normal], d_intr.width)
-        base = np.floor(uv[has_normal])
-        passed = np.zeros(has_normal.size, dtype=bool)
-        rays_c = pixel_rays(c_intr)
-        n_dot_p = np.einsum("ij,ij->i", n_c[has_normal], P_c[has_normal])
-        for dx, dy in ((0, 0), (1, 0), (0, 1), (1, 1)):
-            col, row = base[:, 0] + dx, base[:, 1] + dy
-            inside = (col >= 0) & (col < wc) & (row >= 0) & (row < hc)
-            lin = np.where(inside, row * wc + col, 0).astype(np.int64)
-            ray = rays_c[lin]
-            with np.errstate(invalid="ignore", divide="ignore"):
-                n_dot_r = np.einsum("ij,ij->i", n_c[has_normal], ray)
-                z_plane = n_dot_p / n_dot_r
-                facing = np.abs(n_dot_r) >= math.cos(_SURFEL_MAX_ANGLE) * np.linalg.norm(ray, axis=1)
-            good = inside & facing & np.isfinite(z_plane) & (z_plane > 0)
-            X_d = (ray * np.where(good, z_plane, 1.0)[:, None] - t) @ R           # back into the depth frame
-            uv_back, _ = project_points_cam(X_d, d_intr)
-            with np.errstate(invalid="ignore"):
-                offset = np.abs(uv_back - src).max(axis=1)
-                good &= offset <= 0.5 + _FOOTPRINT_SLACK
-            passed |= good
-            cand_lin.append(lin[good])
-            cand_z.append(z_plane[good])
-            cand_rank.append(offset[good])
+        candidates, taken = _surfel_candidates(z, d_intr, c_intr, T, valid, P_c, uv)
         # Points without a single-face normal, or whose plane no neighbour's ray meets in its pixel
         # (grazing): the plain splat, ranked after every surfel.
-        fallback = np.ones(valid.size, dtype=bool)
-        fallback[has_normal[passed]] = False
-        add_nearest(np.flatnonzero(fallback), 1.0)
+        candidates.append(_nearest_candidates(uv, z_c, np.flatnonzero(~taken), 1.0, c_intr))
+    lin, zs, rank = (np.concatenate(parts) for parts in zip(*candidates))
+    # 4-5: z-buffer; pixels no candidate reached stay 0.
+    return _zbuffer(lin, zs, rank, hc * wc).reshape(hc, wc).astype(np.float32)
 
-    lin = np.concatenate(cand_lin) if cand_lin else np.zeros(0, np.int64)
-    zs = np.concatenate(cand_z) if cand_z else np.zeros(0)
-    rank = np.concatenate(cand_rank) if cand_rank else np.zeros(0)
-    out = np.zeros(wc * hc)
-    if lin.size:
-        # 4. z-buffer: the nearest surface wins; among that surface's candidates (within
-        # _SURFACE_TOL of the nearest) the best ranked, ties to the nearer (three np.minimum.at).
-        zmin = np.full(out.size, np.inf)
-        np.minimum.at(zmin, lin, zs)
-        near = zs <= zmin[lin] * (1.0 + _SURFACE_TOL)
-        best = np.full(out.size, np.inf)
-        np.minimum.at(best, lin[near], rank[near])
-        win = near & (rank == best[lin])
-        zbuf = np.full(out.size, np.inf)
-        np.minimum.at(zbuf, lin[win], zs[win])
-        hit = np.isfinite(zbuf)
-        out[hit] = zbuf[hit]
-    # 5. pixels no candidate reached stay 0.
-    return out.reshape(hc, wc).astype(np.float32)
+
+Candidates = tuple[np.ndarray, np.ndarray, np.ndarray]
+"""Splat candidates: colour pixel (flat index, int64), z there, rank (lower wins within a surface)."""
+
+
+def _nearest_candidates(uv: np.ndarray, z_c: np.ndarray, rows: np.ndarray, rank_offset: float,
+                        c_intr: Intrinsics) -> Candidates:
+    """Points ``rows`` at their nearest colour pixel with their own z; rank = offset + distance (px)."""
+    wc, hc = c_intr.width, c_intr.height
+    col, row = np.rint(uv[rows, 0]), np.rint(uv[rows, 1])
+    inside = (col >= 0) & (col < wc) & (row >= 0) & (row < hc)
+    rows, col, row = rows[inside], col[inside], row[inside]
+    return ((row * wc + col).astype(np.int64), z_c[rows],
+            rank_offset + np.hypot(uv[rows, 0] - col, uv[rows, 1] - row))
+
+
+def _surfel_candidates(z: np.ndarray, d_intr: Intrinsics, c_intr: Intrinsics, T_color_depth: np.ndarray,
+                       valid: np.ndarray, P_c: np.ndarray, uv: np.ndarray) -> tuple[list[Candidates], np.ndarray]:
+    """The surfel splat: candidates, and which of the ``valid`` depth pixels some colour pixel took.
+
+    A depth pixel's plane (normal from one face) is offered to the 4 colour pixels around its
+    projection ``uv``; a colour pixel takes it when its ray meets the plane inside that depth pixel
+    (Chebyshev offset <= 0.5 px + slack); rank = the offset. ``z`` (H_d, W_d) float64 is the depth
+    image, ``valid`` (N,) the flat indices of its projected pixels, ``P_c`` (N, 3) their points in
+    the colour frame.
+    """
+    R, t = T_color_depth[:3, :3], T_color_depth[:3, 3]
+    wc, hc = c_intr.width, c_intr.height
+    n_c = normals_from_depth(z, d_intr, strict=True).reshape(-1, 3)[valid] @ R.T
+    has_normal = np.flatnonzero(np.isfinite(n_c).all(axis=1))
+    src = _pixel_uv(valid[has_normal], d_intr.width)
+    base = np.floor(uv[has_normal])
+    passed = np.zeros(has_normal.size, dtype=bool)
+    rays_c = pixel_rays(c_intr)
+    n_dot_p = np.einsum("ij,ij->i", n_c[has_normal], P_c[has_normal])
+    candidates = []
+    for dx, dy in ((0, 0), (1, 0), (0, 1), (1, 1)):
+        col, row = base[:, 0] + dx, base[:, 1] + dy
+        inside = (col >= 0) & (col < wc) & (row >= 0) & (row < hc)
+        lin = np.where(inside, row * wc + col, 0).astype(np.int64)
+        ray = rays_c[lin]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            n_dot_r = np.einsum("ij,ij->i", n_c[has_normal], ray)
+            z_plane = n_dot_p / n_dot_r
+            facing = np.abs(n_dot_r) >= math.cos(_SURFEL_MAX_ANGLE) * np.linalg.norm(ray, axis=1)
+        good = inside & facing & np.isfinite(z_plane) & (z_plane > 0)
+        X_d = (ray * np.where(good, z_plane, 1.0)[:, None] - t) @ R           # back into the depth frame
+        uv_back, _ = project_points_cam(X_d, d_intr)
+        with np.errstate(invalid="ignore"):
+            offset = np.abs(uv_back - src).max(axis=1)
+            good &= offset <= 0.5 + _FOOTPRINT_SLACK
+        passed |= good
+        candidates.append((lin[good], z_plane[good], offset[good]))
+    taken = np.zeros(valid.size, dtype=bool)
+    taken[has_normal[passed]] = True
+    return candidates, taken
+
+
+def _zbuffer(lin: np.ndarray, zs: np.ndarray, rank: np.ndarray, size: int) -> np.ndarray:
+    """(size,) float64 depth: per pixel the nearest surface wins; among that surface's candidates
+    (within _SURFACE_TOL of the nearest) the best ranked, ties to the nearer; 0 where none."""
+    out = np.zeros(size)
+    if not lin.size:
+        return out
+    zmin = np.full(size, np.inf)
+    np.minimum.at(zmin, lin, zs)
+    near = zs <= zmin[lin] * (1.0 + _SURFACE_TOL)
+    best = np.full(size, np.inf)
+    np.minimum.at(best, lin[near], rank[near])
+    win = near & (rank == best[lin])
+    zbuf = np.full(size, np.inf)
+    np.minimum.at(zbuf, lin[win], zs[win])
+    hit = np.isfinite(zbuf)
+    out[hit] = zbuf[hit]
+    return out
 
 
 def fill_holes(depth: Any, mode: str = "farthest", size: int = 3, iterations: int = 1) -> np.ndarray:
