@@ -6,9 +6,9 @@ an upgrade that changes it fails there first.
 
 1. Program cache (:func:`install`). pyrender keys its shader-program cache by
    ``OpenGL.contextdata.getContext()``, which on OSMesa is a new ctypes pointer object at every call
-   (equal hashes, never ``==``): every draw call compiled and linked its shaders again, about 3 ms
-   each, and kept the new program forever (a GL leak growing with every frame). One cache belongs to
-   one renderer and one context, so the context is left out of the key.
+   (equal hashes, never ``==``): every draw call compiled and linked its shaders again and kept the
+   new program forever (a GL leak growing with every frame). One cache belongs to one renderer and
+   one context, so the context is left out of the key.
 2. Two-sided lighting (:func:`install`). pyrender's fragment shader lights every fragment with the
    front face's normal, so with culling off the back of an open surface would show only the ambient
    term. The renderer's shader cache is pointed at a copy of pyrender's own shaders (made from the

@@ -334,7 +334,7 @@ class Renderer:
     cull_back_faces : bool
         False (default): surfaces are two-sided, as the ray casting of ``camloop compare`` sees
         them. True: back faces are culled like stock pyrender/OpenGL, in every pass of every camera,
-        which is faster (about 1.3x here) and exact for closed meshes seen from outside, but shows
+        which is faster (less to rasterise) and exact for closed meshes seen from outside, but shows
         holes where an open surface or the inside of a mesh is seen from behind.
     sensor : SensorModel, optional
         The RGB-D sensor's stages; its rig's colour camera must be ``intrinsics``.
