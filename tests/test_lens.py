@@ -251,7 +251,8 @@ def test_fold_check_accepts_real_calibrations_and_catches_a_fold_newton_steps_ov
 def test_folding_coefficients_exit_2_with_one_line_and_write_nothing(tmp_path, distortion, f, expected):
     trimesh.creation.box().export(tmp_path / "box.ply")
     scene = tmp_path / "scene.yaml"
-    scene.write_text(f"meshes: [{{path: box.ply}}]\ncamera: {{width: 64, height: 48, fx: {f}, distortion: {distortion}}}\n"
+    scene.write_text("meshes: [{path: box.ply}]\n"
+                     f"camera: {{width: 64, height: 48, fx: {f}, distortion: {distortion}}}\n"
                      "trajectory: {keyframes: [{position: [3, 0, 0], look_at: [0, 0, 0]}]}\n")
     result = run_cli("render", str(scene), "--out", str(tmp_path / "out"))
     assert result.returncode == 2
