@@ -145,7 +145,8 @@ def compare_frame(ctx: FrameContext, T_world_cam: Any, z_rendered: Any, *,
     sil = silhouette_statistics(z_a, z_r, excluded)
     sil = replace(sil, only_one_on_edge=int(np.count_nonzero((hit_a != hit_r) & edge)))
     shift = estimate_image_shift(z_a, z_r, excluded)
-    pts = points_check(ctx.points_world, T_world_cam, caster.intrinsics, z_r, z_a,
+    # Surface points on a back face are not expected in a culled render either.
+    pts = points_check(ctx.points_world, T_world_cam, caster.intrinsics, z_r, np.where(back, 0.0, z_a),
                        visibility_m=tol.visibility_mm / 1000.0, budget=budget, edge_px=tol.position_px)
     figures = StrictFigures(
         depth=depth_statistics(z_a, z_r, excluded, budget=budget), silhouette=sil, shift=shift.figures(),

@@ -14,7 +14,7 @@ import numpy as np
 import trimesh
 
 from pipeline.compare.figures import CheckedFigures, SensorSettings
-from pipeline.compare.frame import FrameContext, compare_frame
+from pipeline.compare.frame import FrameContext, back_facing, compare_frame
 from pipeline.compare.metrics import ShiftEstimate, depth_budget, depth_gradient_norm
 from pipeline.compare.options import RESAMPLED_POSITION_PX
 from pipeline.compare.raycast import DepthCaster
@@ -69,13 +69,16 @@ class SensorCheck:
         self.depth_caster = DepthCaster(mesh, rig.depth, ctx.caster.backend) if rig is not None else None
         self.has_raw = rig is not None and bool(seq.depth_raw_paths)
         self.hole_filling = bool((camera.get("depth_sensor") or {}).get("hole_filling"))
+        # Culling reaches the depth camera too: its back-face pixels are left out like the colour camera's.
+        self.culled = ctx.ignore_back_faces
         # Colour pixels per depth pixel: the width of a depth pixel's footprint in the colour image.
         self.radius = max(1, int(math.ceil(seq.intrinsics.fx / depth_intr.fx - 1e-9)))
         self.depth_fx = depth_intr.fx
         tol = ctx.tolerances
         self.raw_tol = replace(tol, position_px=max(
             tol.position_px, RESAMPLED_POSITION_PX if depth_intr.distortion is not None else 0.0))
-        self.raw_ctx = (FrameContext(self.depth_caster, ctx.points_world, self.raw_tol, ctx.depth_scale)
+        self.raw_ctx = (FrameContext(self.depth_caster, ctx.points_world, self.raw_tol, ctx.depth_scale,
+                                     ignore_back_faces=self.culled)
                         if self.depth_caster is not None else None)
 
     def settings(self) -> SensorSettings:
@@ -95,6 +98,8 @@ class SensorCheck:
         sees, z_depth, theta = self._seen_by_depth_camera(T, z_a, face_a)
         disc = discontinuities(z_a)
         band = dilate((z_a > 0) & ~sees, self.radius) | dilate(disc, self.radius)
+        if self.culled:
+            band |= back_facing(self.ctx.caster, T, face_a)
         sigma = noise_sigma(z_depth, self.models, theta, self.depth_fx) if self.noisy else None
         dropout_ok, lateral = dropout_mask(self.models, z_depth, theta, disc, sigma)
         if lateral:
@@ -164,6 +169,8 @@ class SensorCheck:
         theta = theta.reshape(z_a.shape)
         disc = discontinuities(z_a)
         band = dilate(disc, 1)
+        if self.culled:
+            band |= back_facing(dc, T_wd, face)
         sigma = noise_sigma(z_a, self.models, theta, dc.intrinsics.fx)
         dropout_ok, lateral = dropout_mask(self.models, z_a, theta, disc, sigma)
         if lateral:

@@ -41,9 +41,10 @@ Holes remain where the depth camera has clearly fewer pixels than the colour cam
 named and optional step, is for. Around silhouettes a surface's edge can move by up to half a
 pixel either way (the depth pixel on the silhouette covers both sides).
 
-:class:`SensorRenderer` puts it together for the render job: colour (and the ground-truth depth)
-from the colour camera, depth from the depth camera, lens distortion by resampling
-(:mod:`pipeline.render.lens`), noise (:mod:`pipeline.render.noise`), alignment, hole filling.
+:class:`SensorModel` names these stages for :class:`pipeline.render.renderer.Renderer`, the one frame
+renderer, which puts them together: colour (and the ground-truth depth) from the colour camera, depth
+from the depth camera, lens distortion by resampling (:mod:`pipeline.render.lens`), noise
+(:mod:`pipeline.render.noise`), alignment, hole filling.
 """
 from __future__ import annotations
 
@@ -54,35 +55,32 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.checks import check_intrinsics
 from pipeline.geometry.camera import Intrinsics, project_points_cam
 from pipeline.geometry.conventions import pixel_rays
 from pipeline.geometry.rig import DepthRig
 from pipeline.geometry.transforms import check_rigid_transform, invert_transform
-from pipeline.render.lens import LensResampler
-from pipeline.render.noise import apply_noise, normals_from_depth
-from pipeline.scene import DepthSensorSpec, Scene
+from pipeline.render.noise import normals_from_depth
+from pipeline.scene import HoleFilling, NoiseSpec, Scene
 
 __all__ = [
-    "SensorFrame",
-    "SensorRenderer",
+    "SensorModel",
     "align_depth_to_color",
     "fill_holes",
     "occlusion_mask",
     "alignment_picture",
     "save_alignment_picture",
     "HOLE_FILLING_MODES",
+    "ALIGNMENT",
 ]
 
 HOLE_FILLING_MODES = ("farthest", "nearest")
+ALIGNMENT = "surfel_splat_zbuffer"
+"""What camera.json's ``depth_sensor.alignment`` names: :func:`align_depth_to_color` with
+``subpixel=True`` -- surfel splat into the colour camera, then the z-buffer (docs/CONVENTIONS.md)."""
 _SURFEL_MAX_ANGLE = math.radians(80.0)     # beyond it the surfel's plane is too oblique to trust
 _FOOTPRINT_SLACK = 0.05                    # a surfel covers its depth pixel, +-0.5 px, and this slack
 _SURFACE_TOL = 0.02                        # samples within 2 % of the nearest z belong to its surface
-
-
-def _check_intrinsics(intr: Any, name: str) -> Intrinsics:
-    if not isinstance(intr, Intrinsics):
-        raise ValueError(f"{name}: must be an Intrinsics, got {type(intr).__name__}")
-    return intr
 
 
 def _check_depth(depth: Any, intr: Intrinsics, name: str) -> np.ndarray:
@@ -121,8 +119,8 @@ def align_depth_to_color(depth: Any, depth_intrinsics: Intrinsics, color_intrins
         z along the colour camera's axis at each colour pixel; 0 where no depth pixel reaches it
         (disocclusions, splat holes, no surface).
     """
-    d_intr = _check_intrinsics(depth_intrinsics, "depth_intrinsics")
-    c_intr = _check_intrinsics(color_intrinsics, "color_intrinsics")
+    d_intr = check_intrinsics(depth_intrinsics, "depth_intrinsics")
+    c_intr = check_intrinsics(color_intrinsics, "color_intrinsics")
     z = _check_depth(depth, d_intr, "depth").astype(np.float64)
     T = check_rigid_transform(T_color_depth, "T_color_depth")
     if T.shape != (4, 4):
@@ -139,74 +137,92 @@ def align_depth_to_color(depth: Any, depth_intrinsics: Intrinsics, color_intrins
     ok = finite & (z_c > 0) & np.isfinite(uv).all(axis=1)
     valid, P_c, uv, z_c = valid[ok], P_c[ok], uv[ok], z_c[ok]
 
-    cand_lin, cand_z, cand_rank = [], [], []
-
-    def add_nearest(rows: np.ndarray, rank_offset: float) -> None:
-        """Candidates at each point's nearest colour pixel with the point's own z."""
-        col, row = np.rint(uv[rows, 0]), np.rint(uv[rows, 1])
-        inside = (col >= 0) & (col < wc) & (row >= 0) & (row < hc)
-        rows, col, row = rows[inside], col[inside], row[inside]
-        cand_lin.append((row * wc + col).astype(np.int64))
-        cand_z.append(z_c[rows])
-        cand_rank.append(rank_offset + np.hypot(uv[rows, 0] - col, uv[rows, 1] - row))
-
     if not subpixel:
-        add_nearest(np.arange(valid.size), 0.0)
+        candidates = [_nearest_candidates(uv, z_c, np.arange(valid.size), 0.0, c_intr)]
     else:
-        # Surfels: a depth pixel's plane (normal from one face), offered to the 4 colour pixels
-        # around its projection; a colour pixel takes it when its ray meets the plane inside that
-        # depth pixel (Chebyshev offset <= 0.5 px + slack); rank = the offset.
-        n_c = normals_from_depth(z, d_intr, strict=True).reshape(-1, 3)[valid] @ R.T
-        has_normal = np.flatnonzero(np.isfinite(n_c).all(axis=1))
-        src = _pixel_uv(valid[has_normal], d_intr.width)
-        base = np.floor(uv[has_normal])
-        passed = np.zeros(has_normal.size, dtype=bool)
-        rays_c = pixel_rays(c_intr)
-        n_dot_p = np.einsum("ij,ij->i", n_c[has_normal], P_c[has_normal])
-        for dx, dy in ((0, 0), (1, 0), (0, 1), (1, 1)):
-            col, row = base[:, 0] + dx, base[:, 1] + dy
-            inside = (col >= 0) & (col < wc) & (row >= 0) & (row < hc)
-            lin = np.where(inside, row * wc + col, 0).astype(np.int64)
-            ray = rays_c[lin]
-            with np.errstate(invalid="ignore", divide="ignore"):
-                n_dot_r = np.einsum("ij,ij->i", n_c[has_normal], ray)
-                z_plane = n_dot_p / n_dot_r
-                facing = np.abs(n_dot_r) >= math.cos(_SURFEL_MAX_ANGLE) * np.linalg.norm(ray, axis=1)
-            good = inside & facing & np.isfinite(z_plane) & (z_plane > 0)
-            X_d = (ray * np.where(good, z_plane, 1.0)[:, None] - t) @ R           # back into the depth frame
-            uv_back, _ = project_points_cam(X_d, d_intr)
-            with np.errstate(invalid="ignore"):
-                offset = np.abs(uv_back - src).max(axis=1)
-                good &= offset <= 0.5 + _FOOTPRINT_SLACK
-            passed |= good
-            cand_lin.append(lin[good])
-            cand_z.append(z_plane[good])
-            cand_rank.append(offset[good])
+        candidates, taken = _surfel_candidates(z, d_intr, c_intr, T, valid, P_c, uv)
         # Points without a single-face normal, or whose plane no neighbour's ray meets in its pixel
         # (grazing): the plain splat, ranked after every surfel.
-        fallback = np.ones(valid.size, dtype=bool)
-        fallback[has_normal[passed]] = False
-        add_nearest(np.flatnonzero(fallback), 1.0)
+        candidates.append(_nearest_candidates(uv, z_c, np.flatnonzero(~taken), 1.0, c_intr))
+    lin, zs, rank = (np.concatenate(parts) for parts in zip(*candidates))
+    # 4-5: z-buffer; pixels no candidate reached stay 0.
+    return _zbuffer(lin, zs, rank, hc * wc).reshape(hc, wc).astype(np.float32)
 
-    lin = np.concatenate(cand_lin) if cand_lin else np.zeros(0, np.int64)
-    zs = np.concatenate(cand_z) if cand_z else np.zeros(0)
-    rank = np.concatenate(cand_rank) if cand_rank else np.zeros(0)
-    out = np.zeros(wc * hc)
-    if lin.size:
-        # 4. z-buffer: the nearest surface wins; among that surface's candidates (within
-        # _SURFACE_TOL of the nearest) the best ranked, ties to the nearer (three np.minimum.at).
-        zmin = np.full(out.size, np.inf)
-        np.minimum.at(zmin, lin, zs)
-        near = zs <= zmin[lin] * (1.0 + _SURFACE_TOL)
-        best = np.full(out.size, np.inf)
-        np.minimum.at(best, lin[near], rank[near])
-        win = near & (rank == best[lin])
-        zbuf = np.full(out.size, np.inf)
-        np.minimum.at(zbuf, lin[win], zs[win])
-        hit = np.isfinite(zbuf)
-        out[hit] = zbuf[hit]
-    # 5. pixels no candidate reached stay 0.
-    return out.reshape(hc, wc).astype(np.float32)
+
+Candidates = tuple[np.ndarray, np.ndarray, np.ndarray]
+"""Splat candidates: colour pixel (flat index, int64), z there, rank (lower wins within a surface)."""
+
+
+def _nearest_candidates(uv: np.ndarray, z_c: np.ndarray, rows: np.ndarray, rank_offset: float,
+                        c_intr: Intrinsics) -> Candidates:
+    """Points ``rows`` at their nearest colour pixel with their own z; rank = offset + distance (px)."""
+    wc, hc = c_intr.width, c_intr.height
+    col, row = np.rint(uv[rows, 0]), np.rint(uv[rows, 1])
+    inside = (col >= 0) & (col < wc) & (row >= 0) & (row < hc)
+    rows, col, row = rows[inside], col[inside], row[inside]
+    return ((row * wc + col).astype(np.int64), z_c[rows],
+            rank_offset + np.hypot(uv[rows, 0] - col, uv[rows, 1] - row))
+
+
+def _surfel_candidates(z: np.ndarray, d_intr: Intrinsics, c_intr: Intrinsics, T_color_depth: np.ndarray,
+                       valid: np.ndarray, P_c: np.ndarray, uv: np.ndarray) -> tuple[list[Candidates], np.ndarray]:
+    """The surfel splat: candidates, and which of the ``valid`` depth pixels some colour pixel took.
+
+    A depth pixel's plane (normal from one face) is offered to the 4 colour pixels around its
+    projection ``uv``; a colour pixel takes it when its ray meets the plane inside that depth pixel
+    (Chebyshev offset <= 0.5 px + slack); rank = the offset. ``z`` (H_d, W_d) float64 is the depth
+    image, ``valid`` (N,) the flat indices of its projected pixels, ``P_c`` (N, 3) their points in
+    the colour frame.
+    """
+    R, t = T_color_depth[:3, :3], T_color_depth[:3, 3]
+    wc, hc = c_intr.width, c_intr.height
+    n_c = normals_from_depth(z, d_intr, strict=True).reshape(-1, 3)[valid] @ R.T
+    has_normal = np.flatnonzero(np.isfinite(n_c).all(axis=1))
+    src = _pixel_uv(valid[has_normal], d_intr.width)
+    base = np.floor(uv[has_normal])
+    passed = np.zeros(has_normal.size, dtype=bool)
+    rays_c = pixel_rays(c_intr)
+    n_dot_p = np.einsum("ij,ij->i", n_c[has_normal], P_c[has_normal])
+    candidates = []
+    for dx, dy in ((0, 0), (1, 0), (0, 1), (1, 1)):
+        col, row = base[:, 0] + dx, base[:, 1] + dy
+        inside = (col >= 0) & (col < wc) & (row >= 0) & (row < hc)
+        lin = np.where(inside, row * wc + col, 0).astype(np.int64)
+        ray = rays_c[lin]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            n_dot_r = np.einsum("ij,ij->i", n_c[has_normal], ray)
+            z_plane = n_dot_p / n_dot_r
+            facing = np.abs(n_dot_r) >= math.cos(_SURFEL_MAX_ANGLE) * np.linalg.norm(ray, axis=1)
+        good = inside & facing & np.isfinite(z_plane) & (z_plane > 0)
+        X_d = (ray * np.where(good, z_plane, 1.0)[:, None] - t) @ R           # back into the depth frame
+        uv_back, _ = project_points_cam(X_d, d_intr)
+        with np.errstate(invalid="ignore"):
+            offset = np.abs(uv_back - src).max(axis=1)
+            good &= offset <= 0.5 + _FOOTPRINT_SLACK
+        passed |= good
+        candidates.append((lin[good], z_plane[good], offset[good]))
+    taken = np.zeros(valid.size, dtype=bool)
+    taken[has_normal[passed]] = True
+    return candidates, taken
+
+
+def _zbuffer(lin: np.ndarray, zs: np.ndarray, rank: np.ndarray, size: int) -> np.ndarray:
+    """(size,) float64 depth: per pixel the nearest surface wins; among that surface's candidates
+    (within _SURFACE_TOL of the nearest) the best ranked, ties to the nearer; 0 where none."""
+    out = np.zeros(size)
+    if not lin.size:
+        return out
+    zmin = np.full(size, np.inf)
+    np.minimum.at(zmin, lin, zs)
+    near = zs <= zmin[lin] * (1.0 + _SURFACE_TOL)
+    best = np.full(size, np.inf)
+    np.minimum.at(best, lin[near], rank[near])
+    win = near & (rank == best[lin])
+    zbuf = np.full(size, np.inf)
+    np.minimum.at(zbuf, lin[win], zs[win])
+    hit = np.isfinite(zbuf)
+    out[hit] = zbuf[hit]
+    return out
 
 
 def fill_holes(depth: Any, mode: str = "farthest", size: int = 3, iterations: int = 1) -> np.ndarray:
@@ -269,8 +285,8 @@ def occlusion_mask(depth_color: Any, color_intrinsics: Intrinsics, depth_sensor_
     occluded : (H_c, W_c) bool
         False where the colour camera sees no surface.
     """
-    c_intr = _check_intrinsics(color_intrinsics, "color_intrinsics")
-    d_intr = _check_intrinsics(depth_intrinsics, "depth_intrinsics")
+    c_intr = check_intrinsics(color_intrinsics, "color_intrinsics")
+    d_intr = check_intrinsics(depth_intrinsics, "depth_intrinsics")
     zc = _check_depth(depth_color, c_intr, "depth_color").astype(np.float64).reshape(-1)
     zd = _check_depth(depth_sensor_depth, d_intr, "depth_sensor_depth").astype(np.float64)
     T_depth_color = invert_transform(check_rigid_transform(T_color_depth, "T_color_depth"))
@@ -337,118 +353,67 @@ def save_alignment_picture(path: str | Path, aligned: Any, reference: Any, tol_m
 
 # ----------------------------------------------------------------------------- the sensor
 
-@dataclass
-class SensorFrame:
-    """One frame of the RGB-D sensor.
+@dataclass(frozen=True, eq=False)
+class SensorModel:
+    """What an RGB-D frame is beyond the pinhole render: lens, depth camera, noise, hole filling.
+
+    Given to :class:`pipeline.render.renderer.Renderer` (``sensor=``), it turns on every stage: each
+    camera with distortion is rendered wider and resampled (:mod:`pipeline.render.lens`), depth is
+    measured by ``rig.depth`` and aligned to colour, noise is added.
 
     Attributes
     ----------
-    color : (H, W, 3) uint8
-        The colour camera's image (distorted when its intrinsics have distortion).
-    depth : (H, W) float32
-        Registered to ``color`` (what a sequence's depth/ holds): the depth sensor's measurement
-        aligned to colour when the rig has a depth sensor, else the colour camera's depth, noisy
-        when noise is on.
-    depth_gt : (H, W) float32
-        The exact depth of the colour camera (ground truth, registered to ``color``).
-    depth_raw : (H_d, W_d) float32 or None
-        The depth sensor's own image (its intrinsics and pose, noisy); None without a depth sensor.
-    """
-
-    color: np.ndarray
-    depth: np.ndarray
-    depth_gt: np.ndarray
-    depth_raw: np.ndarray | None = None
-
-
-class SensorRenderer:
-    """Render RGB-D frames as the scene's sensor sees them (distortion, depth camera, noise, alignment).
-
-    Parameters
-    ----------
-    scene : Scene
-        Its ``depth_rig`` and ``depth_sensor`` (or None: depth from the colour camera) and ``noise``.
-    color_intrinsics : Intrinsics, optional
-        The colour camera (default ``scene.camera``).
+    rig : DepthRig or None
+        The colour and depth cameras; None: the colour camera measures depth.
+    noise : NoiseSpec or None
+        The scene's ``noise:`` section (:attr:`pipeline.scene.Scene.noise`); None, or a section with
+        every model off, is noiseless (stored as None).
     seed : int
-        Noise seed when the scene's ``noise.seed`` is not set.
-
-    Each camera with distortion is rendered through a :class:`pipeline.render.lens.LensResampler`; one
-    :class:`pipeline.render.Renderer` (one GL context) per camera.
+        Seed of the noise streams (``noise_rng(seed, frame, model)``).
+    hole_filling : HoleFilling or None
+        :func:`fill_holes` settings for the aligned depth; None = off.
     """
 
-    def __init__(self, scene: Scene, color_intrinsics: Intrinsics | None = None, *, seed: int = 0):
-        from pipeline.render.renderer import Renderer
+    rig: DepthRig | None = None
+    noise: NoiseSpec | None = None
+    seed: int = 0
+    hole_filling: HoleFilling | None = None
 
+    def __post_init__(self) -> None:
+        if self.rig is not None and not isinstance(self.rig, DepthRig):
+            raise ValueError(f"rig: must be a DepthRig or None, got {type(self.rig).__name__}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)):
+            raise ValueError(f"seed: must be an integer, got {self.seed!r}")
+        object.__setattr__(self, "seed", int(self.seed))
+        if self.noise is not None and not isinstance(self.noise, NoiseSpec):
+            raise ValueError(f"noise: must be a NoiseSpec or None, got {type(self.noise).__name__}")
+        object.__setattr__(self, "noise", self.noise if self.noise is not None and self.noise.enabled else None)
+        if self.hole_filling is not None and self.rig is None:
+            raise ValueError("hole_filling: fills the aligned depth of a depth camera; the sensor has no rig")
+
+    @classmethod
+    def from_scene(cls, scene: Scene, color: Intrinsics | None = None, seed: int = 0) -> SensorModel:
+        """The scene's sensor (``depth_sensor`` and ``noise``), with ``color`` as the colour camera.
+
+        ``seed`` seeds the noise when the scene's ``noise.seed`` is not set.
+        """
         if not isinstance(scene, Scene):
             raise ValueError(f"scene: must be a Scene, got {type(scene).__name__}")
-        self.scene = scene
-        self.color_intrinsics = scene.camera if color_intrinsics is None else _check_intrinsics(color_intrinsics, "color_intrinsics")
-        self.rig = scene.depth_rig.with_color(self.color_intrinsics) if scene.depth_rig else DepthRig(
-            self.color_intrinsics, self.color_intrinsics, np.eye(4))
-        self.sensor: DepthSensorSpec | None = scene.depth_sensor
-        self.noise = scene.noise if scene.noise.enabled else None
-        seed_ = self.noise.seed if self.noise else None
-        self.seed = int(seed if seed_ is None else seed_)
-        self._color_lens = _lens_for(self.color_intrinsics)
-        self._renderers = []
-        self._color_r = Renderer(scene, self._color_lens.render if self._color_lens else self.color_intrinsics)
-        self._renderers.append(self._color_r)
-        self._depth_lens = None
-        self._depth_r = None
-        self._depth_needs_color = bool(self.noise and self.noise.dark)
-        if self.sensor is not None:
-            self._depth_lens = _lens_for(self.rig.depth)
-            self._depth_r = Renderer(scene, self._depth_lens.render if self._depth_lens else self.rig.depth)
-            self._renderers.append(self._depth_r)
+        rig = scene.depth_rig
+        if rig is not None and color is not None:
+            rig = rig.with_color(check_intrinsics(color, "color"))
+        noise = scene.noise if scene.noise.enabled else None
+        noise_seed = noise.seed if noise else None
+        sensor = scene.depth_sensor
+        return cls(rig=rig, noise=noise, seed=int(seed if noise_seed is None else noise_seed),
+                   hole_filling=sensor.hole_filling if sensor is not None else None)
 
     @property
-    def writes_extra_depth(self) -> bool:
-        """True when frames carry depth that differs from depth/ (a depth sensor or noise)."""
-        return self.sensor is not None or self.noise is not None
+    def measures_extra_depth(self) -> bool:
+        """True when a frame's depth differs from the colour camera's exact depth (a rig or noise)."""
+        return self.rig is not None or self.noise is not None
 
-    def render(self, T_world_cam: Any, frame: int) -> SensorFrame:
-        """Frame ``frame`` (selects the noise streams) with the colour camera at ``T_world_cam``."""
-        T = check_rigid_transform(T_world_cam, "T_world_cam")
-        result = self._color_r.render(T)
-        color, depth_gt = result.color, result.depth
-        if self._color_lens is not None:
-            color, depth_gt = self._color_lens.color(color), self._color_lens.depth(depth_gt)
-        if self.sensor is None:
-            clean, sensor_color, intr = depth_gt, color, self.color_intrinsics
-        else:
-            T_world_depth = T @ self.rig.T_color_depth
-            if self._depth_needs_color:
-                d = self._depth_r.render(T_world_depth)
-                clean, sensor_color = d.depth, d.color
-            else:
-                clean, sensor_color = self._depth_r.render_depth(T_world_depth), None
-            if self._depth_lens is not None:
-                clean = self._depth_lens.depth(clean)
-                sensor_color = None if sensor_color is None else self._depth_lens.color(sensor_color)
-            intr = self.rig.depth
-        raw = clean if self.noise is None else apply_noise(clean, self.noise, intr, seed=self.seed, frame=frame,
-                                                            color=sensor_color)
-        raw = np.asarray(raw, dtype=np.float32)
-        if self.sensor is None:
-            return SensorFrame(color=color, depth=raw, depth_gt=np.asarray(depth_gt, dtype=np.float32))
-        aligned = align_depth_to_color(raw, self.rig.depth, self.rig.color, self.rig.T_color_depth)
-        if (hf := self.sensor.hole_filling) is not None:
-            aligned = fill_holes(aligned, hf.mode, hf.size, hf.iterations)
-        return SensorFrame(color=color, depth=aligned, depth_gt=np.asarray(depth_gt, dtype=np.float32),
-                           depth_raw=raw)
-
-    def close(self) -> None:
-        """Release the GL contexts (idempotent)."""
-        for r in self._renderers:
-            r.close()
-
-    def __enter__(self) -> SensorRenderer:
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        self.close()
-
-
-def _lens_for(intr: Intrinsics) -> LensResampler | None:
-    return LensResampler.for_camera(intr) if intr.distortion is not None else None
+    @property
+    def depth_camera_needs_color(self) -> bool:
+        """True when a noise model reads the depth camera's colour image (``dark``)."""
+        return bool(self.noise and self.noise.dark)
