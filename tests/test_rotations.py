@@ -221,3 +221,41 @@ def test_check_rotation_matrix_names_the_first_bad_item_of_a_batch():
     R[2] = np.diag([1.0, -1.0, -1.0]) @ np.diag([1.0, 1.0, -1.0])
     with pytest.raises(ValueError, match=r"^R_world_cam\[2\]: must be a rotation matrix"):
         rot.check_rotation_matrix(R, "R_world_cam")
+
+
+# --- axis-angle and Rx / Ry / Rz (the textbook's Theorem 2.2 and Fig. 2.4) -----------------
+
+def test_Rx_Ry_Rz_match_scipy_single_axis_rotations_and_the_books_matrices():
+    rng = np.random.default_rng(21)
+    angles = rng.uniform(-2 * np.pi, 2 * np.pi, 200)
+    for axis, R in (("x", rot.Rx), ("y", rot.Ry), ("z", rot.Rz)):
+        expected = Rotation.from_euler(axis, angles[:, None]).as_matrix()
+        np.testing.assert_allclose(R(angles), expected, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(R(np.degrees(angles), degrees=True), expected, rtol=0, atol=1e-15)
+    c, s = np.cos(0.3), np.sin(0.3)        # Fig. 2.4 by hand
+    np.testing.assert_array_equal(rot.Rx(0.3), [[1, 0, 0], [0, c, -s], [0, s, c]])
+    np.testing.assert_array_equal(rot.Ry(0.3), [[c, 0, s], [0, 1, 0], [-s, 0, c]])
+    np.testing.assert_array_equal(rot.Rz(0.3), [[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    assert rot.Rz(np.zeros((2, 5))).shape == (2, 5, 3, 3)
+
+
+def test_the_books_roll_pitch_yaw_product_is_lowercase_xyz():
+    from pipeline.geometry.euler import matrix_from_euler
+
+    a, b, g = 0.3, -0.7, 1.9
+    np.testing.assert_allclose(rot.Rz(g) @ rot.Ry(b) @ rot.Rx(a), matrix_from_euler((a, b, g), "xyz"),
+                               rtol=0, atol=1e-15)
+
+
+def test_matrix_from_axis_angle_matches_scipy_from_rotvec_for_any_axis_length():
+    rng = np.random.default_rng(22)
+    axis = rng.normal(size=(500, 3)) * rng.uniform(0.01, 10, (500, 1))
+    angle = rng.uniform(-4 * np.pi, 4 * np.pi, 500)
+    n = axis / np.linalg.norm(axis, axis=1, keepdims=True)
+    expected = Rotation.from_rotvec(n * angle[:, None]).as_matrix()
+    np.testing.assert_allclose(rot.matrix_from_axis_angle(axis, angle), expected, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(rot.matrix_from_axis_angle(axis, np.degrees(angle), degrees=True), expected,
+                               rtol=0, atol=1e-14)
+    np.testing.assert_allclose(rot.matrix_from_axis_angle([0, 0, 2.0], 0.4), rot.Rz(0.4), rtol=0, atol=1e-16)
+    with pytest.raises(ValueError, match=r"^axis\[1\]: must be non-zero"):
+        rot.matrix_from_axis_angle([[1, 0, 0], [0, 0, 0]], 0.1)

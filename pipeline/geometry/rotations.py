@@ -26,7 +26,7 @@ from pipeline.checks import as_array as _as_array
 from pipeline.checks import first_index as _first_index
 from pipeline.checks import format_value as _format_value
 from pipeline.checks import label as _label
-from pipeline.geometry.quaternions import _canonical, _rotvec_from_unit_quaternion, _sinc, _unit_quaternion
+from pipeline.geometry.quaternions import ZERO_NORM, _canonical, _rotvec_from_unit_quaternion, _sinc, _unit_quaternion
 
 __all__ = [
     "ORTHONORMALITY_TOLERANCE",
@@ -42,6 +42,10 @@ __all__ = [
     "so3_left_jacobian",
     "so3_left_jacobian_inverse",
     "project_to_so3",
+    "matrix_from_axis_angle",
+    "Rx",
+    "Ry",
+    "Rz",
 ]
 
 ORTHONORMALITY_TOLERANCE = 1e-6
@@ -409,3 +413,86 @@ def project_to_so3(M: ArrayLike) -> NDArray[np.float64]:
     d = np.sign(np.linalg.det(U) * np.linalg.det(Vt))
     U = np.concatenate([U[..., :2], U[..., 2:] * d[..., None, None]], axis=-1)
     return U @ Vt
+
+
+# --------------------------------------------------------------------------------------------
+# Axis-angle and the rotations about the coordinate axes (the textbook's 2.2.1 and 2.2.2)
+# --------------------------------------------------------------------------------------------
+
+def _angles(angle: ArrayLike, degrees: bool) -> NDArray[np.float64]:
+    angle = _as_array(angle, "angle", ())
+    return np.deg2rad(angle) if degrees else angle
+
+
+def matrix_from_axis_angle(axis: ArrayLike, angle: ArrayLike, *, degrees: bool = False) -> NDArray[np.float64]:
+    """Rotation by ``angle`` about ``axis`` (right-hand rule): Rodrigues' formula, the textbook's Theorem 2.2.
+
+    ``R = I + sin θ N + (1 - cos θ) N^2`` with ``N = hat(n)``, ``n = axis / |axis|``
+    (docs/CONVENTIONS.md: active rotations, ``v' = R v``).
+
+    Parameters
+    ----------
+    axis : array-like, shape (..., 3)
+        Rotation axes, normalised here (norm >= 1e-12).
+    angle : array-like, shape (...)
+        Angles, radians (degrees with ``degrees=True``), broadcast against ``axis``'s batch.
+
+    Returns
+    -------
+    R : (..., 3, 3) float64
+    """
+    axis = _as_array(axis, "axis", (3,))
+    theta = _angles(angle, degrees)
+    norm = np.sqrt(np.sum(axis * axis, axis=-1, keepdims=True))
+    short = norm[..., 0] < ZERO_NORM
+    if short.any():
+        index = _first_index(short)
+        raise ValueError(f"{_label('axis', index)}: must be non-zero (norm >= {ZERO_NORM:g}), "
+                         f"got {_format_value(axis[index])}")
+    N = _hat(axis / norm)
+    s = np.sin(theta)[..., None, None]
+    c = (1.0 - np.cos(theta))[..., None, None]
+    return np.eye(3) + s * N + c * (N @ N)
+
+
+def _axis_rotation(angle: ArrayLike, degrees: bool, i: int, j: int) -> NDArray[np.float64]:
+    """Rotation in the (i, j) coordinate plane: ``R[i, i] = R[j, j] = cos``, ``R[j, i] = sin = -R[i, j]``."""
+    theta = _angles(angle, degrees)
+    c, s = np.cos(theta), np.sin(theta)
+    R = np.zeros(theta.shape + (3, 3))
+    R[..., 3 - i - j, 3 - i - j] = 1.0
+    R[..., i, i] = c
+    R[..., j, j] = c
+    R[..., j, i] = s
+    R[..., i, j] = -s
+    return R
+
+
+def Rx(angle: ArrayLike, *, degrees: bool = False) -> NDArray[np.float64]:
+    """Rotation about +X by ``angle``: ``[[1, 0, 0], [0, c, -s], [0, s, c]]`` (the textbook's Fig. 2.4).
+
+    Parameters
+    ----------
+    angle : array-like, shape (...)
+        Radians (degrees with ``degrees=True``).
+
+    Returns
+    -------
+    R : (..., 3, 3) float64
+        The top-left 3x3 block of the book's 4x4 ``R_x(α)``; ``transform_from(R, 0)`` gives the 4x4.
+    """
+    return _axis_rotation(angle, degrees, 1, 2)
+
+
+def Ry(angle: ArrayLike, *, degrees: bool = False) -> NDArray[np.float64]:
+    """Rotation about +Y by ``angle``: ``[[c, 0, s], [0, 1, 0], [-s, 0, c]]`` (Fig. 2.4); (..., 3, 3) float64."""
+    return _axis_rotation(angle, degrees, 2, 0)
+
+
+def Rz(angle: ArrayLike, *, degrees: bool = False) -> NDArray[np.float64]:
+    """Rotation about +Z by ``angle``: ``[[c, -s, 0], [s, c, 0], [0, 0, 1]]`` (Fig. 2.4); (..., 3, 3) float64.
+
+    The book's roll-pitch-yaw ``R = Rz(γ) Ry(β) Rx(α)`` is ``matrix_from_euler((α, β, γ), "xyz")``
+    (lowercase: extrinsic axes; docs/CONVENTIONS.md).
+    """
+    return _axis_rotation(angle, degrees, 0, 1)
