@@ -83,6 +83,48 @@ def test_quaternion_rotate_matches_scipy_apply_and_the_matrix(random_rotations):
     np.testing.assert_allclose(quat.quaternion_rotate(q[0], v), random_rotations[0].apply(v), atol=TOL)
 
 
+def test_quaternion_rotate_of_any_quaternion_is_the_sandwich_and_scales_by_the_squared_norm():
+    rng = np.random.default_rng(13)
+    q = rng.normal(size=(2000, 4)) * rng.uniform(0.05, 3.0, (2000, 1))
+    v = rng.normal(size=(2000, 3))
+    out = quat.quaternion_rotate(q, v, unit=False)
+    # the Hamilton sandwich q [0, v] q*, multiplied out explicitly
+    pure = np.concatenate([np.zeros((2000, 1)), v], axis=1)
+    sandwich = quat.quaternion_multiply(quat.quaternion_multiply(q, pure), quat.quaternion_conjugate(q))
+    scale = np.sum(q * q, axis=1, keepdims=True) * np.linalg.norm(v, axis=1, keepdims=True)
+    assert np.abs(sandwich[:, 0]).max() < 1e-14 * scale.max()
+    assert (np.abs(out - sandwich[:, 1:]) <= 1e-15 * (1 + scale) * 4).all()
+    # |q|^2 R(q / |q|) v with scipy's rotation (scalar last)
+    expected = np.sum(q * q, axis=1, keepdims=True) * Rotation.from_quat(xyzw(q)).apply(v)
+    assert (np.abs(out - expected) <= 1e-15 * (1 + scale) * 8).all()
+    # a unit quaternion gives the rotation either way; a non-unit one is refused unless unit=False
+    unit = quat.normalize_quaternion(q[:5])
+    np.testing.assert_allclose(quat.quaternion_rotate(unit, v[:5], unit=False), quat.quaternion_rotate(unit, v[:5]),
+                               rtol=1e-15, atol=1e-15)
+    with pytest.raises(ValueError, match=r"^q\[0\]: must be a unit quaternion"):
+        quat.quaternion_rotate(q[:3] * 0 + [2.0, 0, 0, 0], v[:3])
+    with pytest.raises(ValueError, match=r"^q: must not be the zero quaternion"):
+        quat.quaternion_rotate([0.0, 0, 0, 0], v[0], unit=False)
+
+
+def test_left_and_right_product_matrices_match_the_hamilton_product_and_the_books_matrices():
+    rng = np.random.default_rng(14)
+    q, p = rng.normal(size=(2, 1000, 4))
+    L, R = quat.quaternion_left_matrix(q), quat.quaternion_right_matrix(q)
+    assert L.shape == R.shape == (1000, 4, 4)
+    np.testing.assert_allclose((L @ p[..., None])[..., 0], quat.quaternion_multiply(q, p), rtol=0, atol=1e-15 * 8)
+    np.testing.assert_allclose((R @ p[..., None])[..., 0], quat.quaternion_multiply(p, q), rtol=0, atol=1e-15 * 8)
+    a, b, c, d = 0.1, 0.2, 0.3, 0.4         # the note below eq. 2.2, q1 = a + bi + cj + dk
+    np.testing.assert_array_equal(quat.quaternion_left_matrix([a, b, c, d]),
+                                  [[a, -b, -c, -d], [b, a, -d, c], [c, d, a, -b], [d, -c, b, a]])
+    np.testing.assert_array_equal(quat.quaternion_right_matrix([a, b, c, d]),
+                                  [[a, -b, -c, -d], [b, a, d, -c], [c, -d, a, b], [d, c, -b, a]])
+    # q (p r) = (q p) r: left and right multiplications commute
+    r = rng.normal(size=(1000, 4))
+    np.testing.assert_allclose(L @ quat.quaternion_right_matrix(r), quat.quaternion_right_matrix(r) @ L,
+                               rtol=0, atol=1e-14)
+
+
 @property_settings
 @given(unit_quaternions, unit_quaternions, unit_quaternions)
 def test_quaternion_multiply_is_associative(a, b, c):

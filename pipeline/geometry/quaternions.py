@@ -40,6 +40,8 @@ __all__ = [
     "quaternion_conjugate",
     "quaternion_inverse",
     "quaternion_rotate",
+    "quaternion_left_matrix",
+    "quaternion_right_matrix",
     "quaternion_from_rotvec",
     "rotvec_from_quaternion",
     "quaternion_from_axis_angle",
@@ -219,26 +221,83 @@ def quaternion_inverse(q: ArrayLike) -> NDArray[np.float64]:
     return _conj(q) / np.sum(q * q, axis=-1, keepdims=True)
 
 
-def quaternion_rotate(q: ArrayLike, v: ArrayLike) -> NDArray[np.float64]:
-    """Rotate vectors: the vector part of ``q [0, v] q*``.
+def quaternion_rotate(q: ArrayLike, v: ArrayLike, *, unit: bool = True) -> NDArray[np.float64]:
+    """Rotate vectors: the vector part of ``q [0, v] q*`` (the textbook's Theorem 2.3).
 
     Parameters
     ----------
     q : array-like, shape (..., 4)
-        Unit quaternions (w, x, y, z).
+        Quaternions (w, x, y, z): unit (to 1e-6, renormalised) by default; with ``unit=False`` any
+        non-zero quaternion, used as given.
     v : array-like, shape (..., 3)
         Vectors, broadcast against ``q``'s batch.
+    unit : bool
+        False: the sandwich ``q [0, v] q*`` of a quaternion of any norm, which is
+        ``|q|^2 R(q / |q|) v`` (rotated and scaled by ``|q|^2``), e.g. for the un-normalised
+        ``Lerp`` of exercise 2.4 #4 (eq. 2.4). Note ``q*``, not ``q^-1``: ``q [0, v] q^-1``
+        would be the rotation alone.
 
     Returns
     -------
     v_rotated : (..., 3) float64
-        ``v + 2 w (u x v) + 2 u x (u x v)`` with ``u`` the vector part (the expanded sandwich).
+        ``|q|^2 v + 2 w (u x v) + 2 u x (u x v)`` with ``u`` the vector part (the expanded
+        sandwich; ``|q|^2 = 1`` for ``unit=True``).
     """
-    q = _unit_quaternion(q, "q")
+    if unit:
+        q = _unit_quaternion(q, "q")
+    else:
+        q = check_quaternion(q, "q", unit=False)
     v = _as_array(v, "v", (3,))
     w, u = q[..., :1], q[..., 1:]
     uv = np.cross(u, v)
-    return v + 2.0 * (w * uv + np.cross(u, uv))
+    twice = 2.0 * (w * uv + np.cross(u, uv))
+    if unit:
+        return v + twice
+    return np.sum(q * q, axis=-1, keepdims=True) * v + twice
+
+
+def quaternion_left_matrix(q: ArrayLike) -> NDArray[np.float64]:
+    """The matrix ``L(q)`` of left multiplication: ``q p = L(q) p`` (the textbook's note to eq. 2.2).
+
+    ``L(q) = [[w, -x, -y, -z], [x, w, -z, y], [y, z, w, -x], [z, -y, x, w]]``.
+
+    Parameters
+    ----------
+    q : array-like, shape (..., 4)
+        Quaternions (w, x, y, z), any norm.
+
+    Returns
+    -------
+    L : (..., 4, 4) float64
+        ``L(q) @ p`` equals ``quaternion_multiply(q, p)`` for p as a column (w, x, y, z).
+    """
+    q = _as_array(q, "q", (4,))
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return np.stack([np.stack([w, -x, -y, -z], -1), np.stack([x, w, -z, y], -1),
+                     np.stack([y, z, w, -x], -1), np.stack([z, -y, x, w], -1)], -2)
+
+
+def quaternion_right_matrix(q: ArrayLike) -> NDArray[np.float64]:
+    """The matrix ``R(q)`` of right multiplication: ``p q = R(q) p`` (the textbook's note to eq. 2.2).
+
+    ``R(q) = [[w, -x, -y, -z], [x, w, z, -y], [y, -z, w, x], [z, y, -x, w]]``: the vector part's
+    cross-product block is transposed relative to :func:`quaternion_left_matrix` (``v x u`` changes
+    sign with the order), so ``L(q) R(q') = R(q') L(q)`` (left and right products commute).
+
+    Parameters
+    ----------
+    q : array-like, shape (..., 4)
+        Quaternions (w, x, y, z), any norm.
+
+    Returns
+    -------
+    R : (..., 4, 4) float64
+        ``R(q) @ p`` equals ``quaternion_multiply(p, q)``.
+    """
+    q = _as_array(q, "q", (4,))
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return np.stack([np.stack([w, -x, -y, -z], -1), np.stack([x, w, z, -y], -1),
+                     np.stack([y, -z, w, x], -1), np.stack([z, y, -x, w], -1)], -2)
 
 
 # --------------------------------------------------------------------------------------------
