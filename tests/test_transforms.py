@@ -75,6 +75,47 @@ def test_transform_points_broadcasts_a_batch_of_transforms():
     np.testing.assert_allclose(per_batch, moved, atol=1e-14)
 
 
+def test_transform_directions_ignore_the_translation_and_match_scipy_and_the_w0_product():
+    R, t, T = random_rigid(3, seed=4)
+    d = np.random.default_rng(4).normal(size=(3, 200, 3))
+    moved = tf.transform_directions(T, d)
+    for k in range(3):
+        np.testing.assert_allclose(moved[k], R[k].apply(d[k]), rtol=0, atol=1e-14)   # R d, no t
+        w0 = (T[k] @ tf.homogeneous(d[k], w=0.0).T).T                                  # T (d, 0)
+        np.testing.assert_allclose(moved[k], w0[:, :3], rtol=0, atol=1e-14)
+        np.testing.assert_array_equal(w0[:, 3], 0.0)
+    # a direction is the difference of two points (Fig. 1.2): transform_points of both, subtracted
+    p, q = np.random.default_rng(5).normal(size=(2, 200, 3))
+    np.testing.assert_allclose(tf.transform_directions(T[0], q - p),
+                               tf.transform_points(T[0], q) - tf.transform_points(T[0], p), rtol=0, atol=1e-13)
+    S = tf.sim3_from(R[0].as_matrix(), t[0], 2.5)
+    np.testing.assert_allclose(tf.transform_directions(S, d[0]), 2.5 * R[0].apply(d[0]), rtol=0, atol=1e-13)
+    with pytest.raises(ValueError, match=r"^directions: must have shape \(\.\.\., N, 3\)"):
+        tf.transform_directions(np.eye(4), [1.0, 2.0, 3.0])
+
+
+def test_homogeneous_and_dehomogenize_round_trip_and_agree_with_transform_points():
+    rng = np.random.default_rng(6)
+    points = rng.normal(size=(100, 3))
+    h = tf.homogeneous(points)
+    np.testing.assert_array_equal(h, np.c_[points, np.ones(100)])
+    np.testing.assert_array_equal(tf.dehomogenize(h), points)
+    scaled = tf.homogeneous(points, w=-4.0)                       # z (u, v, 1) is the same point
+    np.testing.assert_array_equal(scaled[:, 3], -4.0)
+    np.testing.assert_allclose(tf.dehomogenize(scaled), points, rtol=1e-15, atol=0)
+    _, _, T = random_rigid(1, seed=6)
+    np.testing.assert_allclose(tf.dehomogenize((T[0] @ h.T).T), tf.transform_points(T[0], points), atol=1e-14)
+    pixels = rng.uniform(0, 640, (50, 2))                         # 2-D: (u, v) -> (u, v, 1)
+    np.testing.assert_array_equal(tf.dehomogenize(tf.homogeneous(pixels)), pixels)
+    assert tf.homogeneous(np.zeros((2, 5, 3))).shape == (2, 5, 4)
+    with pytest.raises(ValueError, match=r"^points_h\[1\]: w = 0 is a direction, not a point"):
+        tf.dehomogenize([[1.0, 2.0, 1.0], [1.0, 2.0, 0.0]])
+    with pytest.raises(ValueError, match=r"^points: must have shape \(\.\.\., N, d\)"):
+        tf.homogeneous([1.0, 2.0])
+    with pytest.raises(ValueError, match=r"^points\[0\]: must be finite"):
+        tf.homogeneous([[np.nan, 1.0]])
+
+
 def test_transform_points_rejects_a_single_point_without_the_n_axis():
     with pytest.raises(ValueError, match=r"^points: must have shape \(\.\.\., N, 3\)"):
         tf.transform_points(np.eye(4), [1.0, 2.0, 3.0])

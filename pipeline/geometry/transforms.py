@@ -48,6 +48,9 @@ __all__ = [
     "invert_sim3",
     "compose",
     "transform_points",
+    "transform_directions",
+    "homogeneous",
+    "dehomogenize",
     "se3_exp",
     "se3_log",
     "interpolate_transforms",
@@ -311,6 +314,88 @@ def transform_points(T: ArrayLike, points: ArrayLike) -> NDArray[np.float64]:
         raise ValueError(f"points: must have shape (..., N, 3), got shape {points.shape}")
     A, t = _blocks(T)
     return points @ np.swapaxes(A, -1, -2) + t[..., None, :]
+
+
+def transform_directions(T: ArrayLike, directions: ArrayLike) -> NDArray[np.float64]:
+    """Apply transforms to directions (free vectors, homogeneous w = 0): ``d_a = A d_b``, no translation.
+
+    The textbook's Definition 1.1: a point is ``(x, 1)``, a vector ``(x, 0)``, so ``T (d, 0) = (A d, 0)``
+    (docs/CONVENTIONS.md). For a rigid T this is ``R d`` (ray directions, normals of rigid motions);
+    a similarity scales them by s.
+
+    Parameters
+    ----------
+    T : array-like, shape (..., 4, 4)
+        Rigid, similarity or affine transforms, e.g. ``T_world_cam``.
+    directions : array-like, shape (..., N, 3)
+        Broadcast like :func:`transform_points`.
+
+    Returns
+    -------
+    directions_a : (..., N, 3) float64
+    """
+    T = check_affine_transform(T, "T")
+    directions = _as_array(directions, "directions", (3,))
+    if directions.ndim < 2:
+        raise ValueError(f"directions: must have shape (..., N, 3), got shape {directions.shape}")
+    A, _ = _blocks(T)
+    return directions @ np.swapaxes(A, -1, -2)
+
+
+def homogeneous(points: ArrayLike, w: float = 1.0) -> NDArray[np.float64]:
+    """Homogeneous coordinates: ``(x_1, ..., x_d) -> (w x_1, ..., w x_d, w)`` (the textbook's Definition 1.1).
+
+    Parameters
+    ----------
+    points : array-like, shape (..., N, d)
+        Finite points (or vectors).
+    w : float
+        1 (default) for points; 0 for directions (then the first d coordinates are the vector
+        itself, not multiplied by 0); any other non-zero w scales the whole row (the same point).
+
+    Returns
+    -------
+    points_h : (..., N, d + 1) float64
+    """
+    points = np.asarray(points, dtype=np.float64)
+    if points.ndim < 2 or points.shape[-1] < 1:
+        raise ValueError(f"points: must have shape (..., N, d), got shape {points.shape}")
+    points = _as_array(points, "points", points.shape[-1:])
+    w = float(w)
+    if not np.isfinite(w):
+        raise ValueError(f"w: must be finite, got {w}")
+    head = points if w in (0.0, 1.0) else points * w
+    return np.concatenate([head, np.full(points.shape[:-1] + (1,), w)], axis=-1)
+
+
+def dehomogenize(points_h: ArrayLike) -> NDArray[np.float64]:
+    """Inhomogeneous points: ``(x_1, ..., x_d, w) -> (x_1 / w, ..., x_d / w)`` (Definition 1.1).
+
+    Parameters
+    ----------
+    points_h : array-like, shape (..., N, d + 1)
+        Homogeneous points, w != 0 (a row with w = 0 is a direction: it has no point).
+
+    Returns
+    -------
+    points : (..., N, d) float64
+
+    Raises
+    ------
+    ValueError
+        A row with w = 0, naming its index.
+    """
+    points_h = np.asarray(points_h, dtype=np.float64)
+    if points_h.ndim < 2 or points_h.shape[-1] < 2:
+        raise ValueError(f"points_h: must have shape (..., N, d + 1) with d >= 1, got shape {points_h.shape}")
+    points_h = _as_array(points_h, "points_h", points_h.shape[-1:])
+    w = points_h[..., -1:]
+    at_infinity = w[..., 0] == 0.0
+    if at_infinity.any():
+        index = _first_index(at_infinity)
+        raise ValueError(f"{_label('points_h', index)}: w = 0 is a direction, not a point, "
+                         f"got {_format_value(points_h[index])}")
+    return points_h[..., :-1] / w
 
 
 # --------------------------------------------------------------------------------------------
