@@ -12,15 +12,21 @@ from camera_oracles import DISTORTIONS
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pipeline.geometry.camera import Intrinsics
+from pipeline.errors import CamloopError
+from pipeline.geometry.camera import Intrinsics, pixel_grid, project_points_cam, unproject
+from pipeline.geometry.conventions import pixel_rays
 from pipeline.geometry.distortion import (
     BLOCK,
     brown_conrady,
     check_distortion,
     coefficients8,
     distort_normalized,
+    distortion_fold_radius,
+    optimal_new_intrinsics,
     undistort_normalized,
 )
+from pipeline.reconstruct import backproject_depth, backproject_frames
+from pipeline.render.rig import align_depth_to_color
 
 HYP = settings(max_examples=40, deadline=None)
 
@@ -140,3 +146,147 @@ def test_undistort_never_returns_a_preimage_on_the_far_side_of_the_centre():
     far = np.array([[-2.2309000645, 0.0]])
     np.testing.assert_allclose(distort_normalized(far, coeffs), [[1.1, 0.0]], atol=1e-9)
     assert np.isnan(undistort_normalized([[1.1, 0.0], [0.8, 0.8]], coeffs)).all()
+
+
+# ----------------------------------------------------------------------------- the fold (issue 13)
+
+def radial_fold_oracle(k8, r_hi=4.0, n=400001):
+    """(r_max, r_d_max) by dense sampling: the first r where d r_d / dr <= 0 (finite differences of
+    r_d(r) = r g(r^2)), r_d there; (inf, inf) if r_d increases over [0, r_hi]."""
+    r = np.linspace(0.0, r_hi, n)
+    radial = k8[:2] + (0.0, 0.0) + k8[4:]
+    rd, _ = brown_conrady(r, np.zeros_like(r), radial)
+    turn = np.flatnonzero(np.diff(rd) <= 0)
+    if turn.size == 0:
+        return math.inf, math.inf
+    return float(r[turn[0]]), float(rd[turn[0]])
+
+
+@pytest.mark.parametrize("coeffs", [(-0.6, 0.0, 0.0, 0.0), (-0.3, 0.0, 0.0, 0.0), (-1.0, 0.4, 0.0, 0.0),
+                                    (-0.2, -0.05, 0.0, 0.0, 0.01), (-0.0410, 0.3286, 0.0087, 0.0051, -0.5643),
+                                    (0.1, -0.3, 0.0, 0.0, 0.0, 0.2, 0.0, 0.0), (0.12, 0.0, 0.0, 0.0)])
+def test_fold_radius_matches_the_first_turn_of_the_radial_map(coeffs):
+    r_max, rd_max = distortion_fold_radius(coeffs)
+    r_ref, rd_ref = radial_fold_oracle(coefficients8(coeffs))
+    if math.isinf(r_ref):
+        assert math.isinf(r_max) and math.isinf(rd_max)
+        return
+    assert abs(r_max - r_ref) < 2e-5 and abs(rd_max - rd_ref) < 1e-9
+    # the radial derivative g + 2 r^2 g' vanishes there: the Jacobian of brown_conrady along x
+    _, _, j11, _, _ = brown_conrady(np.array([r_max]), np.array([0.0]), coefficients8(coeffs[:2] + (0.0, 0.0)
+                                                                                      + tuple(coeffs[4:])),
+                                    jacobian=True)
+    assert abs(j11[0]) < 1e-12
+
+
+def test_fold_radius_of_k1_alone_is_the_closed_form():
+    for k1 in (-0.6, -0.3, -0.05):
+        r_max, rd_max = distortion_fold_radius((k1, 0.0, 0.0, 0.0))
+        assert r_max == pytest.approx(math.sqrt(-1.0 / (3.0 * k1)), rel=1e-15)
+        assert rd_max == pytest.approx(2.0 * r_max / 3.0, rel=1e-15)
+    assert distortion_fold_radius(None) == (math.inf, math.inf)
+    assert distortion_fold_radius((0.2, 0.05, 0.0, 0.0)) == (math.inf, math.inf)     # pincushion never turns
+    # a rational pole: 1 / (1 - r^2) runs to infinity at r = 1 before it turns
+    assert distortion_fold_radius((0.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0)) == (pytest.approx(1.0), math.inf)
+
+
+ISSUE_LENS = Intrinsics(640, 480, 200.0, 200.0, 319.5, 239.5, distortion=(-0.6, 0.0, 0.0, 0.0))
+"""Issue 13's lens: 1 + k1 r^2 < 0 past r = 1.29, so the outer branch maps points through the centre."""
+
+
+def _issue_lens_pixels():
+    uv = pixel_grid(ISSUE_LENS.width, ISSUE_LENS.height)
+    r_d = np.hypot((uv[:, 0] - ISSUE_LENS.cx) / ISSUE_LENS.fx, (uv[:, 1] - ISSUE_LENS.cy) / ISSUE_LENS.fy)
+    beyond = r_d > distortion_fold_radius(ISSUE_LENS.distortion)[1]
+    return uv, beyond
+
+
+def test_fold_regression_every_pixel_past_the_models_maximum_radius_gets_nan_every_other_one_its_ray():
+    uv, beyond = _issue_lens_pixels()
+    assert distortion_fold_radius(ISSUE_LENS.distortion)[1] == pytest.approx(2 / 3 / math.sqrt(1.8), rel=1e-15)
+    assert beyond.sum() == 276184
+    for rays in (unproject(uv, 1.0, ISSUE_LENS), np.asarray(pixel_rays(ISSUE_LENS))):
+        lost = np.isnan(rays[:, :2]).any(axis=1)
+        np.testing.assert_array_equal(lost, beyond)
+        np.testing.assert_array_equal(rays[:, 2], 1.0)
+        uv_back, _ = project_points_cam(rays[~beyond], ISSUE_LENS)
+        assert np.abs(uv_back - uv[~beyond]).max() < 1e-9
+        r = np.hypot(rays[~beyond, 0], rays[~beyond, 1])
+        assert r.max() < distortion_fold_radius(ISSUE_LENS.distortion)[0]   # all on the inner branch
+    # Newton's own branch test decides the same pixels: with a negligible tangential term (no
+    # radial shortcut) the preimages it finds past the fold (det J > 0 there as well, both
+    # eigenvalues negative: the outer branch, through the centre) are refused by r < r_max, trace J > 0.
+    sample = np.arange(0, uv.shape[0], 7)
+    xy = (uv[sample] - [ISSUE_LENS.cx, ISSUE_LENS.cy]) / ISSUE_LENS.fx
+    newton = undistort_normalized(xy, (-0.6, 0.0, 1e-18, 0.0))
+    np.testing.assert_array_equal(np.isnan(newton).any(axis=1), beyond[sample])
+    np.testing.assert_allclose(distort_normalized(newton[~beyond[sample]], ISSUE_LENS.distortion),
+                               xy[~beyond[sample]], rtol=0, atol=1e-12)
+
+
+def test_fold_regression_back_projection_and_alignment_give_nothing_past_the_fold():
+    uv, beyond = _issue_lens_pixels()
+    depth = np.full((480, 640), 2.0, dtype=np.float32)
+    bp = backproject_frames(depth, ISSUE_LENS)
+    np.testing.assert_array_equal(np.sort(bp.pixel_index), np.flatnonzero(~beyond))
+    assert np.isfinite(bp.points).all()
+    np.testing.assert_array_equal(backproject_depth(depth, ISSUE_LENS), bp.points)
+    aligned = align_depth_to_color(depth, ISSUE_LENS, ISSUE_LENS, np.eye(4)).reshape(-1)
+    assert (aligned[beyond] == 0).all()
+    inside = ~beyond & (np.hypot(uv[:, 0] - 319.5, uv[:, 1] - 239.5) < 95)
+    np.testing.assert_allclose(aligned[inside], 2.0, rtol=1e-6)
+
+
+# ----------------------------------------------------------------------------- optimal new intrinsics
+
+@pytest.mark.parametrize("k1", [-0.1, 0.1])
+@pytest.mark.parametrize("alpha", [0.0, 0.5, 1.0])
+@pytest.mark.parametrize("new_size", [(640, 480), (800, 600)])
+@pytest.mark.parametrize("centre", [False, True])
+def test_optimal_new_intrinsics_agrees_with_opencv(k1, alpha, new_size, centre):
+    intr = Intrinsics(640, 480, 525.0, 525.0, 319.5, 239.5, distortion=(k1, 0.0, 0.0, 0.0))
+    K, _ = cv2.getOptimalNewCameraMatrix(intr.K, np.array(intr.distortion), (640, 480), alpha, new_size,
+                                         centerPrincipalPoint=centre)
+    new = optimal_new_intrinsics(intr, alpha, new_size, centre_principal_point=centre)
+    assert (new.width, new.height) == new_size and new.distortion is None and new.skew == 0.0
+    # measured: at most 0.0023 px (OpenCV's 9 samples per side, undistorted by its fixed-point iteration)
+    np.testing.assert_allclose([new.fx, new.fy, new.cx, new.cy], [K[0, 0], K[1, 1], K[0, 2], K[1, 2]],
+                               rtol=0, atol=0.004)
+
+
+def _border(w, h):
+    u, v = np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64)
+    return np.concatenate([np.stack([u, np.zeros(w)], 1), np.stack([u, np.full(w, h - 1.0)], 1),
+                           np.stack([np.zeros(h), v], 1), np.stack([np.full(h, w - 1.0), v], 1)])
+
+
+@pytest.mark.parametrize("coeffs", [(-0.28, 0.07, 0.0, 0.0), (0.2624, -0.9531, -0.0054, 0.0026, 1.1633)])
+def test_optimal_new_intrinsics_keeps_only_valid_pixels_at_alpha_0_and_every_pixel_at_alpha_1(coeffs):
+    intr = Intrinsics(640, 480, 525.0, 525.0, 319.5, 239.5, distortion=coeffs)
+    inner = optimal_new_intrinsics(intr, 0.0)
+    # every border pixel of the new camera sees the input (its ray projects inside [0, W - 1] x [0, H - 1],
+    # up to the 5e-5 px the input's edge bulges between its pixel centres)
+    uv = project_points_cam(unproject(_border(640, 480), 1.0, inner), intr)[0]
+    assert (uv >= -1e-3).all() and (uv[:, 0] <= 639 + 1e-3).all() and (uv[:, 1] <= 479 + 1e-3).all()
+    sides = [uv[:, 0].min(), uv[:, 1].min(), uv[:, 0].max(), uv[:, 1].max()]
+    if len(coeffs) == 4:                                  # barrel: the edge midpoints limit it, all four touch
+        np.testing.assert_allclose(sides, [0, 0, 639, 479], rtol=0, atol=1e-3)
+    outer = optimal_new_intrinsics(intr, 1.0, (800, 600))
+    # every input border pixel lands inside the new image, touching its four sides
+    uv = project_points_cam(unproject(_border(640, 480), 1.0, intr), outer)[0]
+    assert (uv >= -1e-9).all() and (uv[:, 0] <= 799 + 1e-9).all() and (uv[:, 1] <= 599 + 1e-9).all()
+    np.testing.assert_allclose([uv[:, 0].min(), uv[:, 1].min(), uv[:, 0].max(), uv[:, 1].max()], [0, 0, 799, 599],
+                               rtol=0, atol=1e-9)
+
+
+def test_optimal_new_intrinsics_without_distortion_is_the_camera_and_rejects_bad_arguments():
+    intr = Intrinsics(640, 480, 525.0, 520.0, 310.0, 250.0)
+    for alpha in (0.0, 1.0):
+        new = optimal_new_intrinsics(intr, alpha)
+        np.testing.assert_allclose([new.fx, new.fy, new.cx, new.cy], [525, 520, 310, 250], rtol=1e-13)
+    with pytest.raises(CamloopError, match=r"^alpha: must be in \[0, 1\], got 2"):
+        optimal_new_intrinsics(intr, 2)
+    with pytest.raises(CamloopError, match=r"^new_size: must be at least 2 x 2"):
+        optimal_new_intrinsics(intr, 0.0, (1, 480))
+    with pytest.raises(CamloopError, match=r"^distortion: the image reaches past the fold"):
+        optimal_new_intrinsics(ISSUE_LENS)

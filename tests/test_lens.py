@@ -209,6 +209,10 @@ def test_planar_depth_resampling_is_exact_on_a_slanted_plane_where_nearest_is_no
 
 # ----------------------------------------------------------------------------- folds
 
+TANGENTIAL_FOLD = (0.0, 0.78, 0.43, -0.14, 0.07)
+"""Coefficients whose map folds inside the image although every border pixel has an inner-branch preimage."""
+
+
 def radial_reach(k1: float, k2: float) -> float:
     """Oracle for radial-only coefficients: the largest distorted radius the monotonic inner branch of
     r_d(r) = r (1 + k1 r^2 + k2 r^4) reaches (dr_d/dr = 1 + 3 k1 r^2 + 5 k2 r^4 > 0), on r in [0, 4]."""
@@ -236,10 +240,18 @@ def test_fold_check_agrees_with_the_radial_oracle(k1, k2, f):
 def test_fold_check_accepts_real_calibrations_and_catches_a_fold_newton_steps_over():
     for coeffs in (TUM_FR1_RGB, TUM_FR1_DEPTH, BARREL, (-0.28, 0.07, 0.001, -0.0005, 0.0)):
         check_distortion_folds(Intrinsics(640, 480, 525, 525, 319.5, 239.5, distortion=coeffs))
-    # r_d = r - r^3 + 0.4 r^5 turns back at r = 0.707; every border pixel lies beyond, and Newton finds
-    # preimages on the outer branch, so only the Jacobian along the rays shows the fold.
+    # r_d = r - r^3 + 0.4 r^5 turns back at r = 0.707 (r_d = 0.424); every border pixel lies beyond.
+    # Newton finds preimages there on the outer branch (r > 1, where r_d increases again), which
+    # undistortion used to return; since the fold fix (issue 13) it returns NaN, so the first test fires.
     intr = Intrinsics(640, 480, 300, 300, 319.5, 239.5, distortion=(-1.0, 0.4, 0.0, 0.0))
     border = np.stack([np.arange(640.0), np.zeros(640)], axis=1)
+    assert np.isnan(unproject(border, 1.0, intr)[:, :2]).all()
+    with pytest.raises(CamloopError, match="folds the image: pixel") as err:
+        check_distortion_folds(intr)
+    assert err.value.field == "distortion"
+    # Strong tangential terms: every border pixel has a preimage on the inner branch (locally
+    # invertible there), yet the Jacobian changes sign on the way to it: only the segment test sees it.
+    intr = Intrinsics(640, 480, 300, 300, 319.5, 239.5, distortion=TANGENTIAL_FOLD)
     assert np.isfinite(unproject(border, 1.0, intr)).all()
     with pytest.raises(CamloopError, match="not monotonic") as err:
         check_distortion_folds(intr)
@@ -248,7 +260,8 @@ def test_fold_check_accepts_real_calibrations_and_catches_a_fold_newton_steps_ov
 
 @pytest.mark.parametrize("distortion, f, expected", [
     ("[-0.5, 0, 0, 0]", 50, "camera.distortion: folds the image: pixel"),
-    ("[-1.0, 0.4, 0, 0]", 30, "camera.distortion: folds the image: the distortion map is not monotonic"),
+    ("[-1.0, 0.4, 0, 0]", 30, "camera.distortion: folds the image: pixel"),
+    ("[0, 0.78, 0.43, -0.14, 0.07]", 30, "camera.distortion: folds the image: the distortion map is not monotonic"),
 ])
 def test_folding_coefficients_exit_2_with_one_line_and_write_nothing(tmp_path, distortion, f, expected):
     trimesh.creation.box().export(tmp_path / "box.ply")

@@ -173,7 +173,8 @@ def align_depth_to_color(depth: Any, depth_intrinsics: Intrinsics, color_intrins
                 z_plane = n_dot_p / n_dot_r
                 facing = np.abs(n_dot_r) >= math.cos(_SURFEL_MAX_ANGLE) * np.linalg.norm(ray, axis=1)
             good = inside & facing & np.isfinite(z_plane) & (z_plane > 0)
-            X_d = (ray * np.where(good, z_plane, 1.0)[:, None] - t) @ R           # back into the depth frame
+            # back into the depth frame (rows not taken are zeroed: past a lens fold their ray is NaN)
+            X_d = (np.where(good[:, None], ray * z_plane[:, None], 0.0) - t) @ R
             uv_back, _ = project_points_cam(X_d, d_intr)
             with np.errstate(invalid="ignore"):
                 offset = np.abs(uv_back - src).max(axis=1)
