@@ -11,13 +11,17 @@ from camera_oracles import DISTORTIONS, cv2_project, points_in_view, random_pose
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from pipeline.errors import CamloopError
 from pipeline.geometry.camera import (
     Intrinsics,
     look_at,
     pixel_grid,
     project,
     project_points_cam,
+    projection_matrix,
+    ray_length_from_z,
     unproject,
+    z_from_ray_length,
 )
 from pipeline.geometry.distortion import BLOCK, distort_normalized  # the kernels work in blocks of BLOCK points
 
@@ -304,3 +308,109 @@ def test_resized_and_from_dict_reject_bad_values_by_name():
         Intrinsics.from_dict(intr.to_dict() | {"distortion": [0.1, 0, 0, 0]})
     with pytest.raises(ValueError, match="fov_x_deg: must be in"):
         Intrinsics.from_fov(64, 48, 180.0)
+
+
+# ----------------------------------------------------------------------------- helpers of the textbook (issue 13)
+
+def test_projection_matrix_gives_cv2_projectPoints_pixels_and_decomposes_into_K_R_and_the_centre():
+    rng = np.random.default_rng(30)
+    intr = Intrinsics(640, 480, 525.0, 531.0, 318.2, 241.7)
+    T_world_cam = random_pose(rng)
+    T_cam_world = np.linalg.inv(T_world_cam)
+    points_world = transform(T_world_cam, points_in_view(rng, 1000))
+    P = projection_matrix(intr, T_cam_world)
+    assert P.shape == (3, 4)
+    h = np.c_[points_world, np.ones(1000)] @ P.T                     # eq. 3.8: z (u, v, 1) = K [R | t] X
+    np.testing.assert_allclose(h[:, :2] / h[:, 2:], cv2_project(points_world, T_cam_world, intr), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(h[:, 2], project(points_world, T_cam_world, intr)[1], rtol=1e-12)
+    K, R, C = cv2.decomposeProjectionMatrix(P)[:3]
+    np.testing.assert_allclose(K / K[2, 2], intr.K, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(R, T_cam_world[:3, :3], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(C[:3, 0] / C[3, 0], T_world_cam[:3, 3], rtol=0, atol=1e-9)   # the camera centre
+    with pytest.raises(ValueError, match=r"^intrinsics\.distortion: a 3x4 projection matrix has no lens"):
+        projection_matrix(Intrinsics(640, 480, 525.0, 525.0, 319.5, 239.5, distortion=DISTORTIONS[4]), T_cam_world)
+    with pytest.raises(ValueError, match="T_cam_world: bottom row"):
+        projection_matrix(intr, np.ones((4, 4)))
+
+
+def test_from_focal_mm_is_the_focal_length_over_the_pixel_pitch():
+    intr = Intrinsics.from_focal_mm(4000, 3000, 4.0, 1.5)           # 4 mm lens, 1.5 um pixels
+    assert intr.fx == intr.fy == pytest.approx(4.0e-3 / 1.5e-6, rel=1e-15)   # alpha f of eq. 3.3
+    assert (intr.cx, intr.cy) == (1999.5, 1499.5)
+    rect = Intrinsics.from_focal_mm(640, 480, 3.6, 6.0, pixel_pitch_y_um=7.5, distortion=DISTORTIONS[4])
+    assert (rect.fx, rect.fy) == (pytest.approx(600.0), pytest.approx(480.0))
+    assert rect.distortion == DISTORTIONS[4]
+    # the horizontal field of view of the sensor width W * pitch behind a lens of focal length f
+    assert intr.fov_x_deg == pytest.approx(2 * np.degrees(np.arctan(4000 * 1.5e-3 / 2 / 4.0)), rel=1e-12)
+    with pytest.raises(CamloopError, match="pixel_pitch_um: must be > 0"):
+        Intrinsics.from_focal_mm(640, 480, 4.0, 0.0)
+
+
+def test_cropped_moves_the_principal_point_and_keeps_everything_else():
+    intr = Intrinsics(640, 480, 525.0, 520.0, 319.5, 239.5, distortion=DISTORTIONS[5], skew=0.5)
+    crop = intr.cropped(100, 50, 320, 240)
+    assert (crop.width, crop.height, crop.cx, crop.cy) == (320, 240, 219.5, 189.5)
+    assert (crop.fx, crop.fy, crop.skew, crop.distortion) == (525.0, 520.0, 0.5, DISTORTIONS[5])
+    # a point projects to the crop's pixel u - x0, v - y0 (distortion included)
+    rng = np.random.default_rng(31)
+    points = points_in_view(rng, 500)
+    np.testing.assert_allclose(project_points_cam(points, crop)[0], project_points_cam(points, intr)[0] - [100, 50],
+                               rtol=0, atol=1e-12)
+    assert intr.cropped(0, 0, 640, 480) == intr
+    for args, message in (((-1, 0, 10, 10), "x0: must be an integer >= 0, got -1"),
+                          ((0, 2.0, 10, 10), "y0: must be an integer >= 0, got 2.0"),
+                          ((640, 0, 1, 1), "x0: must be inside the image (< its width 640), got 640"),
+                          ((600, 0, 41, 10), "width: must be an integer in [1, 40], got 41"),
+                          ((0, 400, 10, 81), "height: must be an integer in [1, 80], got 81")):
+        with pytest.raises(CamloopError) as err:
+            intr.cropped(*args)
+        assert str(err.value) == message
+
+
+@pytest.mark.render
+def test_a_render_of_the_cropped_camera_is_the_crop_of_the_render(tmp_path):
+    import trimesh
+    from scenes import write_small_room
+
+    from pipeline.render.renderer import Renderer, depth_resolution
+
+    mesh = trimesh.load(write_small_room(tmp_path))
+    intr = Intrinsics(160, 120, 140.0, 140.0, 79.5, 59.5)
+    T_world_cam = look_at((1.8, -1.6, 1.3), (0.0, 0.0, 0.3))
+    with Renderer([mesh], intr) as renderer:
+        full = renderer.render(T_world_cam)
+    with Renderer([mesh], intr.cropped(37, 21, 64, 48)) as renderer:
+        crop = renderer.render(T_world_cam)
+    np.testing.assert_array_equal(crop.color, full.color[21:69, 37:101])        # exact
+    window = full.depth[21:69, 37:101].astype(np.float64)
+    assert 0.3 < (window > 0).mean() < 1.0           # floor, box, ball and some background
+    np.testing.assert_array_equal(crop.depth > 0, window > 0)
+    # a different projection matrix rasterises depth with its own rounding: within the renderer's
+    # documented 4 depth-buffer steps (measured: 2.6)
+    seen = window > 0
+    steps = np.abs(crop.depth[seen] - window[seen]) / depth_resolution(window[seen])
+    assert steps.max() < 4.0
+
+
+def test_ray_length_and_z_convert_into_each_other_through_the_undistorted_ray():
+    intr = Intrinsics(640, 480, 500.0, 400.0, 319.5, 239.5)
+    # the corner pixel (0, 0) by hand: x = -319.5 / 500, y = -239.5 / 400
+    x, y = -319.5 / 500.0, -239.5 / 400.0
+    np.testing.assert_allclose(ray_length_from_z([[0.0, 0.0]], 2.0, intr), [2.0 * np.sqrt(1 + x * x + y * y)],
+                               rtol=1e-15)
+    assert ray_length_from_z([[319.5, 239.5]], 3.0, intr)[0] == 3.0       # on the optical axis
+    # round trip, and the length is the norm of the back-projected point, with distortion
+    lens = Intrinsics(640, 480, 525.0, 525.0, 319.5, 239.5, distortion=DISTORTIONS[8])
+    rng = np.random.default_rng(32)
+    uv = rng.uniform([0, 0], [639, 479], (1000, 2))
+    z = rng.uniform(0.3, 8.0, 1000)
+    length = ray_length_from_z(uv, z, lens)
+    np.testing.assert_allclose(length, np.linalg.norm(unproject(uv, z, lens), axis=1), rtol=1e-15)
+    np.testing.assert_allclose(z_from_ray_length(uv, length, lens), z, rtol=2e-16 * 4)
+    # past the fold: no ray, no length
+    issue = Intrinsics(640, 480, 200.0, 200.0, 319.5, 239.5, distortion=(-0.6, 0.0, 0.0, 0.0))
+    out = ray_length_from_z([[319.5, 239.5], [0.0, 0.0]], 1.0, issue)
+    assert out[0] == 1.0 and np.isnan(out[1])
+    assert np.isnan(z_from_ray_length([[0.0, 0.0]], 1.0, issue)).all()
+    with pytest.raises(ValueError, match=r"^ray_length: must have shape \(2,\) to match uv"):
+        z_from_ray_length(np.zeros((2, 2)), np.ones(3), intr)

@@ -27,6 +27,7 @@ Resizing
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -52,7 +53,10 @@ __all__ = [
     "Intrinsics",
     "project_points_cam",
     "project",
+    "projection_matrix",
     "unproject",
+    "ray_length_from_z",
+    "z_from_ray_length",
     "pixel_grid",
     "look_at",
     "look_at_degeneracy",
@@ -162,6 +166,51 @@ class Intrinsics:
                              f"got {format_value(K)}")
         return cls(width, height, K[0, 0], K[1, 1], K[0, 2], K[1, 2], distortion=distortion,
                    skew=K[0, 1])
+
+    @classmethod
+    def from_focal_mm(cls, width: int, height: int, focal_mm: float, pixel_pitch_um: float,
+                      pixel_pitch_y_um: float | None = None,
+                      distortion: Sequence[float] | None = None) -> Intrinsics:
+        """Intrinsics of a centred camera from its lens and sensor: the textbook's eq. 3.3.
+
+        ``fx = α f`` with ``f`` the focal length (metres) and ``α = 1 / pitch`` the pixels per
+        metre, i.e. ``fx = 1000 focal_mm / pixel_pitch_um`` (e.g. 4 mm over 2 µm pixels: 2000 px);
+        ``fy`` the same with ``pixel_pitch_y_um`` (default: square pixels); ``cx = (W - 1) / 2``,
+        ``cy = (H - 1) / 2`` (docs/CONVENTIONS.md).
+        """
+        focal = check_real(focal_mm, "focal_mm", positive=True)
+        pitch_x = check_real(pixel_pitch_um, "pixel_pitch_um", positive=True)
+        pitch_y = pitch_x if pixel_pitch_y_um is None else check_real(pixel_pitch_y_um, "pixel_pitch_y_um",
+                                                                      positive=True)
+        width = _check_side(width, "width")
+        height = _check_side(height, "height")
+        return cls(width, height, 1000.0 * focal / pitch_x, 1000.0 * focal / pitch_y,
+                   (width - 1) / 2.0, (height - 1) / 2.0, distortion=distortion)
+
+    def cropped(self, x0: int, y0: int, width: int, height: int) -> Intrinsics:
+        """Intrinsics of the image window ``image[y0:y0 + height, x0:x0 + width]``.
+
+        A crop moves the pixel origin: ``cx' = cx - x0``, ``cy' = cy - y0`` (eq. 3.3's ``u = fx x / z
+        + cx`` with ``u' = u - x0``); ``fx, fy``, skew and distortion (which acts on normalized
+        coordinates) are unchanged.
+
+        Raises
+        ------
+        CamloopError
+            Naming the argument (``err.field``): not an integer, negative, or a window that leaves
+            the ``width x height`` image.
+        """
+        window = {}
+        for name, value, limit, side in (("x0", x0, self.width, "width"), ("y0", y0, self.height, "height")):
+            if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 0:
+                raise field_error(name, "must be an integer >= 0", value)
+            window[name] = int(value)
+            if window[name] >= limit:
+                raise field_error(name, f"must be inside the image (< its {side} {limit})", value)
+        w = check_positive_int(width, "width", self.width - window["x0"])
+        h = check_positive_int(height, "height", self.height - window["y0"])
+        return Intrinsics(w, h, self.fx, self.fy, self.cx - window["x0"], self.cy - window["y0"],
+                          distortion=self.distortion, skew=self.skew)
 
     def resized(self, width: int, height: int) -> Intrinsics:
         """Intrinsics of the same camera for the image resized to ``width x height``.
@@ -296,12 +345,45 @@ def project(points_world: ArrayLike, T_cam_world: ArrayLike, intrinsics: Intrins
     """
     intr = check_intrinsics(intrinsics)
     pts = check_points(points_world, "points_world", 3)
+    return _project_blocks(pts, _check_extrinsic(T_cam_world), intr)
+
+
+def _check_extrinsic(T_cam_world: ArrayLike) -> _F64:
+    """A (4, 4) T_cam_world with bottom row [0, 0, 0, 1], else ValueError naming it."""
     T = check_4x4(T_cam_world, "T_cam_world")
     if T.shape != (4, 4):
         raise ValueError(f"T_cam_world: must have shape (4, 4), got shape {T.shape}")
     if not np.array_equal(T[3], [0.0, 0.0, 0.0, 1.0]):
         raise ValueError(f"T_cam_world: bottom row must be [0, 0, 0, 1], got {format_value(T[3])}")
-    return _project_blocks(pts, T, intr)
+    return T
+
+
+def projection_matrix(intrinsics: Intrinsics, T_cam_world: ArrayLike) -> _F64:
+    """The 3x4 camera matrix ``P = K [R | t]`` of the textbook's eq. 3.8: ``z (u, v, 1)^T = P (X, 1)^T``.
+
+    Parameters
+    ----------
+    intrinsics : Intrinsics
+        Without distortion: a lens's distortion is not linear, so no 3x4 matrix can hold it.
+    T_cam_world : (4, 4) float64
+        The extrinsic (world to camera; the inverse of the pose ``T_world_cam``,
+        docs/CONVENTIONS.md).
+
+    Returns
+    -------
+    P : (3, 4) float64
+        ``K @ T_cam_world[:3]``; the same pixels as :func:`project` (and ``cv2.projectPoints``).
+
+    Raises
+    ------
+    ValueError
+        Intrinsics with distortion, or a T_cam_world that is not (4, 4) with bottom row [0, 0, 0, 1].
+    """
+    intr = check_intrinsics(intrinsics)
+    if intr.distortion is not None:
+        raise ValueError(f"intrinsics.distortion: a 3x4 projection matrix has no lens distortion, got "
+                         f"{format_value(list(intr.distortion))} (use project, or undistort the image first)")
+    return intr.K @ _check_extrinsic(T_cam_world)[:3]
 
 
 def _project_blocks(points: _F64, T_cam_world: _F64 | None, intr: Intrinsics) -> tuple[_F64, _F64]:
@@ -363,6 +445,54 @@ def unproject(uv: ArrayLike, z: ArrayLike, intrinsics: Intrinsics) -> _F64:
     np.multiply(y, z_arr, out=points_cam[:, 1])
     points_cam[:, 2] = z_arr
     return points_cam
+
+
+def _ray_norms(uv: ArrayLike, values: ArrayLike, intrinsics: Intrinsics, name: str) -> tuple[_F64, _F64]:
+    """``(|(x, y, 1)|, values)`` per pixel: the undistorted ray's length per unit z, NaN past the fold."""
+    rays = unproject(uv, 1.0, check_intrinsics(intrinsics))
+    vals = np.asarray(values, dtype=np.float64)
+    if vals.ndim == 0:
+        vals = np.full(rays.shape[0], float(vals))
+    if vals.shape != (rays.shape[0],):
+        raise ValueError(f"{name}: must have shape ({rays.shape[0]},) to match uv, got shape {vals.shape}")
+    check_finite(vals, name)
+    return np.sqrt(rays[:, 0] * rays[:, 0] + rays[:, 1] * rays[:, 1] + 1.0), vals
+
+
+def ray_length_from_z(uv: ArrayLike, z: ArrayLike, intrinsics: Intrinsics) -> _F64:
+    """Distance from the camera centre along each pixel's ray to the point at depth ``z``.
+
+    ``length = z |(x, y, 1)| = z sqrt(1 + x^2 + y^2)`` with ``(x, y)`` the undistorted normalized
+    coordinates of the pixel (the textbook's ``P = z K^-1 (u, v, 1)``, eq. 3.4; depth is z along
+    the optical axis, docs/CONVENTIONS.md). What a LiDAR or a ray caster measures.
+
+    Parameters
+    ----------
+    uv : (N, 2) float64
+        Pixels (integers at pixel centres; distorted if the intrinsics have distortion).
+    z : (N,) float64 or scalar
+        Depth along the optical axis.
+    intrinsics : Intrinsics
+
+    Returns
+    -------
+    length : (N,) float64
+        NaN where the distortion has no inverse (past the fold).
+    """
+    norm, z_arr = _ray_norms(uv, z, intrinsics, "z")
+    return z_arr * norm
+
+
+def z_from_ray_length(uv: ArrayLike, ray_length: ArrayLike, intrinsics: Intrinsics) -> _F64:
+    """Inverse of :func:`ray_length_from_z`: ``z = length / sqrt(1 + x^2 + y^2)``.
+
+    Returns
+    -------
+    z : (N,) float64
+        NaN where the distortion has no inverse (past the fold).
+    """
+    norm, length = _ray_norms(uv, ray_length, intrinsics, "ray_length")
+    return length / norm
 
 
 def pixel_grid(width: int, height: int) -> _F64:
