@@ -22,11 +22,12 @@ from pipeline.geometry.camera import Intrinsics, pixel_grid, project, unproject
 from pipeline.render.lens import (
     LensResampler,
     check_distortion_folds,
+    distort_image,
     distort_pixels,
     distortion_maps,
     remap_depth_planar,
     render_intrinsics,
-    undistort,
+    undistort_image,
     undistort_pixels,
 )
 
@@ -112,13 +113,64 @@ def test_undistort_helper_brings_a_distorted_image_back_to_the_pinhole_image():
     xn, yn = (u - lens.render.cx) / lens.render.fx, (v - lens.render.cy) / lens.render.fy
     pinhole_render = (100 + 60 * np.sin(3 * xn) * np.cos(2 * yn)).astype(np.float32)[:, :, None]
     distorted = lens.color(pinhole_render)
-    back, new = undistort(distorted, intr)
+    back, new = undistort_image(distorted, intr)
     assert new.distortion is None and (new.fx, new.cx) == (intr.fx, intr.cx)
     u2, v2 = np.meshgrid(np.arange(160), np.arange(120))
     expected = 100 + 60 * np.sin(3 * (u2 - new.cx) / new.fx) * np.cos(2 * (v2 - new.cy) / new.fy)
     inner = back[:, :, 0] > 0                                   # inside the distorted image's footprint
     assert inner.mean() > 0.95
     assert np.abs(back[:, :, 0] - expected)[inner].max() < 0.5    # two bilinear resamplings of a smooth image
+
+
+def smooth_image(w: int, h: int) -> np.ndarray:
+    """A smooth (H, W, 3) float32 test image, values in [40, 220]."""
+    u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+    return np.stack([130 + 90 * np.sin(u / 23.0) * np.cos(v / 31.0), 130 + 90 * np.cos((u + v) / 41.0),
+                     130 + 90 * np.sin(v / 17.0)], axis=2).astype(np.float32)
+
+
+@pytest.mark.parametrize("coeffs", [(-0.1, 0.01, 0.0005, -0.0003), BARREL])
+def test_distort_image_and_undistort_image_match_opencv_remaps(coeffs):
+    intr = Intrinsics(320, 240, 262.5, 262.5, 159.5, 119.5, distortion=coeffs)
+    image = smooth_image(320, 240)
+    size, dist = (320, 240), np.array(coeffs)
+    # forward distortion (undistort_image) is exact in both: the same image up to OpenCV's float32 maps
+    cv_x, cv_y = cv2.initUndistortRectifyMap(intr.K, dist, np.eye(3), intr.K, size, cv2.CV_32FC1)
+    expected = cv2.remap(image, cv_x, cv_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    back, new = undistort_image(image, intr)
+    assert new == Intrinsics(320, 240, 262.5, 262.5, 159.5, 119.5)
+    assert np.abs(back - expected).max() < 0.05
+    # the inverse map: OpenCV's iteration converges for the mild lens, not for BARREL's corners
+    cv_x, cv_y = cv2.initInverseRectificationMap(intr.K, dist, np.eye(3), intr.K, size, cv2.CV_32FC1)
+    expected = cv2.remap(image, cv_x, cv_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    distorted = distort_image(image, intr)
+    assert distorted.dtype == np.float32 and distorted.shape == image.shape
+    both = (distorted > 0).all(axis=2) & (expected > 0).all(axis=2)
+    assert both.mean() > 0.8                                  # barrel: the corners see outside
+    if coeffs != BARREL:
+        assert np.abs(distorted - expected)[both].max() < 0.05
+    else:
+        assert np.percentile(np.abs(distorted - expected)[both], 90) < 0.05
+
+
+def test_distort_image_then_undistort_image_returns_a_smooth_image_and_is_the_identity_without_distortion():
+    intr = Intrinsics(320, 240, 262.5, 262.5, 159.5, 119.5, distortion=BARREL)
+    image = smooth_image(320, 240)
+    distorted = distort_image(image, intr)
+    back, _ = undistort_image(distorted, intr)
+    seen = (back > 0).all(axis=2)
+    seen[:2], seen[-2:], seen[:, :2], seen[:, -2:] = False, False, False, False
+    assert seen.mean() > 0.8
+    assert np.abs(back - image)[seen].max() < 1.0                 # two bilinear resamplings of a smooth image
+    # barrel: the image corners see rays outside the pinhole image, which distort_image leaves 0
+    assert (distort_image(image, intr)[0, 0] == 0).all()
+    pinhole = Intrinsics(320, 240, 262.5, 262.5, 159.5, 119.5)
+    np.testing.assert_array_equal(distort_image(image, pinhole), image)
+    labels = np.arange(320 * 240, dtype=np.uint16).reshape(240, 320) % 7
+    nearest = distort_image(labels, intr, interpolation="nearest")
+    assert nearest.dtype == np.uint16 and set(np.unique(nearest)) <= set(range(7))
+    with pytest.raises(ValueError, match=r"^image: must be 240x320"):
+        distort_image(np.zeros((10, 10)), intr)
 
 
 # ----------------------------------------------------------------------------- rendering

@@ -188,9 +188,11 @@ def distortion_fold_radius(distortion: Any) -> tuple[float, float]:
     if pole:
         return r_max, math.inf
     k1, k2, _, _, k3, k4, k5, k6 = k8
-    s = s2_max
-    g = (1.0 + s * (k1 + s * (k2 + s * k3))) / (1.0 + s * (k4 + s * (k5 + s * k6)))
-    return r_max, r_max * g
+    s = np.float64(s2_max)
+    with np.errstate(all="ignore"):
+        r_d_max = float(r_max * (1.0 + s * (k1 + s * (k2 + s * k3))) / (1.0 + s * (k4 + s * (k5 + s * k6))))
+    # a fold so far out that the polynomial overflows float64 is, for any image, no fold
+    return (r_max, r_d_max) if math.isfinite(r_d_max) else (r_max, math.inf)
 
 
 def _fold_r2(k8: _K8) -> tuple[float, bool]:
@@ -278,7 +280,8 @@ def undistort_normalized(xy: ArrayLike, distortion: Any, iterations: int = 30) -
     # Radial models map the inner disk r < r_max onto the disk r_d < r_d_max: points outside it have
     # no inner-branch preimage, and Newton would only spend its iterations failing on them.
     radial = k8[2] == 0.0 and k8[3] == 0.0
-    rd2_max = distortion_fold_radius(k8)[1] ** 2 if radial else math.inf
+    rd_max = distortion_fold_radius(k8)[1]
+    rd2_max = rd_max * rd_max if radial else math.inf
     out = np.empty_like(xy)
     for start in range(0, xy.shape[0], BLOCK):
         block = xy[start:start + BLOCK]

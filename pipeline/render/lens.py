@@ -28,8 +28,9 @@ rendered directly. CONVENTIONS.md's recipe, in three steps:
    else (edges, creases, holes) it is the nearest sample. z itself needs no conversion: the
    distorted camera has the same optical axis.
 
-:func:`undistort` goes the other way for users: a distorted image to a pinhole image (forward
-distortion of each output pixel's ray, exact, like ``cv2.initUndistortRectifyMap``).
+:func:`undistort_image` goes the other way for users: a distorted image to a pinhole image (forward
+distortion of each output pixel's ray, exact, like ``cv2.initUndistortRectifyMap``);
+:func:`distort_image` distorts any pinhole image of the camera's K (the inverse map of step 2).
 
 Folds. The Brown-Conrady polynomial is one-to-one only inside some radius; beyond it the image folds
 back over itself (two rays, one pixel) and no resampling can be right. :func:`check_distortion_folds`
@@ -47,6 +48,7 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.checks import check_intrinsics
 from pipeline.errors import CamloopError
 from pipeline.geometry.camera import (
     MAX_IMAGE_SIDE,
@@ -67,7 +69,8 @@ __all__ = [
     "undistortion_maps",
     "remap",
     "remap_depth_planar",
-    "undistort",
+    "undistort_image",
+    "distort_image",
     "DEPTH_INTERPOLATION",
     "PLANAR_TOLERANCE",
     "DEFAULT_MARGIN_PX",
@@ -525,8 +528,8 @@ class LensResampler:
         return remap(self._check(labels, "labels"), self.map_x, self.map_y, "nearest")
 
 
-def undistort(image: Any, intrinsics: Intrinsics, new_intrinsics: Intrinsics | None = None,
-              interpolation: str = "linear") -> tuple[np.ndarray, Intrinsics]:
+def undistort_image(image: Any, intrinsics: Intrinsics, new_intrinsics: Intrinsics | None = None,
+                    interpolation: str = "linear") -> tuple[np.ndarray, Intrinsics]:
     """Undistort an image of a distorted camera into a pinhole image (for users of a sequence).
 
     Parameters
@@ -555,3 +558,35 @@ def undistort(image: Any, intrinsics: Intrinsics, new_intrinsics: Intrinsics | N
                          f"got shape {arr.shape}")
     map_x, map_y = undistortion_maps(intr, new_intrinsics)
     return remap(arr, map_x, map_y, interpolation), new_intrinsics
+
+
+def distort_image(image: Any, intrinsics: Intrinsics, interpolation: str = "linear") -> np.ndarray:
+    """What the distorted camera sees, from an image of its pinhole twin (same K and size, no distortion).
+
+    Each output pixel ``(u, v)`` samples the input at ``K undistort(K^-1 (u, v))`` (the inverse
+    rectification map of step 2, what ``cv2.initInverseRectificationMap(K, dist, I, K)`` computes,
+    in float64 with camloop's converged undistortion); the inverse of :func:`undistort_image`.
+
+    Parameters
+    ----------
+    image : (H, W) or (H, W, C) array (uint8, uint16, float32, float64)
+        An image of the pinhole camera with ``intrinsics``' K and size.
+    intrinsics : Intrinsics
+        The distorted camera.
+    interpolation : {"linear", "nearest"}
+        "nearest" for depth or labels.
+
+    Returns
+    -------
+    image_distorted : (H, W[, C]) array of the image's dtype
+        0 where the distorted pixel's ray falls outside the input image or past the lens fold.
+    """
+    intr = check_intrinsics(intrinsics)
+    arr = np.asarray(image)
+    if arr.shape[:2] != (intr.height, intr.width):
+        raise ValueError(f"image: must be {intr.height}x{intr.width} (rows x columns) like intrinsics, "
+                         f"got shape {arr.shape}")
+    uv = undistort_pixels(pixel_grid(intr.width, intr.height), intr)
+    uv[~np.isfinite(uv).all(axis=1)] = -1.0
+    return remap(arr, uv[:, 0].reshape(intr.height, intr.width), uv[:, 1].reshape(intr.height, intr.width),
+                 interpolation)
