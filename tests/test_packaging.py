@@ -65,6 +65,7 @@ def test_installed_wheel_runs_the_demo_from_another_folder(wheel, tmp_path):
                if "__pycache__" not in p.parts and p.relative_to(REPO).parts[1] != "assets"}
     assert modules <= names, sorted(modules - names)
     assert {f"pipeline/assets/default/{name}" for name in DEFAULT_SCENE_FILES} <= names
+    assert {"pipeline/assets/checkerboard/scene.yaml", "pipeline/assets/checkerboard/board.glb"} <= names
     assert not any(name.startswith(("tests/", "outputs/", "assets/")) for name in names)
 
     venv = tmp_path / "venv"
