@@ -313,7 +313,10 @@ def project_points_cam(points_cam: ArrayLike, intrinsics: Intrinsics) -> tuple[_
     uv : (N, 2) float64
         Pixel coordinates (u = column, v = row, integers at pixel centres), distorted with
         OpenCV's model when ``intrinsics.distortion`` is set. Points with ``z <= 0`` (on or
-        behind the camera plane) get NaN: they have no image.
+        behind the camera plane) get NaN: they have no image. The polynomial is applied
+        everywhere, as by ``cv2.projectPoints``: a point beyond the fold radius
+        (:func:`pipeline.geometry.distortion.distortion_fold_radius`) lands on a pixel whose
+        own ray (:func:`unproject`) is another one, or NaN.
     z : (N,) float64
         Depth along the optical axis.
     """

@@ -77,7 +77,8 @@ Keys (``*`` = required)
 
 Meshes and their up axis: :mod:`pipeline.scene.loader`. Modules: ``yaml_io`` (reading the YAML),
 ``schema`` (the checks and the one defaults table), ``schema_errors`` (their wording), ``specs`` (the
-typed sections), ``presets``, ``loader``, ``trajectory`` (pose samplers).
+typed sections), ``presets``, ``loader``, ``trajectory`` (pose samplers), ``targets`` (the checkerboard
+calibration target and its scene).
 """
 from pipeline.scene.loader import Scene, SceneMesh, load_scene
 from pipeline.scene.schema import validate_noise, validate_trajectory
