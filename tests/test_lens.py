@@ -22,11 +22,12 @@ from pipeline.geometry.camera import Intrinsics, pixel_grid, project, unproject
 from pipeline.render.lens import (
     LensResampler,
     check_distortion_folds,
+    distort_image,
     distort_pixels,
     distortion_maps,
     remap_depth_planar,
     render_intrinsics,
-    undistort,
+    undistort_image,
     undistort_pixels,
 )
 
@@ -112,13 +113,64 @@ def test_undistort_helper_brings_a_distorted_image_back_to_the_pinhole_image():
     xn, yn = (u - lens.render.cx) / lens.render.fx, (v - lens.render.cy) / lens.render.fy
     pinhole_render = (100 + 60 * np.sin(3 * xn) * np.cos(2 * yn)).astype(np.float32)[:, :, None]
     distorted = lens.color(pinhole_render)
-    back, new = undistort(distorted, intr)
+    back, new = undistort_image(distorted, intr)
     assert new.distortion is None and (new.fx, new.cx) == (intr.fx, intr.cx)
     u2, v2 = np.meshgrid(np.arange(160), np.arange(120))
     expected = 100 + 60 * np.sin(3 * (u2 - new.cx) / new.fx) * np.cos(2 * (v2 - new.cy) / new.fy)
     inner = back[:, :, 0] > 0                                   # inside the distorted image's footprint
     assert inner.mean() > 0.95
     assert np.abs(back[:, :, 0] - expected)[inner].max() < 0.5    # two bilinear resamplings of a smooth image
+
+
+def smooth_image(w: int, h: int) -> np.ndarray:
+    """A smooth (H, W, 3) float32 test image, values in [40, 220]."""
+    u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+    return np.stack([130 + 90 * np.sin(u / 23.0) * np.cos(v / 31.0), 130 + 90 * np.cos((u + v) / 41.0),
+                     130 + 90 * np.sin(v / 17.0)], axis=2).astype(np.float32)
+
+
+@pytest.mark.parametrize("coeffs", [(-0.1, 0.01, 0.0005, -0.0003), BARREL])
+def test_distort_image_and_undistort_image_match_opencv_remaps(coeffs):
+    intr = Intrinsics(320, 240, 262.5, 262.5, 159.5, 119.5, distortion=coeffs)
+    image = smooth_image(320, 240)
+    size, dist = (320, 240), np.array(coeffs)
+    # forward distortion (undistort_image) is exact in both: the same image up to OpenCV's float32 maps
+    cv_x, cv_y = cv2.initUndistortRectifyMap(intr.K, dist, np.eye(3), intr.K, size, cv2.CV_32FC1)
+    expected = cv2.remap(image, cv_x, cv_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    back, new = undistort_image(image, intr)
+    assert new == Intrinsics(320, 240, 262.5, 262.5, 159.5, 119.5)
+    assert np.abs(back - expected).max() < 0.05
+    # the inverse map: OpenCV's iteration converges for the mild lens, not for BARREL's corners
+    cv_x, cv_y = cv2.initInverseRectificationMap(intr.K, dist, np.eye(3), intr.K, size, cv2.CV_32FC1)
+    expected = cv2.remap(image, cv_x, cv_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    distorted = distort_image(image, intr)
+    assert distorted.dtype == np.float32 and distorted.shape == image.shape
+    both = (distorted > 0).all(axis=2) & (expected > 0).all(axis=2)
+    assert both.mean() > 0.8                                  # barrel: the corners see outside
+    if coeffs != BARREL:
+        assert np.abs(distorted - expected)[both].max() < 0.05
+    else:
+        assert np.percentile(np.abs(distorted - expected)[both], 90) < 0.05
+
+
+def test_distort_image_then_undistort_image_returns_a_smooth_image_and_is_the_identity_without_distortion():
+    intr = Intrinsics(320, 240, 262.5, 262.5, 159.5, 119.5, distortion=BARREL)
+    image = smooth_image(320, 240)
+    distorted = distort_image(image, intr)
+    back, _ = undistort_image(distorted, intr)
+    seen = (back > 0).all(axis=2)
+    seen[:2], seen[-2:], seen[:, :2], seen[:, -2:] = False, False, False, False
+    assert seen.mean() > 0.8
+    assert np.abs(back - image)[seen].max() < 1.0                 # two bilinear resamplings of a smooth image
+    # barrel: the image corners see rays outside the pinhole image, which distort_image leaves 0
+    assert (distort_image(image, intr)[0, 0] == 0).all()
+    pinhole = Intrinsics(320, 240, 262.5, 262.5, 159.5, 119.5)
+    np.testing.assert_array_equal(distort_image(image, pinhole), image)
+    labels = np.arange(320 * 240, dtype=np.uint16).reshape(240, 320) % 7
+    nearest = distort_image(labels, intr, interpolation="nearest")
+    assert nearest.dtype == np.uint16 and set(np.unique(nearest)) <= set(range(7))
+    with pytest.raises(ValueError, match=r"^image: must be 240x320"):
+        distort_image(np.zeros((10, 10)), intr)
 
 
 # ----------------------------------------------------------------------------- rendering
@@ -209,6 +261,10 @@ def test_planar_depth_resampling_is_exact_on_a_slanted_plane_where_nearest_is_no
 
 # ----------------------------------------------------------------------------- folds
 
+TANGENTIAL_FOLD = (0.0, 0.78, 0.43, -0.14, 0.07)
+"""Coefficients whose map folds inside the image although every border pixel has an inner-branch preimage."""
+
+
 def radial_reach(k1: float, k2: float) -> float:
     """Oracle for radial-only coefficients: the largest distorted radius the monotonic inner branch of
     r_d(r) = r (1 + k1 r^2 + k2 r^4) reaches (dr_d/dr = 1 + 3 k1 r^2 + 5 k2 r^4 > 0), on r in [0, 4]."""
@@ -236,10 +292,18 @@ def test_fold_check_agrees_with_the_radial_oracle(k1, k2, f):
 def test_fold_check_accepts_real_calibrations_and_catches_a_fold_newton_steps_over():
     for coeffs in (TUM_FR1_RGB, TUM_FR1_DEPTH, BARREL, (-0.28, 0.07, 0.001, -0.0005, 0.0)):
         check_distortion_folds(Intrinsics(640, 480, 525, 525, 319.5, 239.5, distortion=coeffs))
-    # r_d = r - r^3 + 0.4 r^5 turns back at r = 0.707; every border pixel lies beyond, and Newton finds
-    # preimages on the outer branch, so only the Jacobian along the rays shows the fold.
+    # r_d = r - r^3 + 0.4 r^5 turns back at r = 0.707 (r_d = 0.424); every border pixel lies beyond.
+    # Newton finds preimages there on the outer branch (r > 1, where r_d increases again), which
+    # undistortion used to return; since the fold fix (issue 13) it returns NaN, so the first test fires.
     intr = Intrinsics(640, 480, 300, 300, 319.5, 239.5, distortion=(-1.0, 0.4, 0.0, 0.0))
     border = np.stack([np.arange(640.0), np.zeros(640)], axis=1)
+    assert np.isnan(unproject(border, 1.0, intr)[:, :2]).all()
+    with pytest.raises(CamloopError, match="folds the image: pixel") as err:
+        check_distortion_folds(intr)
+    assert err.value.field == "distortion"
+    # Strong tangential terms: every border pixel has a preimage on the inner branch (locally
+    # invertible there), yet the Jacobian changes sign on the way to it: only the segment test sees it.
+    intr = Intrinsics(640, 480, 300, 300, 319.5, 239.5, distortion=TANGENTIAL_FOLD)
     assert np.isfinite(unproject(border, 1.0, intr)).all()
     with pytest.raises(CamloopError, match="not monotonic") as err:
         check_distortion_folds(intr)
@@ -248,7 +312,8 @@ def test_fold_check_accepts_real_calibrations_and_catches_a_fold_newton_steps_ov
 
 @pytest.mark.parametrize("distortion, f, expected", [
     ("[-0.5, 0, 0, 0]", 50, "camera.distortion: folds the image: pixel"),
-    ("[-1.0, 0.4, 0, 0]", 30, "camera.distortion: folds the image: the distortion map is not monotonic"),
+    ("[-1.0, 0.4, 0, 0]", 30, "camera.distortion: folds the image: pixel"),
+    ("[0, 0.78, 0.43, -0.14, 0.07]", 30, "camera.distortion: folds the image: the distortion map is not monotonic"),
 ])
 def test_folding_coefficients_exit_2_with_one_line_and_write_nothing(tmp_path, distortion, f, expected):
     trimesh.creation.box().export(tmp_path / "box.ply")
