@@ -75,27 +75,29 @@ def check_rotation_matrix(R: ArrayLike, name: str = "R", *,
         argument, the index of the first bad matrix and its value.
     """
     R = _as_array(R, name, (3, 3))
-    failure = _rotation_failure(R, tol)
-    if failure is not None:
-        index, why = failure
-        raise ValueError(
-            f"{_label(name, index)}: must be a rotation matrix (orthonormal, det +1; "
-            f"project_to_so3 mends a noisy one), {why}, got {_format_value(R[index])}"
-        )
+    _check_rotation_blocks(R, tol, name, R,
+                           "a rotation matrix (orthonormal, det +1; project_to_so3 mends a noisy one)")
     return R
 
 
-def _rotation_failure(R: NDArray[np.float64], tol: float) -> tuple[tuple[int, ...], str] | None:
-    """(index of the first non-rotation in R, why) or None; R finite, shape (..., 3, 3)."""
+def _check_rotation_blocks(R: NDArray[np.float64], tol: float, name: str, shown: NDArray[np.float64],
+                           requirement: str) -> None:
+    """Raise ValueError at the first block of R that is no rotation (the one test of every SO(3) check).
+
+    R : (..., 3, 3) float64, finite; ``shown`` (..., a, b), the argument as given (printed at the bad
+    index); ``requirement`` completes "must be ...".
+    """
     gram_error = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(-2, -1))
     det = np.linalg.det(R)
     bad = (gram_error > tol) | (det <= 0)
     if not bad.any():
-        return None
+        return
     index = _first_index(bad)
     if gram_error[index] > tol:
-        return index, f"max |R^T R - I| = {float(gram_error[index]):.3g} > {tol:g}"
-    return index, f"det = {float(det[index]):.9g}, a reflection"
+        why = f"max |R^T R - I| = {float(gram_error[index]):.3g} > {tol:g}"
+    else:
+        why = f"det = {float(det[index]):.9g}, a reflection"
+    raise ValueError(f"{_label(name, index)}: must be {requirement}, {why}, got {_format_value(shown[index])}")
 
 
 # --------------------------------------------------------------------------------------------
@@ -228,6 +230,7 @@ def _quaternion_from_rotation_matrix(R: NDArray[np.float64]) -> NDArray[np.float
     q = np.take_along_axis(candidates, pivot[..., None, None], axis=-2)[..., 0, :]
     q = q / np.sqrt(np.sum(q * q, axis=-1, keepdims=True))
     return _canonical(q)
+
 
 def matrix_from_rotvec(rotvec: ArrayLike) -> NDArray[np.float64]:
     """Rotation matrix of rotation vectors (Rodrigues' formula; the exponential map of SO(3)).

@@ -27,7 +27,7 @@ from pipeline.checks import label as _label
 from pipeline.geometry.quaternions import slerp
 from pipeline.geometry.rotations import (
     ORTHONORMALITY_TOLERANCE,
-    _rotation_failure,
+    _check_rotation_blocks,
     check_rotation_matrix,
     matrix_from_quaternion,
     matrix_from_rotvec,
@@ -109,13 +109,8 @@ def check_rigid_transform(T: ArrayLike, name: str = "T", *,
         matrix and its value.
     """
     T = check_affine_transform(T, name)
-    failure = _rotation_failure(T[..., :3, :3], tol)
-    if failure is not None:
-        index, why = failure
-        raise ValueError(
-            f"{_label(name, index)}: must be a rigid transform (rotation block orthonormal, "
-            f"det +1), {why}, got {_format_value(T[index])}"
-        )
+    _check_rotation_blocks(T[..., :3, :3], tol, name, T,
+                           "a rigid transform (rotation block orthonormal, det +1)")
     return T
 
 
@@ -144,13 +139,8 @@ def check_sim3_transform(T: ArrayLike, name: str = "T", *,
             f"{_label(name, index)}: must be a similarity transform [[s R, t], [0, 1]] with "
             f"s > 0, det(T[:3, :3]) = {float(det[index]):.9g}, got {_format_value(T[index])}"
         )
-    failure = _rotation_failure(A / np.cbrt(det)[..., None, None], tol)
-    if failure is not None:
-        index, why = failure
-        raise ValueError(
-            f"{_label(name, index)}: must be a similarity transform [[s R, t], [0, 1]] "
-            f"(T[:3, :3] / s orthonormal), {why}, got {_format_value(T[index])}"
-        )
+    _check_rotation_blocks(A / np.cbrt(det)[..., None, None], tol, name, T,
+                           "a similarity transform [[s R, t], [0, 1]] (T[:3, :3] / s orthonormal)")
     return T
 
 
