@@ -14,7 +14,7 @@ from scipy import stats
 from scipy.spatial.transform import Rotation, Slerp
 
 from pipeline.errors import CamloopError
-from pipeline.scene import validate_trajectory
+from pipeline.scene import OrbitTrajectory, SphereTrajectory, validate_trajectory
 from pipeline.scene.trajectory import (
     Trajectory,
     catmull_rom,
@@ -227,9 +227,20 @@ def test_constant_speed_catmull_rom_frames_move_with_continuous_velocity():
 # ----------------------------------------------------------------------------- orbit
 
 
+def orbit_section(**keys) -> OrbitTrajectory:
+    """An orbit spec as the scene file gives it (the samplers take validated sections)."""
+    return validate_trajectory({"type": "orbit", **keys})
+
+
+def sphere_section(center, radius_min: float, radius_max: float, frames: int, **keys) -> SphereTrajectory:
+    return validate_trajectory({"type": "sphere", "center": [float(c) for c in center], "radius_min": radius_min,
+                                "radius_max": radius_max, "frames": frames, **keys})
+
+
 def test_orbit_with_two_turns_accumulates_720_degrees_looking_at_center():
     center, radius, height = np.array([0.3, -0.2, 0.1]), 2.0, 0.5
-    T = orbit(center, radius, height, turns=2.0, frames=97, start_angle_deg=30.0)
+    T = orbit(orbit_section(center=center.tolist(), radius=radius, height=height, turns=2.0, frames=97,
+                            start_angle_deg=30.0))
     assert np.degrees(relative_angles(T[:, :3, :3]).sum()) == pytest.approx(720.0, abs=1e-9)
     eyes = T[:, :3, 3]
     np.testing.assert_allclose(np.linalg.norm(eyes[:, :2] - center[:2], axis=1), radius, atol=1e-12)
@@ -244,33 +255,37 @@ def test_orbit_with_two_turns_accumulates_720_degrees_looking_at_center():
 
 
 def test_orbit_without_endpoint_loops_seamlessly():
-    T = orbit(np.zeros(3), 1.0, 0.3, 1.0, 12, endpoint=False)
+    T = orbit(orbit_section(radius=1.0, height=0.3, turns=1.0), 12, endpoint=False)
     angles = relative_angles(np.concatenate([T, T[:1]])[:, :3, :3])
     np.testing.assert_allclose(angles, 2 * np.pi / 12, atol=1e-12)
 
 
 def test_orbit_rejects_degenerate_input():
-    with pytest.raises(ValueError, match="radius: must be > 0"):
-        orbit(np.zeros(3), 0.0, 1.0, 1.0, 10)
+    with pytest.raises(CamloopError, match="radius: must be > 0"):  # checked once, where the section enters
+        orbit_section(radius=0.0, height=1.0, turns=1.0)
     with pytest.raises(ValueError, match="look_at"):
-        orbit(np.zeros(3), 1.0, 1.0, 1.0, 5, start_angle_deg=0.0, look_at=[1.0, 0.0, 0.0])
+        orbit(orbit_section(radius=1.0, height=1.0, turns=1.0, start_angle_deg=0.0, look_at=[1.0, 0.0, 0.0]), 5)
+    with pytest.raises(ValueError, match=r"frames: must be an integer >= 1, got 0"):
+        orbit(orbit_section(radius=1.0), 0)
 
 
 # ----------------------------------------------------------------------------- sphere views
 
 
 def test_sphere_views_are_seeded_deterministic_and_differ_between_seeds():
-    a = sphere_views(np.zeros(3), 1.5, 2.5, 50, np.random.default_rng(7))
-    b = sphere_views(np.zeros(3), 1.5, 2.5, 50, np.random.default_rng(7))
-    c = sphere_views(np.zeros(3), 1.5, 2.5, 50, np.random.default_rng(8))
+    shell = sphere_section(np.zeros(3), 1.5, 2.5, 50)
+    a = sphere_views(shell, np.random.default_rng(7))
+    b = sphere_views(shell, np.random.default_rng(7))
+    c = sphere_views(shell, np.random.default_rng(8))
     assert np.array_equal(a, b)
     assert not np.allclose(a[:, :3, 3], c[:, :3, 3])
-    assert np.array_equal(sphere_views(np.zeros(3), 1.5, 2.5, 50, 7), a)  # an int seed is the same
+    assert np.array_equal(sphere_views(shell, 7), a)  # an int seed is the same
+    assert np.array_equal(sphere_views(sphere_section(np.zeros(3), 1.5, 2.5, 10), 7, 50), a)  # frames override
 
 
 def test_sphere_views_are_uniform_on_the_sphere_and_in_shell_volume():
     center, n = np.array([1.0, 2.0, -0.5]), 4000
-    T = sphere_views(center, 1.5, 2.5, n, np.random.default_rng(12345))
+    T = sphere_views(sphere_section(center, 1.5, 2.5, n), np.random.default_rng(12345))
     offsets = T[:, :3, 3] - center
     r = np.linalg.norm(offsets, axis=1)
     d = offsets / r[:, None]
@@ -282,7 +297,8 @@ def test_sphere_views_are_uniform_on_the_sphere_and_in_shell_volume():
 
 
 def test_sphere_views_radius_uniform_in_r_when_asked():
-    T = sphere_views(np.zeros(3), 1.0, 3.0, 3000, np.random.default_rng(5), radius_distribution="uniform")
+    T = sphere_views(sphere_section(np.zeros(3), 1.0, 3.0, 3000, radius_distribution="uniform"),
+                     np.random.default_rng(5))
     r = np.linalg.norm(T[:, :3, 3], axis=1)
     assert stats.kstest(r, stats.uniform(1.0, 2.0).cdf).pvalue > 0.01
 
@@ -290,7 +306,8 @@ def test_sphere_views_radius_uniform_in_r_when_asked():
 def test_sphere_views_respect_elevation_band_uniformly():
     lo, hi = -10.0, 60.0
     T = sphere_views(
-        np.zeros(3), 2.0, 2.0, 3000, np.random.default_rng(99), min_elevation_deg=lo, max_elevation_deg=hi
+        sphere_section(np.zeros(3), 2.0, 2.0, 3000, min_elevation_deg=lo, max_elevation_deg=hi),
+        np.random.default_rng(99),
     )
     z = T[:, 2, 3] / 2.0
     assert z.min() >= np.sin(np.radians(lo)) - 1e-12 and z.max() <= np.sin(np.radians(hi)) + 1e-12
@@ -300,7 +317,7 @@ def test_sphere_views_respect_elevation_band_uniformly():
 
 def test_sphere_views_are_upright_and_look_at_center():
     center = np.array([0.0, 0.5, 1.0])
-    T = sphere_views(center, 1.0, 2.0, 500, np.random.default_rng(3))
+    T = sphere_views(sphere_section(center, 1.0, 2.0, 500), np.random.default_rng(3))
     np.testing.assert_allclose(T[:, :3, 0] @ UP, 0.0, atol=1e-12)  # camera x axis horizontal
     assert np.all(T[:, :3, 1] @ UP <= 0)  # image down is not world up
     to_center = center - T[:, :3, 3]

@@ -26,6 +26,7 @@ from numbers import Integral, Real
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from pipeline.checks import format_literal
 from pipeline.geometry.camera import look_at as _look_at
@@ -378,18 +379,9 @@ def _slerp_keyframes(quats: np.ndarray, s: np.ndarray) -> np.ndarray:
 # ----------------------------------------------------------------------------- orbit
 
 
-def orbit(
-    center: np.ndarray,
-    radius: float,
-    height: float,
-    turns: float,
-    frames: int,
-    start_angle_deg: float = 0.0,
-    look_at: np.ndarray | None = None,
-    up: np.ndarray = (0.0, 0.0, 1.0),
-    endpoint: bool = True,
-) -> np.ndarray:
-    """Cameras on a circle around ``center``, each looking at ``look_at`` (default ``center``).
+def orbit(spec: OrbitTrajectory, frames: int | None = None, *, up: ArrayLike | None = None,
+          endpoint: bool = True) -> np.ndarray:
+    """Cameras on the circle of an orbit section, each looking at ``spec.look_at`` (default the centre).
 
     Frame ``i`` is at azimuth ``theta_i = start + 2 pi turns i / (N - 1)`` (``i / N`` when
     ``endpoint`` is False, for a seamless loop), position
@@ -399,22 +391,16 @@ def orbit(
 
     Parameters
     ----------
-    center : (3,) float64
-        Point the circle goes around (its axis is the line through it along ``up``).
-    radius : float
-        Horizontal distance from the axis, > 0.
-    height : float
-        Camera height above ``center`` along ``up`` (metres, may be negative).
-    turns : float
-        Number of revolutions (any real).
-    frames : int
-        N >= 1.
-    start_angle_deg : float
-        Azimuth of frame 0, degrees.
-    look_at : (3,) float64 or None
-        Target of every camera; None means ``center``.
-    up : (3,) float64
-        World up (normalised here); also the look_at up vector.
+    spec : OrbitTrajectory
+        The validated section (:func:`pipeline.scene.validate_trajectory`, ``type: orbit``):
+        ``center`` (the circle's axis is the line through it along up), ``radius`` (> 0, from the
+        axis), ``height`` (along up, metres, may be negative), ``turns`` (revolutions, any real),
+        ``start_angle_deg`` (azimuth of frame 0), ``look_at`` (target of every camera; None: the
+        centre), ``frames``, ``up``.
+    frames : int or None
+        N >= 1; None: ``spec.frames``.
+    up : (3,) float64 or None
+        World up (normalised here), also the look_at up vector; None: ``spec.up``.
     endpoint : bool
         Whether the last frame sits at the full angle (True, like ``np.linspace``).
 
@@ -426,22 +412,19 @@ def orbit(
     Raises
     ------
     ValueError
-        radius <= 0, N < 1, or a camera whose target coincides with it or lies straight along up.
+        N < 1, or a camera whose target coincides with it or lies straight along up (known only
+        for a frame count).
     """
-    center = _check_vector(center, 3, "center")
-    radius = _check_real(radius, "radius")
-    if radius <= 0.0:
-        raise ValueError(f"radius: must be > 0, got {radius!r}")
-    height = _check_real(height, "height")
-    turns = _check_real(turns, "turns")
-    frames = _check_frames(frames)
-    start = math.radians(_check_real(start_angle_deg, "start_angle_deg"))
-    target = center if look_at is None else _check_vector(look_at, 3, "look_at")
-    up = _check_up(up)
+    center = np.asarray(spec.center, dtype=np.float64)
+    frames = spec.frames if frames is None else _check_frames(frames)
+    start = math.radians(float(spec.start_angle_deg))
+    target = center if spec.look_at is None else np.asarray(spec.look_at, dtype=np.float64)
+    up = _check_up(spec.up if up is None else up)
     e1, e2 = _horizontal_basis(up)
     steps = (frames - 1) if endpoint else frames
-    theta = start + 2.0 * math.pi * turns * np.arange(frames) / max(steps, 1)
-    eyes = center + radius * (np.cos(theta)[:, None] * e1 + np.sin(theta)[:, None] * e2) + height * up
+    theta = start + 2.0 * math.pi * float(spec.turns) * np.arange(frames) / max(steps, 1)
+    circle = np.cos(theta)[:, None] * e1 + np.sin(theta)[:, None] * e2
+    eyes = center + float(spec.radius) * circle + float(spec.height) * up
     targets = np.broadcast_to(target, eyes.shape)
     coincident, parallel = _degenerate_views(eyes, targets, up)
     if np.any(coincident | parallel):
@@ -459,73 +442,48 @@ def _generator(rng: np.random.Generator | int | None) -> np.random.Generator:
     return rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
 
 
-def sphere_views(
-    center: np.ndarray,
-    r_min: float,
-    r_max: float,
-    n: int,
-    rng: np.random.Generator | int | None,
-    up: np.ndarray = (0.0, 0.0, 1.0),
-    min_elevation_deg: float = -90.0,
-    max_elevation_deg: float = 90.0,
-    radius_distribution: str = "volume",
-) -> np.ndarray:
-    """Random upright cameras on a spherical shell around ``center``, each looking at it.
+def sphere_views(spec: SphereTrajectory, rng: np.random.Generator | int | None, frames: int | None = None, *,
+                 up: ArrayLike | None = None) -> np.ndarray:
+    """Random upright cameras on the spherical shell of a sphere section, each looking at its centre.
 
     Directions are uniform on the sphere's band between the two elevations (Archimedes' hat-box
     theorem): ``z = sin(elevation)`` uniform in ``[sin(min_el), sin(max_el)]`` along ``up``,
-    azimuth uniform in ``[0, 2 pi)``. Radii are, by default, uniform in *volume* over the shell
-    (``r^3`` uniform in ``[r_min^3, r_max^3]``, so camera centres are uniform in the solid shell
-    sector); ``radius_distribution="uniform"`` makes ``r`` itself uniform in ``[r_min, r_max]``.
-    Cameras look at ``center`` with roll fixed by ``up`` (camera x axis horizontal, image upright).
+    azimuth uniform in ``[0, 2 pi)``. Radii are, with ``radius_distribution: volume``, uniform in
+    *volume* over the shell (``r^3`` uniform in ``[r_min^3, r_max^3]``, so camera centres are uniform
+    in the solid shell sector); ``uniform`` makes ``r`` itself uniform in ``[r_min, r_max]``.
+    Cameras look at the centre with roll fixed by ``up`` (camera x axis horizontal, image upright).
 
     Parameters
     ----------
-    center : (3,) float64
-        Point of interest.
-    r_min, r_max : float
-        Shell radii, 0 < r_min <= r_max.
-    n : int
-        Number of views >= 1.
+    spec : SphereTrajectory
+        The validated section (:func:`pipeline.scene.validate_trajectory`, ``type: sphere``):
+        ``center`` (point of interest), ``radius_min``, ``radius_max`` (0 < min <= max),
+        ``min_elevation_deg``, ``max_elevation_deg`` (band above the horizontal plane through the
+        centre, -90 <= min <= max <= 90), ``radius_distribution`` ("volume" | "uniform"), ``frames``,
+        ``up``.
     rng : numpy.random.Generator, int or None
         Source of randomness; an int is a seed for ``numpy.random.default_rng``. One draw of
         ``rng.random((n, 3))`` (z, azimuth, radius) per call.
-    up : (3,) float64
-        World up (normalised here).
-    min_elevation_deg, max_elevation_deg : float
-        Elevation band above the horizontal plane through ``center``, -90 <= min <= max <= 90.
-    radius_distribution : {"volume", "uniform"}
+    frames : int or None
+        Number of views n >= 1; None: ``spec.frames``.
+    up : (3,) float64 or None
+        World up (normalised here); None: ``spec.up``.
 
     Returns
     -------
     (n, 4, 4) float64
         ``T_world_cam`` per view.
     """
-    center = _check_vector(center, 3, "center")
-    r_min, r_max = _check_real(r_min, "radius_min"), _check_real(r_max, "radius_max")
-    if not 0.0 < r_min <= r_max:
-        raise ValueError(
-            f"radius_min, radius_max: need 0 < radius_min <= radius_max, got {r_min!r}, {r_max!r}"
-        )
-    n = _check_frames(n, "n")
-    up = _check_up(up)
-    el_lo = _check_real(min_elevation_deg, "min_elevation_deg")
-    el_hi = _check_real(max_elevation_deg, "max_elevation_deg")
-    if not -90.0 <= el_lo <= el_hi <= 90.0:
-        raise ValueError(
-            f"min_elevation_deg, max_elevation_deg: need -90 <= min <= max <= 90, got {el_lo!r}, {el_hi!r}"
-        )
-    if el_lo == el_hi and abs(el_lo) == 90.0:
-        raise ValueError(f"max_elevation_deg: equals min_elevation_deg {format_literal(el_lo)} at a pole: "
-                         "every view looks along up")
-    if radius_distribution not in ("volume", "uniform"):
-        raise ValueError(f"radius_distribution: must be 'volume' or 'uniform', got {radius_distribution!r}")
-
+    center = np.asarray(spec.center, dtype=np.float64)
+    r_min, r_max = float(spec.radius_min), float(spec.radius_max)
+    n = spec.frames if frames is None else _check_frames(frames)
+    up = _check_up(spec.up if up is None else up)
     draws = _generator(rng).random((n, 3))
-    z_lo, z_hi = math.sin(math.radians(el_lo)), math.sin(math.radians(el_hi))
+    z_lo = math.sin(math.radians(float(spec.min_elevation_deg)))
+    z_hi = math.sin(math.radians(float(spec.max_elevation_deg)))
     z = z_lo + (z_hi - z_lo) * draws[:, 0]
     phi = 2.0 * math.pi * draws[:, 1]
-    if radius_distribution == "volume":
+    if spec.radius_distribution == "volume":
         r = np.cbrt(r_min**3 + (r_max**3 - r_min**3) * draws[:, 2])
     else:
         r = r_min + (r_max - r_min) * draws[:, 2]
@@ -636,11 +594,8 @@ def _poses(spec: TrajectorySpec, n: int, seed: int, up: np.ndarray) -> np.ndarra
     if isinstance(spec, KeyframesTrajectory):
         return _keyframe_poses(spec, n, up)
     if isinstance(spec, OrbitTrajectory):
-        return orbit(spec.center, spec.radius, spec.height, spec.turns, n, start_angle_deg=spec.start_angle_deg,
-                     look_at=spec.look_at, up=up)
+        return orbit(spec, n, up=up)
     if isinstance(spec, SphereTrajectory):
-        return sphere_views(spec.center, spec.radius_min, spec.radius_max, n, np.random.default_rng(seed), up=up,
-                            min_elevation_deg=spec.min_elevation_deg, max_elevation_deg=spec.max_elevation_deg,
-                            radius_distribution=spec.radius_distribution)
+        return sphere_views(spec, np.random.default_rng(seed), n, up=up)
     R = matrix_from_quaternion(random_rotations(n, np.random.default_rng(seed)))
     return transform_from(R, np.broadcast_to(np.asarray(spec.position, dtype=np.float64), (n, 3)))
