@@ -189,7 +189,7 @@ def depth_budget(z_analytic: Any, depth_scale: float, znear: float, zfar: float,
 
     ``budget = 0.5 / depth_scale + 2 dz_24(z) + position_px |grad z|``: the PNG rounding, two steps
     of the renderer's 24-bit depth buffer (``dz_24 = z^2 (f - n) / (n f) 2^-24``,
-    :func:`pipeline.render.depth_resolution`) and, when the image was resampled (a distorted
+    :func:`pipeline.render.renderer.depth_resolution`) and, when the image was resampled (a distorted
     sequence made by remapping a pinhole render), the depth change over ``position_px`` pixels.
 
     Parameters

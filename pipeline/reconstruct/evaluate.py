@@ -289,7 +289,7 @@ def rerender_depth_figures(mesh: trimesh.Trimesh, intrinsics: Intrinsics, T_worl
                            depth_frames: Iterable[np.ndarray], frame_ids: Iterable[int]) -> DepthFigures:
     """Re-render ``mesh`` from the given poses and compare its depth with the frames' depth.
 
-    Uses :class:`pipeline.render.Renderer` and the compare tool's figures
+    Uses :class:`pipeline.render.renderer.Renderer` and the compare tool's figures
     (:func:`pipeline.compare.metrics.depth_statistics`, :func:`~pipeline.compare.metrics.silhouette_statistics`)
     with the original frame as the reference.
 

@@ -107,7 +107,7 @@ def _lookup_images(depth: np.ndarray, min_depth: float, max_depth: float) -> tup
 def _distort_point(x, y, k1, k2, p1, p2, k3, k4, k5, k6):
     """OpenCV's distortion (Brown-Conrady: rational radial + tangential) of one normalized point.
 
-    The kernel twin of :func:`pipeline.geometry.camera.distort_normalized` (the tests hold them
+    The kernel twin of :func:`pipeline.geometry.distortion.distort_normalized` (the tests hold them
     together); zero coefficients pad the 4- and 5-coefficient models. Returns ``(xd, yd)``.
     """
     r2 = x * x + y * y
