@@ -2,10 +2,12 @@
 
 The subpackages read like the pipeline (data flows one way, top to bottom):
 
-    geometry/     rotations, SE(3)/Sim(3) transforms, pinhole camera + distortion, convention adapters
-    formats/      the files other tools read: TUM RGB-D, nerfstudio, camera.json, manifest, PLY, video
-    scene/        YAML scene file -> validated Scene; camera trajectories
-    render/       pyrender + OSMesa frames, lens resampling, depth rig, noise; the render job
+    geometry/     SO(3) (rotations, quaternions, euler), SE(3)/Sim(3) transforms, the pinhole camera,
+                  lens distortion, convention adapters and per-pixel rays, the depth rig type
+    formats/      the files other tools read: PNG, TUM RGB-D, nerfstudio, the sequence folder
+                  (camera.json, manifest.json), PLY, video
+    scene/        YAML scene file -> typed specs validated once -> Scene; camera trajectories
+    render/       the frame renderer (pyrender + OSMesa), lens resampling, depth rig, noise; the render job
     compare/      projected vs rendered pixels (checks a sequence on disk)
     reconstruct/  back-projection, voxels, TSDF fusion, evaluation
     cli/          `camloop` / `python -m pipeline`
