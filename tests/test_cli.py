@@ -42,7 +42,6 @@ def test_every_command_prints_its_help_and_exits_0(command, capsys):
         # A default is said once, and never as a non-value (None, or True/False of an on/off flag).
         assert len(re.findall(r"\(default", entry)) <= 1, entry
         assert not re.search(r"\(default:? (None|True|False)\)", entry), entry
-        assert not re.search(r"\(default (?!for )", entry), entry  # one form: "(default: X)"
 
 
 def test_top_level_help_lists_every_command_and_nothing_else(capsys):

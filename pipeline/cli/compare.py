@@ -26,7 +26,7 @@ from pipeline.render.renderer import DEFAULT_ZFAR, DEFAULT_ZNEAR
 _RUN_OPTIONS: tuple[tuple[str, str, dict[str, Any]], ...] = (
     ("--scene", "scene", {"metavar": "PATH",
                           "help": "scene file to compare against (default: manifest.json's scene_file)"}),
-    ("--out", "out_dir", {"metavar": "DIR", "help": "report folder (default: SEQ_DIR/compare)"}),
+    ("--out", "out_dir", {"metavar": "DIR", "help": "report folder (default SEQ_DIR/compare)"}),
     ("--pictures", "pictures", {"type": int, "metavar": "N",
                                 "help": "frames that get a picture, spread evenly; the worst failing frame is added"}),
     ("--points", "points", {"type": int, "metavar": "N", "help": "surface points projected per frame"}),
@@ -62,7 +62,7 @@ _FLAGS = {attr: flag for flag, attr, _ in _RUN_OPTIONS + _TOLERANCE_OPTIONS}
 def _with_default(text: str, default: Any) -> str:
     if default is None:
         return text
-    return f"{text} (default: {default:g})" if isinstance(default, float) else f"{text} (default: {default})"
+    return f"{text} (default {default:g})" if isinstance(default, float) else f"{text} (default {default})"
 
 
 def register(sub) -> None:
@@ -77,7 +77,7 @@ def register(sub) -> None:
     group = parser.add_argument_group("tolerances (the verdict's thresholds)")
     for flag, attr, text in _TOLERANCE_OPTIONS:
         default = getattr(defaults.tolerances, attr)
-        shown = f"{text} (default: {_FROM_SEQUENCE[attr]})" if default is None else _with_default(text, default)
+        shown = f"{text} (default {_FROM_SEQUENCE[attr]})" if default is None else _with_default(text, default)
         group.add_argument(flag, dest=attr, type=float, default=default, metavar="X", help=shown)
     parser.add_argument("--quiet", action="store_true", help="print nothing but errors")
     parser.set_defaults(func=run)

@@ -16,11 +16,11 @@ def add_render_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--height", type=int, help="image height; intrinsics are rescaled exactly")
     parser.add_argument("--seed", type=int, default=default.seed,
                         help="seed of the random pose samplers and of the noise unless the scene sets one "
-                             "(default: %(default)s)")
+                             "(default %(default)s)")
     parser.add_argument("--no-video", dest="video", action="store_false", default=default.video,
                         help="skip the flythrough video")
     parser.add_argument("--workers", type=int, default=default.workers,
-                        help="render processes, each with its own OSMesa contexts (default: %(default)s)")
+                        help="render processes, each with its own OSMesa contexts (default %(default)s)")
     parser.add_argument("--root", help="confine mesh paths to this folder (for untrusted scene files)")
     parser.add_argument("--cull-back-faces", action="store_true",
                         help="cull back faces like stock OpenGL, in every camera (faster; exact for closed meshes "
