@@ -6,6 +6,9 @@ any camloop module is involved.
 import os
 
 import numpy as np
+import pytest
+
+pytestmark = pytest.mark.render  # the GL stack: every test here needs pyrender + OSMesa
 
 
 def test_opengl_platform_is_osmesa():

@@ -28,7 +28,7 @@ from pipeline.render.rig import (
     occlusion_mask,
     save_alignment_picture,
 )
-from pipeline.scene.loader import load_scene
+from pipeline.scene import load_scene
 
 COLOR = Intrinsics(320, 240, 260, 260, 159.5, 119.5)
 T_WORLD_CAM = look_at([2.2, -1.2, 1.4], [0, 0.1, 0.5])
@@ -130,6 +130,7 @@ def meshes():
     return rig_meshes()
 
 
+@pytest.mark.render
 def test_aligned_depth_agrees_with_the_colour_cameras_depth_except_at_edges_and_disocclusions(meshes, tmp_path):
     depth_intr = Intrinsics(320, 240, 262, 262, 161.0, 118.0)
     z_color, z_depth = render_depths(meshes, COLOR, depth_intr, T_COLOR_DEPTH)
@@ -158,6 +159,7 @@ def test_aligned_depth_agrees_with_the_colour_cameras_depth_except_at_edges_and_
     assert occlusion_mask(z_color, COLOR, z_depth, depth_intr, T_COLOR_DEPTH)[clear].mean() > 0.95
 
 
+@pytest.mark.render
 def test_plain_nearest_splat_is_what_the_surfel_correction_improves(meshes):
     depth_intr = Intrinsics(320, 240, 262, 262, 161.0, 118.0)
     z_color, z_depth = render_depths(meshes, COLOR, depth_intr, T_COLOR_DEPTH)
@@ -192,6 +194,7 @@ def test_zbuffer_keeps_the_nearest_of_two_points_landing_on_one_pixel(subpixel):
     assert np.count_nonzero(aligned) == 1
 
 
+@pytest.mark.render
 def test_alignment_honours_the_depth_cameras_distortion(meshes):
     depth_intr = Intrinsics(320, 240, 255, 255, 159.5, 119.5, distortion=(-0.2, 0.05, 0.0005, -0.0005, 0.0))
     lens = LensResampler.for_camera(depth_intr)
@@ -233,6 +236,7 @@ def test_fill_holes_takes_the_farthest_or_nearest_neighbour_and_never_changes_me
         fill_holes(depth, size=4)
 
 
+@pytest.mark.render
 def test_hole_filling_closes_the_splat_cracks_of_a_low_resolution_depth_camera(meshes):
     from numpy.lib.stride_tricks import sliding_window_view
 
@@ -310,10 +314,11 @@ def test_depth_sensor_presets_fill_the_section_and_rescale_exactly(tmp_path):
     small_room(tmp_path)
     scene = tmp_path / "scene.yaml"
     scene.write_text(BASE_YAML + "depth_sensor: {preset: kinect_v1, width: 320, height: 240}\n")
-    sensor = load_scene(scene).depth_sensor
+    loaded = load_scene(scene)
+    rig, sensor = loaded.depth_rig, loaded.depth_sensor
     full = Intrinsics(640, 480, 591.1, 590.1, 331.0, 234.0)
-    assert (sensor.intrinsics.fx, sensor.intrinsics.cx) == (full.resized(320, 240).fx, full.resized(320, 240).cx)
-    np.testing.assert_allclose(sensor.T_color_depth[:3, 3], [-0.025, 0, 0])
+    assert (rig.depth.fx, rig.depth.cx) == (full.resized(320, 240).fx, full.resized(320, 240).cx)
+    np.testing.assert_allclose(rig.T_color_depth[:3, 3], [-0.025, 0, 0])
     assert sensor.preset == "kinect_v1"
 
 
@@ -332,6 +337,8 @@ depth_sensor:
 """
 
 
+@pytest.mark.render
+@pytest.mark.slow
 def test_render_job_writes_raw_aligned_and_ground_truth_depth_and_resumes_to_the_same_bytes(tmp_path):
     from pipeline.formats.io import read_depth_png
     from pipeline.formats.sequence import read_sequence
@@ -352,7 +359,7 @@ def test_render_job_writes_raw_aligned_and_ground_truth_depth_and_resumes_to_the
     assert camera["noise"]["seed"] == 7 and camera["noise"]["preset"] == "kinect_v1"
     assert camera["noise"]["models"]["axial"] == {"a": 0.0012, "b": 0.0019, "z0": 0.4, "c": 0.0001}
     seq = read_sequence(a)
-    assert seq.depth_sensor.width == 80 and seq.T_color_depth[0, 3] == -0.025
+    assert seq.depth_rig.depth.width == 80 and seq.depth_rig.T_color_depth[0, 3] == -0.025
     assert len(seq.depth_gt_paths) == len(seq.depth_raw_paths) == 3
     manifest = json.loads((a / "manifest.json").read_text())
     assert "depth_raw/000002.png" in manifest["files"] and "depth_gt/000002.png" in manifest["files"]
@@ -370,6 +377,7 @@ def test_render_job_writes_raw_aligned_and_ground_truth_depth_and_resumes_to_the
     assert digest(c) == digest(a)
 
 
+@pytest.mark.render
 def test_without_noise_the_aligned_depth_matches_the_ground_truth_depth(tmp_path):
     from pipeline.formats.sequence import read_sequence
     from pipeline.render.job import render_sequence
@@ -391,5 +399,5 @@ def test_kinect_room_example_scene_loads_with_its_presets():
     if not path.is_file():
         pytest.skip("assets/kinect_room.yaml is not present")
     scene = load_scene(path)
-    assert scene.depth_sensor.preset == "kinect_v1" and scene.noise["preset"] == "kinect_v1"
+    assert scene.depth_sensor.preset == "kinect_v1" and scene.noise.preset == "kinect_v1"
     assert scene.camera.has_distortion

@@ -37,13 +37,17 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from pipeline.compare.figures import MeasuredDepthStats
 from pipeline.geometry.camera import Intrinsics, project_points_cam
 from pipeline.geometry.transforms import invert_transform
 from pipeline.render.noise import depth_edges
+
+if TYPE_CHECKING:
+    from pipeline.compare.raycast import DepthCaster
 
 __all__ = ["DROPOUT_MODELS", "noise_sigma", "depth_camera_sees", "discontinuities", "dilate",
            "measured_depth_statistics", "dropout_mask", "plain_splat_cracks", "surfel_normals_unreliable"]
@@ -110,7 +114,7 @@ def dilate(mask: np.ndarray, radius: int) -> np.ndarray:
 
 
 def depth_camera_sees(points_color: np.ndarray, T_world_cam: np.ndarray, T_color_depth: np.ndarray,
-                      depth_caster, tol_rel: float = 1e-3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                      depth_caster: DepthCaster, tol_rel: float = 1e-3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Whether the depth camera sees each point: ray cast from its centre to the point.
 
     Parameters
@@ -193,7 +197,7 @@ def plain_splat_cracks(z_depth_image: Any, dirs_depth: np.ndarray, color_intrins
     z_depth_image : (H_d, W_d) float
         Analytic z of the depth camera's pixels (metres, 0 = no surface).
     dirs_depth : (H_d * W_d, 3) float64
-        The depth pixels' ray directions with unit z (``DepthCaster._dirs_cam``).
+        The depth pixels' ray directions with unit z (``DepthCaster.dirs_cam``).
     color_intrinsics : Intrinsics
     T_color_depth : (4, 4) float64
     sigma : (H_d, W_d) float, optional
@@ -227,8 +231,7 @@ def plain_splat_cracks(z_depth_image: Any, dirs_depth: np.ndarray, color_intrins
 
 def measured_depth_statistics(z_measured: Any, z_analytic: Any, budget: np.ndarray, *, sees: np.ndarray,
                               band: np.ndarray, dropout_ok: np.ndarray, sigma: np.ndarray | None,
-                              position_slope: np.ndarray | None = None,
-                              cracks: np.ndarray | None = None) -> dict[str, Any]:
+                              cracks: np.ndarray | None = None) -> MeasuredDepthStats:
     """Figures of a measured (aligned or raw) depth image against the ray cast.
 
     Parameters
@@ -236,7 +239,8 @@ def measured_depth_statistics(z_measured: Any, z_analytic: Any, budget: np.ndarr
     z_measured, z_analytic : (H, W) float
         Metres, 0 = no surface.
     budget : (H, W) float64
-        Error budget of a correct image (metres, :func:`pipeline.compare.metrics.depth_budget`).
+        Error budget of a correct image (metres, :func:`pipeline.compare.metrics.depth_budget`, plus the
+        alignment's half-pixel slope allowance for an aligned image).
     sees : (H, W) bool
         Pixels whose analytic surface point the measuring camera sees.
     band : (H, W) bool
@@ -245,15 +249,13 @@ def measured_depth_statistics(z_measured: Any, z_analytic: Any, budget: np.ndarr
         Holes an enabled dropout model explains.
     sigma : (H, W) float64 or None
         Noise standard deviation (metres); None = noiseless: the excess over the budget is used.
-    position_slope : (H, W) float64, optional
-        Added to the budget (the alignment's half-pixel slope allowance).
     cracks : (H, W) bool, optional
         Holes the alignment's plain splat explains (noisy depth without surfels), counted after the
         dropout models.
 
     Returns
     -------
-    dict
+    MeasuredDepthStats
         ``surface_pixels`` (analytic), ``holes``, ``holes_disoccluded``, ``holes_dropout``,
         ``holes_band``, ``holes_splat`` (cracks), ``holes_unexplained`` and ``unexplained_fraction``; ``spurious`` /
         ``spurious_fraction`` (measured sees, analytic does not, band left out); ``count`` of
@@ -264,7 +266,6 @@ def measured_depth_statistics(z_measured: Any, z_analytic: Any, budget: np.ndarr
     zm = np.asarray(z_measured, dtype=np.float64)
     za = np.asarray(z_analytic, dtype=np.float64)
     hit_a, hit_m = za > 0, zm > 0
-    b = budget if position_slope is None else budget + position_slope
     holes = hit_a & ~hit_m
     disoccluded = holes & ~sees
     in_band = holes & sees & band
@@ -276,32 +277,28 @@ def measured_depth_statistics(z_measured: Any, z_analytic: Any, budget: np.ndarr
     n_a = int(hit_a.sum())
     use = hit_a & hit_m & sees & ~band
     dz = zm[use] - za[use]
-    out: dict[str, Any] = {
-        "surface_pixels": n_a, "holes": int(holes.sum()), "holes_disoccluded": int(disoccluded.sum()),
-        "holes_band": int(in_band.sum()), "holes_dropout": int(by_dropout.sum()),
-        "holes_splat": int(by_crack.sum()),
-        "holes_unexplained": int(unexplained.sum()),
-        "unexplained_fraction": float(unexplained.sum() / n_a) if n_a else None,
-        "spurious": int(spurious.sum()), "spurious_fraction": float(spurious.sum() / n_a) if n_a else None,
-        "count": int(dz.size), "median_mm": None, "p99_mm": None,
-        "excess_median_mm": None, "excess_p99_mm": None, "z_median": None, "z_p99": None, "sigma_median_mm": None,
-    }
-    if dz.size == 0:
-        return out
-    out["median_mm"], out["p99_mm"] = (float(x) for x in np.percentile(np.abs(dz), [50, 99]) * MM)
-    if sigma is None:
-        excess = np.maximum(np.abs(dz) - b[use], 0.0)
-        out["excess_median_mm"], out["excess_p99_mm"] = (float(x) for x in np.percentile(excess, [50, 99]) * MM)
-    else:
-        s = np.sqrt(sigma[use] ** 2 + b[use] ** 2)
-        r = dz / s
-        out["z_median"] = float(np.median(r))
-        out["z_p99"] = float(np.percentile(np.abs(r), 99))
-        out["sigma_median_mm"] = float(np.median(sigma[use]) * MM)
-    return out
+    values: dict[str, float] = {}
+    if dz.size:
+        values["median_mm"], values["p99_mm"] = (float(x) for x in np.percentile(np.abs(dz), [50, 99]) * MM)
+        if sigma is None:
+            excess = np.maximum(np.abs(dz) - budget[use], 0.0)
+            values["excess_median_mm"], values["excess_p99_mm"] = (
+                float(x) for x in np.percentile(excess, [50, 99]) * MM)
+        else:
+            r = dz / np.sqrt(sigma[use] ** 2 + budget[use] ** 2)
+            values["z_median"] = float(np.median(r))
+            values["z_p99"] = float(np.percentile(np.abs(r), 99))
+            values["sigma_median_mm"] = float(np.median(sigma[use]) * MM)
+    return MeasuredDepthStats(
+        surface_pixels=n_a, holes=int(holes.sum()), holes_disoccluded=int(disoccluded.sum()),
+        holes_band=int(in_band.sum()), holes_dropout=int(by_dropout.sum()), holes_splat=int(by_crack.sum()),
+        holes_unexplained=int(unexplained.sum()),
+        unexplained_fraction=float(unexplained.sum() / n_a) if n_a else None,
+        spurious=int(spurious.sum()), spurious_fraction=float(spurious.sum() / n_a) if n_a else None,
+        count=int(dz.size), **values)
 
 
-def lateral_band_radius(z_clean: np.ndarray, intrinsics, lateral: Mapping[str, Any]) -> int:
+def lateral_band_radius(z_clean: np.ndarray, intrinsics: Intrinsics, lateral: Mapping[str, Any]) -> int:
     """Pixels of the band in which the lateral model jittered a depth camera image.
 
     The same rule as :func:`pipeline.render.noise.add_lateral_noise` inside ``apply_noise``:

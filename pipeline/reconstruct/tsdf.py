@@ -28,24 +28,26 @@ Extraction
 
 Why numba: each frame touches every voxel of the volume (16.8 M at 256^3, 134 M at 512^3) with a
 projection, a depth lookup and a read-modify-write. Vectorised numpy needs a dozen full-slab
-temporaries per step and manages 0.6 frames/s into 256^3 here (nearest pixel, no colour); the
-compiled loop, parallel over blocks, does it in one pass without temporaries and skips whole blocks
-that see no surface or lie hidden behind it: 31 frames/s, against Open3D's 17 on the same frames
-(benchmarks/bench_tsdf.py).
+temporaries per step and is more than an order of magnitude slower even without colour and with the
+nearest pixel; the compiled loop, parallel over blocks, does it in one pass without temporaries and
+skips whole blocks that see no surface or lie hidden behind it, which makes it faster than Open3D's
+``UniformTSDFVolume`` on the same frames (benchmarks/bench_tsdf.py measures all three).
 """
 from __future__ import annotations
 
 import math
 from functools import lru_cache
+from typing import Any
 
 import numba
 import numpy as np
 import trimesh
+from numpy.typing import ArrayLike
 from skimage.measure import marching_cubes
 
 from pipeline.geometry.camera import Intrinsics
+from pipeline.geometry.conventions import pixel_rays
 
-from .backproject import ray_grid
 from .voxels import check_voxel_size, pack_keys, unpack_keys
 
 __all__ = ["TSDFVolume", "blocks_near_points", "tsdf_bytes_per_voxel", "DEFAULT_TRUNCATION_VOXELS"]
@@ -71,7 +73,7 @@ def _normalized_bounds(intrinsics: Intrinsics) -> np.ndarray:
     Voxels projecting outside are skipped before distortion is applied, which also keeps them off the
     far branch where the radial polynomial folds back into the image.
     """
-    rays = ray_grid(intrinsics)
+    rays = pixel_rays(intrinsics)
     margin_x = 0.5 / intrinsics.fx
     margin_y = 0.5 / intrinsics.fy
     return np.array([np.nanmin(rays[:, 0]) - margin_x, np.nanmax(rays[:, 0]) + margin_x,
@@ -99,6 +101,77 @@ def _lookup_images(depth: np.ndarray, min_depth: float, max_depth: float) -> tup
     inv = code.copy()
     np.divide(np.float32(1), depth, out=inv, where=valid)
     return z, inv
+
+
+@numba.njit(cache=True, fastmath=True, inline="always")
+def _distort_point(x, y, k1, k2, p1, p2, k3, k4, k5, k6):
+    """OpenCV's distortion (Brown-Conrady: rational radial + tangential) of one normalized point.
+
+    The kernel twin of :func:`pipeline.geometry.camera.distort_normalized` (the tests hold them
+    together); zero coefficients pad the 4- and 5-coefficient models. Returns ``(xd, yd)``.
+    """
+    r2 = x * x + y * y
+    g = (1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))) / (1.0 + r2 * (k4 + r2 * (k5 + r2 * k6)))
+    xd = x * g + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
+    yd = y * g + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+    return xd, yd
+
+
+@numba.njit(cache=True, fastmath=True, inline="always")
+def _hidden_by_tiles(X, Y, Z, radius, cam, tile_max, tile_empty, trunc, empty_is_free):
+    """True when every pixel a block can project to has no surface, or one more than ``trunc`` in front.
+
+    The block is the sphere of ``radius`` around ``(X, Y, Z)`` (camera frame, ``Z > radius``, pinhole
+    ``cam = (fx, fy, cx, cy, skew)``); its pixels are a conservative box (+1 pixel for the bilinear
+    neighbours), read through the per-tile depth maxima of :func:`_depth_tiles`.
+    """
+    fx, fy, cx, cy, skew = cam[0], cam[1], cam[2], cam[3], cam[4]
+    zn, zf = Z - radius, Z + radius
+    bx0 = (X - radius) / (zn if X - radius < 0.0 else zf)
+    bx1 = (X + radius) / (zn if X + radius > 0.0 else zf)
+    by0 = (Y - radius) / (zn if Y - radius < 0.0 else zf)
+    by1 = (Y + radius) / (zn if Y + radius > 0.0 else zf)
+    u0 = fx * bx0 + min(skew * by0, skew * by1) + cx - 1.5
+    u1 = fx * bx1 + max(skew * by0, skew * by1) + cx + 1.5
+    v0 = fy * by0 + cy - 1.5
+    v1 = fy * by1 + cy + 1.5
+    tu0 = max(0, int(math.floor(u0)) // _TILE)
+    tu1 = min(tile_max.shape[1] - 1, int(math.floor(u1)) // _TILE)
+    tv0 = max(0, int(math.floor(v0)) // _TILE)
+    tv1 = min(tile_max.shape[0] - 1, int(math.floor(v1)) // _TILE)
+    dmax = 0.0
+    empty = False
+    for a in range(tv0, tv1 + 1):
+        for b in range(tu0, tu1 + 1):
+            dmax = max(dmax, tile_max[a, b])
+            empty = empty or tile_empty[a, b]
+    # nothing there, or all of it hidden behind the surface
+    return not (empty and empty_is_free) and (dmax <= 0.0 or zn > dmax + trunc)
+
+
+@numba.njit(cache=True, fastmath=True, inline="always")
+def _smooth_inverse_depth(inv_depth, u, v, interp_gap):
+    """Bilinear inverse depth at pixel position (u, v) where its 2x2 patch is smooth, else 0.
+
+    Smooth: all four pixels valid (``inv_depth > 0``) and their depths within ``interp_gap``.
+    """
+    height, width = inv_depth.shape
+    u0 = int(math.floor(u))
+    v0 = int(math.floor(v))
+    if u0 < 0 or v0 < 0 or u0 + 1 >= width or v0 + 1 >= height:
+        return 0.0
+    q00 = inv_depth[v0, u0]
+    q01 = inv_depth[v0, u0 + 1]
+    q10 = inv_depth[v0 + 1, u0]
+    q11 = inv_depth[v0 + 1, u0 + 1]
+    qlo = min(min(q00, q01), min(q10, q11))
+    qhi = max(max(q00, q01), max(q10, q11))
+    # depth spread 1/qlo - 1/qhi < gap, without dividing
+    if not (qlo > 0.0 and qhi - qlo < interp_gap * qlo * qhi):
+        return 0.0
+    fu = u - u0
+    fv = v - v0
+    return (q00 * (1.0 - fu) + q01 * fu) * (1.0 - fv) + (q10 * (1.0 - fu) + q11 * fu) * fv
 
 
 @numba.njit(parallel=True, cache=True, fastmath=True, nogil=True)
@@ -143,30 +216,9 @@ def _integrate(tsdf, weight, color, color_weight, blocks, h, R, t, cam, dist, ha
             continue
         if (Y - yhi * Z) * nyh > radius or (ylo * Z - Y) * nyl > radius:
             continue
-        if not has_dist and Z - radius > 1e-6:
-            # The pixels the block's bounding sphere can project to (a conservative box, +1 pixel for
-            # the bilinear neighbours), read through the per-tile depth maxima.
-            zn, zf = Z - radius, Z + radius
-            bx0 = (X - radius) / (zn if X - radius < 0.0 else zf)
-            bx1 = (X + radius) / (zn if X + radius > 0.0 else zf)
-            by0 = (Y - radius) / (zn if Y - radius < 0.0 else zf)
-            by1 = (Y + radius) / (zn if Y + radius > 0.0 else zf)
-            u0 = fx * bx0 + min(skew * by0, skew * by1) + cx - 1.5
-            u1 = fx * bx1 + max(skew * by0, skew * by1) + cx + 1.5
-            v0 = fy * by0 + cy - 1.5
-            v1 = fy * by1 + cy + 1.5
-            tu0 = max(0, int(math.floor(u0)) // _TILE)
-            tu1 = min(tile_max.shape[1] - 1, int(math.floor(u1)) // _TILE)
-            tv0 = max(0, int(math.floor(v0)) // _TILE)
-            tv1 = min(tile_max.shape[0] - 1, int(math.floor(v1)) // _TILE)
-            dmax = 0.0
-            empty = False
-            for a in range(tv0, tv1 + 1):
-                for b in range(tu0, tu1 + 1):
-                    dmax = max(dmax, tile_max[a, b])
-                    empty = empty or tile_empty[a, b]
-            if not (empty and empty_is_free) and (dmax <= 0.0 or zn > dmax + trunc):
-                continue  # nothing there, or all of it hidden behind the surface
+        if not has_dist and Z - radius > 1e-6 and _hidden_by_tiles(X, Y, Z, radius, cam, tile_max, tile_empty,
+                                                                   trunc, empty_is_free):
+            continue
         for i in range(B):
             wx = (blocks[m, 0] * B + i + 0.5) * h
             for j in range(B):
@@ -186,11 +238,8 @@ def _integrate(tsdf, weight, color, color_weight, blocks, h, R, t, cam, dist, ha
                         continue
                     xd = x
                     yd = y
-                    if has_dist:  # OpenCV Brown-Conrady (rational radial + tangential)
-                        r2 = x * x + y * y
-                        g = (1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))) / (1.0 + r2 * (k4 + r2 * (k5 + r2 * k6)))
-                        xd = x * g + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
-                        yd = y * g + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+                    if has_dist:
+                        xd, yd = _distort_point(x, y, k1, k2, p1, p2, k3, k4, k5, k6)
                     u = fx * xd + skew * yd + cx
                     v = fy * yd + cy
                     if u < -0.5 or v < -0.5:
@@ -213,21 +262,9 @@ def _integrate(tsdf, weight, color, color_weight, blocks, h, R, t, cam, dist, ha
                         sdf = _FAR
                     else:
                         if interp_gap > 0.0:
-                            u0 = int(math.floor(u))
-                            v0 = int(math.floor(v))
-                            if u0 >= 0 and v0 >= 0 and u0 + 1 < width and v0 + 1 < height:
-                                q00 = inv_depth[v0, u0]
-                                q01 = inv_depth[v0, u0 + 1]
-                                q10 = inv_depth[v0 + 1, u0]
-                                q11 = inv_depth[v0 + 1, u0 + 1]
-                                qlo = min(min(q00, q01), min(q10, q11))
-                                qhi = max(max(q00, q01), max(q10, q11))
-                                # depth spread 1/qlo - 1/qhi < gap, without dividing
-                                if qlo > 0.0 and qhi - qlo < interp_gap * qlo * qhi:
-                                    fu = u - u0
-                                    fv = v - v0
-                                    qb = (q00 * (1.0 - fu) + q01 * fu) * (1.0 - fv) + (q10 * (1.0 - fu) + q11 * fu) * fv
-                                    dz = 1.0 / qb - Zc
+                            qb = _smooth_inverse_depth(inv_depth, u, v, interp_gap)
+                            if qb > 0.0:
+                                dz = 1.0 / qb - Zc
                         # KinectFusion's signed distance along the ray, not along z.
                         sdf = dz * math.sqrt(1.0 + x * x + y * y)
                         if sdf < -trunc:
@@ -243,8 +280,8 @@ def _integrate(tsdf, weight, color, color_weight, blocks, h, R, t, cam, dist, ha
                         color_weight[m, i, j, k] = min(cw + 1.0, max_weight)
 
 
-def blocks_near_points(points, voxel_size: float, truncation: float, block_size: int = DEFAULT_BLOCK_SIZE,
-                       ) -> np.ndarray:
+def blocks_near_points(points: ArrayLike, voxel_size: float, truncation: float,
+                       block_size: int = DEFAULT_BLOCK_SIZE) -> np.ndarray:
     """Block coordinates of every block with a voxel centre within ``truncation`` of a point.
 
     Parameters
@@ -316,9 +353,9 @@ class TSDFVolume:
         "no measurement", which says nothing about the ray.
     """
 
-    def __init__(self, voxel_size: float, blocks, truncation: float | None = None, *, color: bool = True,
+    def __init__(self, voxel_size: float, blocks: ArrayLike, truncation: float | None = None, *, color: bool = True,
                  max_weight: float = np.inf, block_size: int = DEFAULT_BLOCK_SIZE,
-                 interpolate_depth: bool = True, empty_is_free: bool = False):
+                 interpolate_depth: bool = True, empty_is_free: bool = False) -> None:
         self.voxel_size = check_voxel_size(voxel_size)
         if truncation is None:
             truncation = DEFAULT_TRUNCATION_VOXELS * self.voxel_size
@@ -356,7 +393,7 @@ class TSDFVolume:
 
     # -- construction helpers
     @classmethod
-    def dense(cls, lo, hi, voxel_size: float, **kwargs) -> TSDFVolume:
+    def dense(cls, lo: ArrayLike, hi: ArrayLike, voxel_size: float, **kwargs: Any) -> TSDFVolume:
         """Every block of the box ``[lo, hi]`` (world metres, (3,) each)."""
         h = check_voxel_size(voxel_size)
         B = int(kwargs.get("block_size", DEFAULT_BLOCK_SIZE))
@@ -383,8 +420,8 @@ class TSDFVolume:
         return n + (self.color.nbytes + self.color_weight.nbytes if self.has_color else 0)
 
     # -- integration
-    def integrate(self, depth, intrinsics: Intrinsics, T_world_cam, color=None, *, min_depth: float = 0.0,
-                  max_depth: float = np.inf) -> None:
+    def integrate(self, depth: ArrayLike, intrinsics: Intrinsics, T_world_cam: ArrayLike,
+                  color: ArrayLike | None = None, *, min_depth: float = 0.0, max_depth: float = np.inf) -> None:
         """Fuse one RGB-D frame.
 
         Parameters
@@ -428,8 +465,9 @@ class TSDFVolume:
         if intrinsics.distortion is not None:
             dist[:len(intrinsics.distortion)] = intrinsics.distortion
         gap = 0.5 * self.truncation if self.interpolate_depth else 0.0
+        bounds = _normalized_bounds(intrinsics)
         _integrate(self.tsdf, self.weight, self.color, self.color_weight, self.blocks, self.voxel_size, R, t,
-                   cam, dist, intrinsics.distortion is not None, _normalized_bounds(intrinsics), z, inv, tile_max, tile_empty, rgb,
+                   cam, dist, intrinsics.distortion is not None, bounds, z, inv, tile_max, tile_empty, rgb,
                    use_rgb, self.truncation, zfar, self.max_weight, gap, self.empty_is_free)
         self.frames_integrated += 1
 
@@ -443,7 +481,7 @@ class TSDFVolume:
         ok = (self.keys[pos] == keys) if found else np.zeros(keys.shape, bool)
         return np.where(ok, pos, -1)
 
-    def values_at(self, ijk) -> tuple[np.ndarray, np.ndarray]:
+    def values_at(self, ijk: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """(tsdf, weight) at lattice voxels ``ijk`` (M, 3); unallocated voxels give (1, 0)."""
         ijk = np.asarray(ijk, dtype=np.int64).reshape(-1, 3)
         B = self.block_size
