@@ -48,7 +48,7 @@ def run(out_dir: Path, echo=print) -> SectionResult:
                np.abs(Ry(30.0, degrees=True) - matrix_from_axis_angle([0, 1, 0], 30.0, degrees=True)).max(), 1e-15)
     page.say("Ry's sin sits at [0, 2] = +sin, [2, 0] = -sin (the cyclic order x -> y -> z -> x: z x x = y)")
 
-    intr = small_camera(240, 180, 48.0)
+    intr = small_camera(240, 180)
     toy = toy_mesh()
     poses = [np.eye(3), ours["x"], ours["y"], ours["z"]]
     images = [render_colors([posed(toy, transform_from(R, np.zeros(3)))], intr, [TOY_VIEW])[0] for R in poses]

@@ -62,7 +62,7 @@ def smallest_singular_value(beta: float, h: float = 1e-6) -> float:
 
 
 def _renders(rotations: list[np.ndarray], width: int, height: int) -> list[np.ndarray]:
-    intr = small_camera(width, height, 48.0)
+    intr = small_camera(width, height)
     toy = toy_mesh()
     return [render_colors([posed(toy, transform_from(R, np.zeros(3)))], intr, [TOY_VIEW])[0] for R in rotations]
 

@@ -45,7 +45,7 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     # Linear maps fix the origin; a translation does not: T (0, 0, 0, 1) = (t, 1).
     page.say(f"the origin moves: T (0, 0, 0, 1) = {T @ np.array([0.0, 0.0, 0.0, 1.0])} (so no 3x3 matrix can do it)")
 
-    intr = small_camera()
+    intr = small_camera(fov_x_deg=50.0)
     floor = floor_mesh()
     toy = toy_mesh()
     before, after = render_colors([floor, toy], intr, [TOY_VIEW]) + render_colors([floor, posed(toy, T)], intr,

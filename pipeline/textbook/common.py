@@ -44,6 +44,8 @@ Echo = Callable[[str], None]
 DPI = 100
 MAX_FIGURE_INCHES = (9.0, 6.0)   # figures stay within 900 x 600 px
 
+BACKGROUND = (0.92, 0.93, 0.95, 1.0)   # light grey behind the companion's renders (RGBA)
+
 # A camera that sees the toy (about 1 m across) whole from above-front-right, world +Z up.
 TOY_VIEW = look_at([2.4, -1.8, 1.5], [0.0, 0.0, 0.0])
 
@@ -196,7 +198,7 @@ def arrow3d(ax: Any, origin: ArrayLike, vector: ArrayLike, color: str, label: st
 
 # ----------------------------------------------------------------------------- rendering
 
-def small_camera(width: int = 320, height: int = 240, fov_x_deg: float = 45.0) -> Intrinsics:
+def small_camera(width: int = 320, height: int = 240, fov_x_deg: float = 34.0) -> Intrinsics:
     """A centred pinhole camera for the companion's renders (square pixels)."""
     return Intrinsics.from_fov(width, height, fov_x_deg)
 
@@ -254,7 +256,7 @@ def render_colors(meshes: Sequence[trimesh.Trimesh], intrinsics: Intrinsics,
     from pipeline.render.renderer import Renderer
     from pipeline.scene import Scene
 
-    scene = Scene.from_meshes(list(meshes), intrinsics)
+    scene = Scene.from_meshes(list(meshes), intrinsics, background=BACKGROUND)
     with Renderer(scene, intrinsics) as renderer:
         return [renderer.render(T).color for T in poses]
 
