@@ -28,6 +28,7 @@ from pipeline.textbook.common import (
     TOY_VIEW,
     Page,
     SectionResult,
+    mosaic,
     new_figure,
     posed,
     render_colors,
@@ -110,19 +111,14 @@ def run(out_dir: Path, echo=print) -> SectionResult:
 
     grid = [matrix_from_euler([al, 90.0, ga], "xyz", degrees=True) for al in GRID_DEG for ga in GRID_DEG]
     cells = _renders(grid, 160, 120)
-    fig = new_figure(9.0, 5.2)
-    left, right = fig.subfigures(1, 2, width_ratios=(1.5, 1.0))
-    axes = left.subplots(len(GRID_DEG), len(GRID_DEG), squeeze=False)
-    for k, ax in enumerate(axes.ravel()):
-        ax.imshow(cells[k])
-        ax.set_xticks([])
-        ax.set_yticks([])
-        r, c = divmod(k, len(GRID_DEG))
-        if c == 0:
-            ax.set_ylabel(f"a {GRID_DEG[r]:g}", fontsize=8)
-        if r == 0:
-            ax.set_title(f"g {GRID_DEG[c]:g}", fontsize=8)
-    left.suptitle("beta = 90 deg: each diagonal (same g - a) repeats one image", fontsize=9)
+    fig = new_figure(9.0, 4.6)
+    left, right = fig.subfigures(1, 2, width_ratios=(1.4, 1.0))
+    ax = left.subplots()
+    ax.imshow(mosaic(cells, cols=len(GRID_DEG)))
+    step_x, step_y = 160 + 2, 120 + 2
+    ax.set_xticks([step_x * (k + 0.5) for k in range(len(GRID_DEG))], [f"g {g:g}" for g in GRID_DEG], fontsize=8)
+    ax.set_yticks([step_y * (k + 0.5) for k in range(len(GRID_DEG))], [f"a {a:g}" for a in GRID_DEG], fontsize=8)
+    ax.set_title("beta = 90 deg: each diagonal (same g - a) repeats one image", fontsize=9)
     ax = right.subplots()
     bs = np.linspace(0, 90, 181)
     ax.plot(bs, np.sqrt(1 - np.abs(np.sin(np.radians(bs)))), label="sqrt(1 - |sin beta|)")

@@ -37,7 +37,8 @@ if TYPE_CHECKING:
     from pipeline.scene import Scene
 
 __all__ = ["Check", "SectionResult", "Page", "new_figure", "show_images", "small_camera", "toy_mesh",
-           "floor_mesh", "posed", "render_colors", "render_depths", "default_scene", "TOY_VIEW", "fmt"]
+           "floor_mesh", "posed", "render_colors", "render_depths", "default_scene", "default_view", "arrow3d", "mosaic",
+           "equation_labels", "TOY_VIEW", "fmt"]
 
 Echo = Callable[[str], None]
 
@@ -185,6 +186,20 @@ def show_images(fig: Figure, images: Sequence[NDArray[Any]], titles: Sequence[st
         ax.imshow(image, interpolation="nearest")
         ax.set_title(title, fontsize=fontsize)
     return list(axes)
+
+
+def mosaic(images: Sequence[NDArray[Any]], cols: int, pad: int = 2, fill: int = 255) -> NDArray[np.uint8]:
+    """One (H', W', 3) uint8 image of equal-sized (H, W, 3) images in rows of ``cols``, ``pad`` px apart.
+
+    Many small images drawn as one picture (one matplotlib axis instead of one per image: much faster).
+    """
+    h, w = images[0].shape[:2]
+    rows = -(-len(images) // cols)
+    out = np.full((rows * (h + pad) - pad, cols * (w + pad) - pad, 3), fill, np.uint8)
+    for k, image in enumerate(images):
+        r, c = divmod(k, cols)
+        out[r * (h + pad):r * (h + pad) + h, c * (w + pad):c * (w + pad) + w] = image
+    return out
 
 
 def arrow3d(ax: Any, origin: ArrayLike, vector: ArrayLike, color: str, label: str | None = None,

@@ -1,0 +1,131 @@
+"""Book 3.1.2, distortion (only a heading in the book, errata G3).
+
+Real lenses bend straight lines. OpenCV's Brown-Conrady model acts on normalized coordinates
+(x, y) = (X / Z, Y / Z): x_d = x g(r^2) + 2 p1 x y + p2 (r^2 + 2 x^2), y_d = y g(r^2) + p1 (r^2 + 2 y^2)
++ 2 p2 x y, with g = (1 + k1 r^2 + k2 r^4 + k3 r^6) / (1 + k4 r^2 + k5 r^4 + k6 r^6)
+(docs/CONVENTIONS.md). k1 < 0 is barrel distortion, k1 > 0 pincushion. Undistortion inverts the model
+numerically (camloop: damped Newton to ~1e-15). A rasteriser cannot draw a distorted camera, so
+camloop renders a wider pinhole image and resamples it (``render.lens``).
+The fold: r -> r g(r^2) is one-to-one only up to the radius r_max where its derivative vanishes
+(k1 only: r_max^2 = -1 / (3 k1)); past it the image folds back, and a distorted radius above
+r_d_max = r_max g(r_max^2) has no preimage on the inner branch: camloop returns NaN there.
+camloop: ``camera.project`` / ``unproject`` (with distortion), ``distortion.distort_normalized`` /
+``undistort_normalized``, ``distortion.distortion_fold_radius``, ``distortion.optimal_new_intrinsics``
+(like cv2.getOptimalNewCameraMatrix), ``render.lens.distort_image`` / ``undistort_image``.
+"""
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from pipeline.geometry.camera import Intrinsics, pixel_grid, project_points_cam, unproject
+from pipeline.geometry.distortion import distortion_fold_radius, optimal_new_intrinsics, undistort_normalized
+from pipeline.render.lens import distort_image, undistort_image
+from pipeline.textbook.common import Page, SectionResult, default_scene, default_view, new_figure, show_images
+
+SECTION = "3.1.2"
+TITLE = "Distortion (and the fold)"
+EQUATIONS = ()
+FIGURES = ("3_1_2_distortion.png", "3_1_2_fold.png")
+W, H = 320, 240
+
+
+def grid_image(width: int, height: int, step: int = 20) -> np.ndarray:
+    """(H, W, 3) uint8: black lines every ``step`` px on white, a smooth test pattern for resampling."""
+    image = np.full((height, width, 3), 255, np.uint8)
+    image[::step] = 0
+    image[:, ::step] = 0
+    return cv2.GaussianBlur(image, (3, 3), 0.8)
+
+
+def run(out_dir: Path, echo=print) -> SectionResult:
+    page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
+    pinhole = Intrinsics.from_fov(W, H, 70.0)
+    barrel = dataclasses.replace(pinhole, distortion=(-0.25, 0.05, 0.001, -0.0005, 0.0))
+    cushion = dataclasses.replace(pinhole, distortion=(0.2, 0.0, 0.0, 0.0, 0.0))
+    dist = np.array(barrel.distortion)
+    rng = np.random.default_rng(312)
+    pts = rng.uniform([-0.6, -0.45, 1.0], [0.6, 0.45, 1.0], size=(400, 3)) * rng.uniform(1, 4, (400, 1))
+    uv, _ = project_points_cam(pts, barrel)
+    uv_cv, _ = cv2.projectPoints(pts, np.zeros(3), np.zeros(3), barrel.K, dist)
+    page.check("forward model: project vs cv2.projectPoints (px)", np.abs(uv - uv_cv.reshape(-1, 2)).max(), 1e-9)
+    back = unproject(uv, pts[:, 2], barrel)
+    page.check("unproject(project(P)) == P (m)", np.abs(back - pts).max(), 1e-12)
+    uv_und = cv2.undistortPointsIter(uv.reshape(-1, 1, 2), barrel.K, dist, None, barrel.K,
+                                     (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 200, 1e-15)).reshape(-1, 2)
+    ours = pts[:, :2] / pts[:, 2:] * [pinhole.fx, pinhole.fy] + [pinhole.cx, pinhole.cy]
+    page.check("undistortion vs cv2.undistortPointsIter (200 iterations) (px)", np.abs(uv_und - ours).max(), 1e-6)
+
+    grid = grid_image(W, H)
+    curved = distort_image(grid, barrel)
+    pincushion = distort_image(grid, cushion)
+    straight, _ = undistort_image(curved, barrel, pinhole)
+    inner = np.zeros((H, W), bool)
+    inner[40:-40, 50:-50] = True
+    err = np.abs(straight.astype(float) - grid.astype(float))[inner].mean()
+    page.check("grid distorted then undistorted: mean |difference| in the centre (grey levels)", err, 8.0)
+    map_x, map_y = cv2.initUndistortRectifyMap(barrel.K, dist, None, pinhole.K, (W, H), cv2.CV_32FC1)
+    theirs = cv2.remap(curved, map_x, map_y, cv2.INTER_LINEAR)
+    valid = (theirs > 0).all(axis=2) & (straight > 0).all(axis=2)
+    page.check("undistort_image vs cv2.initUndistortRectifyMap + remap: mean |difference| (grey levels)",
+               np.abs(theirs.astype(float) - straight.astype(float))[valid].mean(), 1.0)
+    for alpha in (0.0, 1.0):
+        new = optimal_new_intrinsics(barrel, alpha)
+        K_cv, _ = cv2.getOptimalNewCameraMatrix(barrel.K, dist, (W, H), alpha, (W, H))
+        page.say(f"alpha = {alpha:g}: optimal_new_intrinsics fx {new.fx:.3f}, cx {new.cx:.3f}; "
+                 f"OpenCV fx {K_cv[0, 0]:.3f}, cx {K_cv[0, 2]:.3f}")
+        page.check(f"optimal_new_intrinsics vs cv2.getOptimalNewCameraMatrix, alpha = {alpha:g} (px)",
+                   np.abs(new.K - K_cv).max(), 0.5)
+
+    # The fold: k1 = -0.6 only, fx = fy = 200, 640 x 480, centred.
+    fold = Intrinsics(640, 480, 200.0, 200.0, 319.5, 239.5, distortion=(-0.6, 0.0, 0.0, 0.0))
+    r_max, rd_max = distortion_fold_radius(fold.distortion)
+    page.say(f"k1 = -0.6: r_max = {r_max:.6f} (closed form 1 / sqrt(1.8) = {1 / np.sqrt(1.8):.6f}), "
+             f"r_d_max = {rd_max:.6f}")
+    page.check("fold radius vs the closed form r_max^2 = -1 / (3 k1)", abs(r_max - 1 / np.sqrt(1.8)), 1e-9)
+    uv_all = pixel_grid(640, 480)
+    r_d = np.hypot((uv_all[:, 0] - fold.cx) / fold.fx, (uv_all[:, 1] - fold.cy) / fold.fy)
+    beyond = r_d > rd_max
+    rays = unproject(uv_all, np.ones(len(uv_all)), fold)
+    nan = np.isnan(rays).any(axis=1)
+    page.say(f"640 x 480: {beyond.sum():,} pixels lie beyond r_d_max; unproject gives NaN for {nan.sum():,}")
+    page.check("NaN exactly beyond the fold (pixels that differ)", float(np.sum(nan != beyond)), 0.0)
+    re_uv, _ = project_points_cam(rays[~nan], fold)
+    page.check("every other pixel's ray re-projects onto it (px)", np.abs(re_uv - uv_all[~nan]).max(), 1e-9)
+    page.check("undistort_normalized is NaN past r_d_max", float(np.isfinite(
+        undistort_normalized(np.array([[rd_max * 1.01, 0.0]]), fold.distortion)).sum()), 0.0)
+
+    scene = default_scene()
+    from pipeline.render.renderer import Renderer
+
+    with Renderer(scene, pinhole) as renderer:
+        photo = renderer.render(default_view()).color
+    photo_barrel = distort_image(photo, barrel)
+    tight, K0 = undistort_image(photo_barrel, barrel, optimal_new_intrinsics(barrel, 0.0))
+    loose, K1 = undistort_image(photo_barrel, barrel, optimal_new_intrinsics(barrel, 1.0))
+    fig = new_figure(9.0, 4.6)
+    show_images(fig, [curved, pincushion, straight, photo_barrel, tight, loose],
+                ["grid, barrel (k1 = -0.25)", "grid, pincushion (k1 = +0.2)", "barrel grid undistorted",
+                 "render, barrel", f"undistorted, alpha = 0 (fx {K0.fx:.0f})", f"undistorted, alpha = 1 (fx {K1.fx:.0f})"],
+                cols=3)
+    page.figure(fig, FIGURES[0])
+
+    fig = new_figure(9.0, 3.6)
+    ax1, ax2 = fig.subplots(1, 2)
+    r = np.linspace(0, 1.3, 300)
+    ax1.plot(r, r * (1 - 0.6 * r * r), label="r_d = r (1 + k1 r^2), k1 = -0.6")
+    ax1.axvline(r_max, color="tab:red", ls="--", lw=1)
+    ax1.axhline(rd_max, color="tab:red", ls=":", lw=1)
+    ax1.plot(r_max, rd_max, "o", color="tab:red")
+    ax1.text(r_max + 0.03, rd_max + 0.02, f"r_max {r_max:.3f}, r_d_max {rd_max:.4f}", fontsize=8)
+    ax1.set(xlabel="undistorted radius r", ylabel="distorted radius r_d", title="the radial map folds at r_max")
+    ax1.legend(fontsize=8, loc="lower left")
+    ax1.grid(alpha=0.3)
+    ax2.imshow(nan.reshape(480, 640), cmap="gray_r")
+    ax2.contour(r_d.reshape(480, 640), levels=[rd_max], colors="tab:red", linewidths=1)
+    ax2.set(title=f"unproject NaN (black): {nan.sum():,} of 307,200 px", xticks=[], yticks=[])
+    page.figure(fig, FIGURES[1])
+    return page.done()
