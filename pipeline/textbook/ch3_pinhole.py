@@ -97,19 +97,23 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     with Renderer(scene, intr) as renderer:
         frame = renderer.render(T_world_cam)
     ball = next(m for m in scene.meshes if m.name == "ball").world_mesh()
-    ball_uv, ball_z = project(np.asarray(ball.vertices), T_cam_world, intr)
-    inside = (np.abs(ball_uv[:, 0] - intr.cx) < intr.width / 2 - 1) & (np.abs(ball_uv[:, 1] - intr.cy) < intr.height / 2 - 1)
-    ball_uv, ball_z = ball_uv[inside], ball_z[inside]
-    cols, rows = np.round(ball_uv).astype(int).T
-    seen = frame.depth[rows, cols]
-    front = ball_z <= seen + 0.005                            # the near half of the ball
-    page.check("visible ball vertices: |rendered depth - projected z| at their pixel (m), p95",
-               np.percentile(np.abs(seen[front] - ball_z[front]), 95), 0.01)
+    vertices = np.asarray(ball.vertices)
+    # Vertices whose surface faces the camera (no silhouette, no far side): their pixel shows them.
+    to_camera = T_world_cam[:3, 3] - vertices
+    to_camera /= np.linalg.norm(to_camera, axis=1, keepdims=True)
+    facing = np.sum(np.asarray(ball.vertex_normals) * to_camera, axis=1) > 0.5
+    ball_uv, ball_z = project(vertices[facing], T_cam_world, intr)
+    # The rendered depth read at each projected (sub-pixel) position, bilinearly.
+    at = cv2.remap(frame.depth, ball_uv[:, :1].astype(np.float32), ball_uv[:, 1:].astype(np.float32), cv2.INTER_LINEAR)
+    dz = np.abs(at[:, 0] - ball_z)
+    page.say(f"{facing.sum()} ball vertices facing the camera: rendered depth at their projection - projected z: "
+             f"median {np.median(dz) * 1000:.3f} mm, max {dz.max() * 1000:.3f} mm")
+    page.check("facing ball vertices: max |rendered depth - projected z| (m)", dz.max(), 0.005)
 
     fig = new_figure(8.0, 6.0)
     ax = fig.subplots()
     ax.imshow(frame.color)
-    ax.plot(ball_uv[front, 0], ball_uv[front, 1], ".", ms=2, color="yellow", label="ball vertices, project()")
+    ax.plot(ball_uv[:, 0], ball_uv[:, 1], ".", ms=1.5, color="yellow", label="ball vertices facing the camera, project()")
     ax.plot(uv[:, 0], uv[:, 1], "+", ms=4, color="cyan", alpha=0.6, label="random points, K [R | t]")
     ax.set(xlim=(-0.5, intr.width - 0.5), ylim=(intr.height - 0.5, -0.5), title="camloop render with projected points")
     ax.legend(fontsize=8, loc="lower right")

@@ -38,7 +38,7 @@ if TYPE_CHECKING:
 
 __all__ = ["Check", "SectionResult", "Page", "new_figure", "show_images", "small_camera", "toy_mesh",
            "floor_mesh", "posed", "render_colors", "render_depths", "default_scene", "default_view", "arrow3d", "mosaic",
-           "equation_labels", "TOY_VIEW", "fmt"]
+           "equation_labels", "TOY_VIEW", "BACKGROUND", "fmt", "TABLE_BOX", "table_views", "render_frames", "in_box"]
 
 Echo = Callable[[str], None]
 
@@ -297,3 +297,30 @@ def default_scene() -> Scene:
 def default_view() -> NDArray[np.float64]:
     """The default scene's first keyframe pose ``T_world_cam`` (the table, the ball, the vase)."""
     return look_at([-1.9, -1.5, 1.5], [0.3, 0.2, 0.8])
+
+
+# The table of the default room and what stands on it (world metres): chapter 4's region of interest.
+TABLE_BOX = (np.array([-0.6, -0.45, 0.03]), np.array([1.2, 0.95, 1.3]))
+
+
+def table_views(n: int = 4) -> NDArray[np.float64]:
+    """(n, 4, 4) poses ``T_world_cam`` on an arc in front of the default room's table, looking at it."""
+    target = np.array([0.3, 0.25, 0.75])
+    phis = np.radians(np.linspace(215.0, 325.0, n))
+    eyes = target + np.stack([2.0 * np.cos(phis), 2.0 * np.sin(phis), np.full(n, 0.8)], axis=1)
+    return np.stack([look_at(eye, target) for eye in eyes])
+
+
+def render_frames(scene: Scene, intrinsics: Intrinsics, poses: NDArray[np.float64]
+                  ) -> tuple[NDArray[np.float32], NDArray[np.uint8]]:
+    """((F, H, W) float32 depth, (F, H, W, 3) uint8 colour) of ``scene`` from each pose, one renderer."""
+    from pipeline.render.renderer import Renderer
+
+    with Renderer(scene, intrinsics) as renderer:
+        frames = [renderer.render(T) for T in poses]
+    return np.stack([f.depth for f in frames]), np.stack([f.color for f in frames])
+
+
+def in_box(points: NDArray[np.float64], box: tuple[NDArray[np.float64], NDArray[np.float64]]) -> NDArray[np.bool_]:
+    """(N,) bool: the points (N, 3) inside the axis-aligned ``box`` (lo, hi)."""
+    return np.all((points >= box[0]) & (points <= box[1]), axis=1)

@@ -8,7 +8,7 @@ answer writes I^-1 R I, a false step, errata E18). About the centre C: M = T(C) 
 coordinates at pixel centres, so the centre is C = ((W - 1) / 2, (H - 1) / 2) (differences.md 3),
 which makes a 90 deg turn of a square image exact. It is also the picture of a camera rolled by
 theta about its optical axis (fx = fy, centred principal point).
-camloop: ``camera.image_rotation_matrix(width, height, angle_deg)`` (the top two rows of M; the same
+camloop: ``geometry.image.image_rotation_matrix(width, height, angle_deg)`` (the top two rows of M; the same
 matrix as ``cv2.getRotationMatrix2D``), applied with ``cv2.warpAffine``.
 """
 from __future__ import annotations
@@ -18,7 +18,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from pipeline.geometry.camera import Intrinsics, image_rotation_matrix, look_at, project
+from pipeline.geometry.camera import Intrinsics, look_at, project
+from pipeline.geometry.image import image_rotation_matrix
 from pipeline.geometry.rotations import Rz
 from pipeline.geometry.transforms import compose, invert_transform, transform_from
 from pipeline.textbook.common import Page, SectionResult, default_scene, new_figure, show_images
@@ -68,7 +69,7 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     with Renderer(scene, intr) as renderer:
         frame, frame_rolled = renderer.render(T_world_cam), renderer.render(rolled)
     warped = cv2.warpAffine(frame.color, M, (W, H), flags=cv2.INTER_LINEAR)
-    depth_warp = cv2.warpAffine(frame.depth, M, (W, H), flags=cv2.INTER_NEAREST)
+    depth_warp = cv2.warpAffine(frame.depth, M, (W, H), flags=cv2.INTER_LINEAR)
     both = (depth_warp > 0) & (frame_rolled.depth > 0)
     dz = np.abs(depth_warp[both] - frame_rolled.depth[both])
     page.say(f"rendered: warped depth vs the rolled camera's depth, median |dz| {np.median(dz) * 1000:.3f} mm "
