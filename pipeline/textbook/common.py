@@ -37,8 +37,9 @@ if TYPE_CHECKING:
     from pipeline.scene import Scene
 
 __all__ = ["Check", "SectionResult", "Page", "new_figure", "show_images", "small_camera", "toy_mesh",
-           "floor_mesh", "posed", "render_colors", "render_depths", "default_scene", "default_view", "arrow3d", "mosaic",
-           "equation_labels", "TOY_VIEW", "BACKGROUND", "fmt", "TABLE_BOX", "table_views", "render_frames", "in_box"]
+           "floor_mesh", "posed", "render_colors", "render_depths", "default_scene", "default_view", "arrow3d",
+           "equation_labels", "TOY_VIEW", "BACKGROUND", "fmt", "TABLE_BOX", "table_views", "render_frames", "in_box",
+           "area_resize_depth", "resize_shifts", "mosaic"]
 
 Echo = Callable[[str], None]
 
@@ -324,3 +325,43 @@ def render_frames(scene: Scene, intrinsics: Intrinsics, poses: NDArray[np.float6
 def in_box(points: NDArray[np.float64], box: tuple[NDArray[np.float64], NDArray[np.float64]]) -> NDArray[np.bool_]:
     """(N,) bool: the points (N, 3) inside the axis-aligned ``box`` (lo, hi)."""
     return np.all((points >= box[0]) & (points <= box[1]), axis=1)
+
+
+def area_resize_depth(depth: NDArray[Any], width: int, height: int) -> NDArray[np.float64]:
+    """Depth reduced by area averaging of 1/z (exact on planes: 1/z is affine in the pixels there);
+    0 where any source pixel under an output pixel is empty."""
+    import cv2
+
+    inv = np.where(depth > 0, 1.0 / np.where(depth > 0, depth, 1.0), 0.0)
+    inv_small = cv2.resize(inv, (width, height), interpolation=cv2.INTER_AREA)
+    cover = cv2.resize((depth > 0).astype(np.float64), (width, height), interpolation=cv2.INTER_AREA)
+    ok = cover > 1 - 1e-9
+    return np.where(ok, 1.0 / np.where(ok, inv_small, 1.0), 0.0)
+
+
+@functools.cache
+def resize_shifts(scale: float) -> dict[str, tuple[float, float]]:
+    """Measured image shift (du, dv) in px of renders with the book's and camloop's resized K'.
+
+    The default room from :func:`default_view` at 640 x 480, reduced by ``scale`` with
+    :func:`area_resize_depth`, against direct renders at the small size with each K'
+    (``"book"``: every parameter times s; ``"camloop"``: ``Intrinsics.resized``), fitted by
+    ``compare.metrics.estimate_image_shift``. Cached: exercise 3.3 #3, the errata and the
+    differences page share one measurement per scale.
+    """
+    from pipeline.compare.metrics import estimate_image_shift
+    from pipeline.render.renderer import Renderer
+
+    scene = default_scene()
+    hi, T = scene.camera, default_view()
+    w, h = round(hi.width * scale), round(hi.height * scale)
+    cameras = {"book": Intrinsics(w, h, scale * hi.fx, scale * hi.fy, scale * hi.cx, scale * hi.cy),
+               "camloop": hi.resized(w, h)}
+    with Renderer(scene, hi) as renderer:
+        reduced = area_resize_depth(renderer.render_depth(T).astype(np.float64), w, h)
+    out = {}
+    for name, K in cameras.items():
+        with Renderer(scene, K) as renderer:
+            shift = estimate_image_shift(reduced, renderer.render_depth(T).astype(np.float64)).displacement
+        out[name] = (float(shift[0]), float(shift[1]))
+    return out

@@ -14,28 +14,16 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import cv2
 import numpy as np
 
-from pipeline.compare.metrics import estimate_image_shift
 from pipeline.geometry.camera import Intrinsics
-from pipeline.textbook.common import Page, SectionResult, default_scene, default_view, new_figure
+from pipeline.textbook.common import Page, SectionResult, default_scene, default_view, new_figure, resize_shifts
 
 SECTION = "3.3.3"
 TITLE = "Exercise 3.3 #3: resizing and cropping change the intrinsics"
 EQUATIONS = ("3.3",)
 FIGURES = ("3_3_3_resize.png",)
 SCALES = (0.25, 0.5, 0.75)
-
-
-def area_resize_depth(depth: np.ndarray, width: int, height: int) -> np.ndarray:
-    """Depth reduced by area averaging of 1/z (exact on planes); 0 where any source pixel is empty."""
-    inv = np.where(depth > 0, 1.0 / np.where(depth > 0, depth, 1.0), 0.0)
-    full = (depth > 0).astype(np.float64)
-    inv_small = cv2.resize(inv, (width, height), interpolation=cv2.INTER_AREA)
-    cover = cv2.resize(full, (width, height), interpolation=cv2.INTER_AREA)
-    ok = cover > 1 - 1e-9
-    return np.where(ok, 1.0 / np.where(ok, inv_small, 1.0), 0.0)
 
 
 def run(out_dir: Path, echo=print) -> SectionResult:
@@ -45,8 +33,6 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     scene = default_scene()
     hi = scene.camera
     T = default_view()
-    with Renderer(scene, hi) as renderer:
-        z_hi = renderer.render_depth(T).astype(np.float64)
     measured = {"book": [], "camloop": []}
     for s in SCALES:
         w, h = round(hi.width * s), round(hi.height * s)
@@ -55,11 +41,9 @@ def run(out_dir: Path, echo=print) -> SectionResult:
         page.check(f"s = {s:g}: resized's cx' == s (cx + 0.5) - 0.5", abs(ours.cx - (s * (hi.cx + 0.5) - 0.5)), 1e-12)
         page.check(f"s = {s:g}: the book's rule is off by 0.5 (1 - s) px", abs(abs(book.cx - ours.cx) - 0.5 * (1 - s)),
                    1e-12)
-        reduced = area_resize_depth(z_hi, w, h)
+        shifts = resize_shifts(s)
         for name, K in (("book", book), ("camloop", ours)):
-            with Renderer(scene, K) as renderer:
-                z_lo = renderer.render_depth(T).astype(np.float64)
-            shift = estimate_image_shift(reduced, z_lo).displacement
+            shift = np.array(shifts[name])
             measured[name].append(shift)
             page.say(f"s = {s:g}, {name} K' (cx' = {K.cx:g}): rendered image shifted by ({shift[0]:.4f}, {shift[1]:.4f}) px")
         page.check(f"s = {s:g}: camloop's K' renders in place (max |shift|, px)", np.abs(measured["camloop"][-1]).max(),
