@@ -8,6 +8,7 @@ differences; without it every section runs and DIR/index.md (the gallery) is wri
 Guide: docs/textbook/README.md.
 Exit code: 0 every check passed; 70 a check failed (a bug in camloop); 2 bad input.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -15,16 +16,26 @@ import sys
 from pathlib import Path
 
 DEFAULT_OUT = Path("outputs") / "textbook"
-EXIT_CHECK_FAILED = 70   # EX_SOFTWARE: 1 is compare's "disagrees", 2 a refused input
+EXIT_CHECK_FAILED = 70  # EX_SOFTWARE: 1 is compare's "disagrees", 2 a refused input
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    parser = sub.add_parser("textbook", help="the textbook companion: formulas, checks and figures",
-                            description=__doc__)
-    parser.add_argument("section", nargs="?", default=None, metavar="SECTION",
-                        help="section to run, e.g. 2.2.4.1, 2.4 or A.1 (default: all, and DIR/index.md)")
-    parser.add_argument("--out", default=str(DEFAULT_OUT), metavar="DIR",
-                        help=f"folder for the figures (default: {DEFAULT_OUT} in the current folder)")
+    parser = sub.add_parser(
+        "textbook", help="the textbook companion: formulas, checks and figures", description=__doc__
+    )
+    parser.add_argument(
+        "section",
+        nargs="?",
+        default=None,
+        metavar="SECTION",
+        help="section to run, e.g. 2.2.4.1, 2.4 or A.1 (default: all, and DIR/index.md)",
+    )
+    parser.add_argument(
+        "--out",
+        default=str(DEFAULT_OUT),
+        metavar="DIR",
+        help=f"folder for the figures (default: {DEFAULT_OUT} in the current folder)",
+    )
     parser.add_argument("--list", action="store_true", help="list the sections and exit")
     parser.set_defaults(func=run)
 
@@ -61,10 +72,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"FAIL {section}: {check.line()}", file=sys.stderr)
     if failed:
         n = len(failed)
-        print(f"camloop textbook: {n} check{'s' if n != 1 else ''} failed; this is a bug in camloop, please report it",
-              file=sys.stderr)
+        print(
+            f"camloop textbook: {n} check{'s' if n != 1 else ''} failed; this is a bug in camloop, please report it",
+            file=sys.stderr,
+        )
         return EXIT_CHECK_FAILED
     total = sum(len(r.checks) for r in results)
-    print(f"camloop textbook: {len(results)} sections, {total} checks passed, figures in {out_dir}",
-          file=sys.stderr)
+    print(f"camloop textbook: {len(results)} sections, {total} checks passed, figures in {out_dir}", file=sys.stderr)
     return 0

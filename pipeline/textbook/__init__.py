@@ -8,6 +8,7 @@ small module per section, in the book's order (:data:`MODULES`); each defines ``
 Exercises get their own numbers: exercise 2.4 #4 is section ``2.4.4``, 3.3 #2 is ``3.3.2``; the
 book has no subsections there, so the numbers cannot clash.
 """
+
 from __future__ import annotations
 
 import importlib
@@ -21,17 +22,47 @@ from pipeline.textbook.common import SectionResult
 __all__ = ["MODULES", "sections", "select", "run_section", "SectionResult"]
 
 MODULES = (
-    "ch1_products", "ch1_coordinates", "ch1_frames", "ch1_matmul", "ch1_bases",
-    "ch2_translation", "ch2_rotation2d", "ch2_axis_rotations", "ch2_axis_angle", "ch2_euler",
-    "ch2_quaternions", "ch2_interpolation", "ch2_double_cover", "ch2_conversions", "ch2_composition",
+    "ch1_products",
+    "ch1_coordinates",
+    "ch1_frames",
+    "ch1_matmul",
+    "ch1_bases",
+    "ch2_translation",
+    "ch2_rotation2d",
+    "ch2_axis_rotations",
+    "ch2_axis_angle",
+    "ch2_euler",
+    "ch2_quaternions",
+    "ch2_interpolation",
+    "ch2_double_cover",
+    "ch2_conversions",
+    "ch2_composition",
     "ch2_similarity",
-    "ex2_4_1", "ex2_4_2", "ex2_4_3", "ex2_4_4", "ex2_4_5", "ex2_4_6",
-    "ch3_pinhole", "ch3_aperture", "ch3_distortion", "ch3_rgbd", "ch3_alignment",
-    "ex3_3_1", "ex3_3_2", "ex3_3_3",
-    "ch4_point_cloud", "ch4_voxels", "ch4_mesh",
-    "appa_norms", "appa_dof", "appa_blocks",
-    "appb_rodrigues", "appb_quaternions", "appb_slerp",
-    "errata", "differences",
+    "ex2_4_1",
+    "ex2_4_2",
+    "ex2_4_3",
+    "ex2_4_4",
+    "ex2_4_5",
+    "ex2_4_6",
+    "ch3_pinhole",
+    "ch3_aperture",
+    "ch3_distortion",
+    "ch3_rgbd",
+    "ch3_alignment",
+    "ex3_3_1",
+    "ex3_3_2",
+    "ex3_3_3",
+    "ch4_point_cloud",
+    "ch4_voxels",
+    "ch4_mesh",
+    "appa_norms",
+    "appa_dof",
+    "appa_blocks",
+    "appb_rodrigues",
+    "appb_quaternions",
+    "appb_slerp",
+    "errata",
+    "differences",
 )
 """Section modules of this package, in the book's order (errata and differences last)."""
 
@@ -56,8 +87,9 @@ def select(prefix: str | None) -> list[str]:
     key = prefix.strip()
     chosen = [n for n in numbers if n.lower() == key.lower() or n.lower().startswith(key.lower() + ".")]
     if not chosen:
-        raise CamloopError(f"no section {prefix!r}; sections are {', '.join(numbers)} (see camloop textbook --list)",
-                           field="SECTION")
+        raise CamloopError(
+            f"no section {prefix!r}; sections are {', '.join(numbers)} (see camloop textbook --list)", field="SECTION"
+        )
     return chosen
 
 

@@ -5,6 +5,7 @@
 inverse of a rigid transform, [[R^T, -R^T t], [0, 1]] (eq. 3.6).
 camloop: ``transforms.invert_transform`` (that formula), ``invert_sim3``.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -35,16 +36,20 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     R = Rotation.random(random_state=14).as_matrix()
     t = rng.normal(size=3)
     T = transform_from(R, t)
-    page.check("invert_transform == [[R^T, -R^T t], [0, 1]]",
-               np.abs(invert_transform(T) - transform_from(R.T, -R.T @ t)).max(), 1e-15)
+    page.check(
+        "invert_transform == [[R^T, -R^T t], [0, 1]]",
+        np.abs(invert_transform(T) - transform_from(R.T, -R.T @ t)).max(),
+        1e-15,
+    )
     page.check("invert_transform vs np.linalg.inv", np.abs(invert_transform(T) - np.linalg.inv(T)).max(), 1e-14)
     S = sim3_from(R, t, 2.5)
     page.check("invert_sim3 vs np.linalg.inv", np.abs(invert_sim3(S) - np.linalg.inv(S)).max(), 1e-14)
 
     fig = new_figure(8.0, 3.0)
     axes = fig.subplots(1, 3)
-    for ax, M, name in zip(axes, (upper, upper_inv, upper @ upper_inv), ("M = [[A, C], [0, B]]", "M^-1 by blocks",
-                                                                        "M M^-1")):
+    for ax, M, name in zip(
+        axes, (upper, upper_inv, upper @ upper_inv), ("M = [[A, C], [0, B]]", "M^-1 by blocks", "M M^-1")
+    ):
         ax.imshow(M, cmap="coolwarm", vmin=-3, vmax=3)
         ax.axhline(2.5, color="k", lw=1)
         ax.axvline(2.5, color="k", lw=1)

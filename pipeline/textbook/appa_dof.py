@@ -8,6 +8,7 @@ constraint V'^T B V = 0 (9 - 1 - 1 = 7; the book's count is right, its argument 
 types carry the same counts: a rotation 3 (rotation vector), a unit quaternion 4 - 1, SE(3) 6,
 Sim(3) 7, pinhole K 4 (5 with skew), distortion 4, 5 or 8.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -52,14 +53,20 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     # 4: B 3x3 of rank 2 (det B = 0) with V'^T B V = 0 for fixed V', V.
     Vp, Vv = rng.normal(size=(2, 3))
     X, Y = rng.normal(size=(2, 3, 2))
-    a, b = Vp @ X, Y.T @ Vv                       # V'^T B V = a . b for B = X Y^T
-    Y[:, 0] += (-a[1] * b[1] / a[0] - b[0]) * Vv / (Vv @ Vv)   # makes a . b = 0; B keeps rank 2
+    a, b = Vp @ X, Y.T @ Vv  # V'^T B V = a . b for B = X Y^T
+    Y[:, 0] += (-a[1] * b[1] / a[0] - b[0]) * Vv / (Vv @ Vv)  # makes a . b = 0; B keeps rank 2
     B = X @ Y.T
     n4 = dof(9, lambda b: np.array([np.linalg.det(b.reshape(3, 3)), Vp @ b.reshape(3, 3) @ Vv]), B.reshape(-1))
-    page.say(f"dof: 2D rotation {n1}; 2x2 with fixed det {n2}; 10 samples with a known mean {n3}; "
-             f"the rank-2 B with V'^T B V = 0: {n4}")
-    for got, want, name in ((n1, 1, "2D rotation"), (n2, 3, "2x2 with fixed determinant"), (n3, 9, "10 samples, mean known"),
-                            (n4, 7, "rank-2 B with V'^T B V = 0")):
+    page.say(
+        f"dof: 2D rotation {n1}; 2x2 with fixed det {n2}; 10 samples with a known mean {n3}; "
+        f"the rank-2 B with V'^T B V = 0: {n4}"
+    )
+    for got, want, name in (
+        (n1, 1, "2D rotation"),
+        (n2, 3, "2x2 with fixed determinant"),
+        (n3, 9, "10 samples, mean known"),
+        (n4, 7, "rank-2 B with V'^T B V = 0"),
+    ):
         page.check(f"{name}: dof == {want}", abs(got - want), 0)
     q = np.array([0.5, 0.5, 0.5, 0.5])
     page.check("unit quaternion: 4 - 1 = 3", abs(dof(4, lambda x: np.array([x @ x - 1]), q) - 3), 0)

@@ -8,6 +8,7 @@ p v p*: the half angle acts twice on v_perp and cancels on v_par. Back from a un
 theta / 2 = arccos(a), n = b / sin(arccos(a)).
 camloop: ``quaternions.quaternion_multiply``, ``quaternion_rotate``, ``axis_angle_from_quaternion``.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -46,24 +47,37 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     theta = 1.1
     q = np.concatenate([[np.cos(theta)], np.sin(theta) * n])
     turned = np.cos(theta) * v_perp + np.sin(theta) * np.cross(n, v_perp)
-    page.check("Theorem B.1: q v_perp == [0, cos theta v_perp + sin theta n x v_perp]",
-               np.abs(mul(q, pure(v_perp)) - pure(turned)).max(), 1e-15)
+    page.check(
+        "Theorem B.1: q v_perp == [0, cos theta v_perp + sin theta n x v_perp]",
+        np.abs(mul(q, pure(v_perp)) - pure(turned)).max(),
+        1e-15,
+    )
     alpha, beta = rng.normal(size=2)
     g = np.concatenate([[alpha], beta * n])
     page.check("Theorem B.2: q v_par == v_par q", np.abs(mul(g, pure(v_par)) - mul(pure(v_par), g)).max(), 1e-15)
-    page.check("Theorem B.2: q v_perp == v_perp q*",
-               np.abs(mul(g, pure(v_perp)) - mul(pure(v_perp), quaternion_conjugate(g))).max(), 1e-15)
+    page.check(
+        "Theorem B.2: q v_perp == v_perp q*",
+        np.abs(mul(g, pure(v_perp)) - mul(pure(v_perp), quaternion_conjugate(g))).max(),
+        1e-15,
+    )
     p = quaternion_from_axis_angle(n, theta)
     page.check("q = p p (the half angle twice)", np.abs(mul(p, p) - q).max(), 1e-15)
-    page.check("p v p* == v_par + q v_perp", np.abs(quaternion_rotate(p, v) - (v_par + mul(q, pure(v_perp))[1:])).max(),
-               1e-15)
+    page.check(
+        "p v p* == v_par + q v_perp", np.abs(quaternion_rotate(p, v) - (v_par + mul(q, pure(v_perp))[1:])).max(), 1e-15
+    )
     axis, angle = axis_angle_from_quaternion(p)
     by_hand_angle = 2 * np.arccos(p[0])
     by_hand_axis = p[1:] / np.sin(np.arccos(p[0]))
-    page.check("theta / 2 = arccos(a), n = b / sin(arccos a) vs axis_angle_from_quaternion",
-               max(abs(by_hand_angle - angle), np.abs(by_hand_axis - axis).max()), 1e-15)
-    page.check("... vs scipy as_rotvec", np.abs(by_hand_angle * by_hand_axis
-                                                - Rotation.from_quat(p[[1, 2, 3, 0]]).as_rotvec()).max(), 1e-15)
+    page.check(
+        "theta / 2 = arccos(a), n = b / sin(arccos a) vs axis_angle_from_quaternion",
+        max(abs(by_hand_angle - angle), np.abs(by_hand_axis - axis).max()),
+        1e-15,
+    )
+    page.check(
+        "... vs scipy as_rotvec",
+        np.abs(by_hand_angle * by_hand_axis - Rotation.from_quat(p[[1, 2, 3, 0]]).as_rotvec()).max(),
+        1e-15,
+    )
 
     thetas = np.linspace(0, 2 * np.pi, 73)
     ps = quaternion_from_axis_angle(np.tile(n, (73, 1)), thetas)

@@ -9,6 +9,7 @@ R = lim (I + theta N / k)^k = e^(theta N), and N^(k+2) = -N^k turns the series i
 e^X e^Y = e^(X+Y) when XY = YX, but not only then (errata E17).
 camloop: ``rotations.matrix_from_rotvec`` (= ``so3_exp``), ``hat``, ``so3_left_jacobian``; ``transforms.se3_exp``.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -40,8 +41,11 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     N = hat(n)
     v = rng.normal(size=3)
     v_perp, v_par = -np.cross(n, np.cross(n, v)), v + np.cross(n, np.cross(n, v))
-    page.check("v_par + v_perp == v, v_par parallel to n", max(np.abs(v_par + v_perp - v).max(),
-                                                               np.linalg.norm(np.cross(v_par, n))), 1e-15)
+    page.check(
+        "v_par + v_perp == v, v_par parallel to n",
+        max(np.abs(v_par + v_perp - v).max(), np.linalg.norm(np.cross(v_par, n))),
+        1e-15,
+    )
     B1 = np.eye(3) + (1 - np.cos(theta)) * N @ N + np.sin(theta) * N
     B3 = np.cos(theta) * np.eye(3) + (1 - np.cos(theta)) * np.outer(n, n) + np.sin(theta) * N
     page.check("eq. B.2: n n^T == I + N^2", np.abs(np.outer(n, n) - np.eye(3) - N @ N).max(), 1e-15)
@@ -54,21 +58,34 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     for k in (10, 100, 1000):
         err = np.abs(np.linalg.matrix_power(np.eye(3) + theta * N / k, k) - B1).max()
         page.say(f"(I + theta N / {k})^{k}: max |. - R| = {err:.3e}")
-    page.check("(I + theta N / k)^k -> R: error x k stays bounded (k = 1000)",
-               1000 * np.abs(np.linalg.matrix_power(np.eye(3) + theta * N / 1000, 1000) - B1).max(), 2.0)
+    page.check(
+        "(I + theta N / k)^k -> R: error x k stays bounded (k = 1000)",
+        1000 * np.abs(np.linalg.matrix_power(np.eye(3) + theta * N / 1000, 1000) - B1).max(),
+        2.0,
+    )
 
     omega = np.array([1e-3, 2e-3, -1.5e-3])
     exact = expm(hat(omega))
-    page.say(f"omega = {omega}: |exp - (I + omega^)| = {np.abs(exact - np.eye(3) - hat(omega)).max():.2e}, "
-             f"|exp - printed| = {np.abs(exact - printed_small_angle(omega)).max():.2e}")
+    page.say(
+        f"omega = {omega}: |exp - (I + omega^)| = {np.abs(exact - np.eye(3) - hat(omega)).max():.2e}, "
+        f"|exp - printed| = {np.abs(exact - printed_small_angle(omega)).max():.2e}"
+    )
     scales = np.geomspace(1e-4, 1e-1, 16)
-    err_right = [np.abs(expm(hat(s * omega / np.linalg.norm(omega))) - np.eye(3) - s * hat(omega / np.linalg.norm(omega))).max()
-                 for s in scales]
-    err_book = [np.abs(expm(hat(s * omega / np.linalg.norm(omega))) - printed_small_angle(s * omega / np.linalg.norm(omega))).max()
-                for s in scales]
+    err_right = [
+        np.abs(expm(hat(s * omega / np.linalg.norm(omega))) - np.eye(3) - s * hat(omega / np.linalg.norm(omega))).max()
+        for s in scales
+    ]
+    err_book = [
+        np.abs(
+            expm(hat(s * omega / np.linalg.norm(omega))) - printed_small_angle(s * omega / np.linalg.norm(omega))
+        ).max()
+        for s in scales
+    ]
     slope_right = np.polyfit(np.log(scales), np.log(err_right), 1)[0]
     slope_book = np.polyfit(np.log(scales), np.log(err_book), 1)[0]
-    page.say(f"small-angle error vs theta, log-log slope: I + theta N {slope_right:.3f}, the printed matrix {slope_book:.3f}")
+    page.say(
+        f"small-angle error vs theta, log-log slope: I + theta N {slope_right:.3f}, the printed matrix {slope_book:.3f}"
+    )
     page.check("I + theta N is second order: |slope - 2|", abs(slope_right - 2), 0.05)
     page.check("the printed matrix is first order: |slope - 1|", abs(slope_book - 1), 0.05)
 

@@ -6,6 +6,7 @@ q' sin(t theta), which simplifies to eq. 2.6: sin((1 - t) theta) / sin theta q0 
 camloop: ``quaternions.slerp`` evaluates cos(t Omega) q0 + sin(t Omega) m with m = q0 [0, u], this q'
 (its docstring), without dividing by a vanishing sin theta.
 """
+
 from __future__ import annotations
 
 from pathlib import Path

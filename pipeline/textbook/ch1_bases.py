@@ -5,14 +5,15 @@ n = (-1, 1), written (m n) = (i j) P, the same map keeps m and flips n: B = diag
 matrices are similar, B = P^-1 A P. The same change of basis solves exercise 2.4 #2 (image axes)
 and is camloop's ``conventions.opengl_from_opencv`` (the camera basis flipped by GL_FLIP).
 """
+
 from __future__ import annotations
 
 from pathlib import Path
 
 import numpy as np
 
-from pipeline.geometry.conventions import GL_FLIP, opencv_from_opengl, opengl_from_opencv
 from pipeline.geometry.camera import look_at
+from pipeline.geometry.conventions import GL_FLIP, opencv_from_opengl, opengl_from_opencv
 from pipeline.textbook.common import Page, SectionResult, new_figure
 
 SECTION = "1.5"
@@ -30,14 +31,17 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     page.check("P^-1 A P == diag(1, -1)", np.abs(B - np.diag([1.0, -1.0])).max(), 1e-15)
     printed = np.linalg.inv(P) @ np.array([[1.0, 1.0], [1.0, 1.0]]) @ P
     page.matrix("with the book's printed middle factor [[1, 1], [1, 1]] (errata E3)", printed, 6)
-    X_prime = np.array([0.7, 0.3])                  # coordinates in (m, n)
+    X_prime = np.array([0.7, 0.3])  # coordinates in (m, n)
     X = P @ X_prime
     page.say(f"X' = {X_prime} in (m, n) is X = P X' = {X} in (i, j); A X = {A @ X}, P B X' = {P @ B @ X_prime}")
     page.check("A X == P B X' (Figure 1.9's last row)", np.abs(A @ X - P @ B @ X_prime).max(), 1e-15)
     # camloop's own change of basis: OpenCV camera axes -> OpenGL ones, T_gl = T_cv GL_FLIP.
     T = look_at([2.0, -1.0, 1.5], [0.0, 0.0, 0.5])
-    page.check("opengl_from_opencv(T) == T @ GL_FLIP (a right multiplication: a new basis)",
-               np.abs(opengl_from_opencv(T) - T @ GL_FLIP).max(), 0.0)
+    page.check(
+        "opengl_from_opencv(T) == T @ GL_FLIP (a right multiplication: a new basis)",
+        np.abs(opengl_from_opencv(T) - T @ GL_FLIP).max(),
+        0.0,
+    )
     page.check("opencv_from_opengl undoes it", np.abs(opencv_from_opengl(opengl_from_opencv(T)) - T).max(), 0.0)
 
     fig = new_figure(8.0, 4.0)

@@ -6,6 +6,7 @@ homogeneous pixel z (u, v, 1) = (zu, zv, z) leaves the pixel where it was (used 
 camloop: ``transforms.homogeneous`` / ``dehomogenize``, ``transform_points`` (w = 1) and
 ``transform_directions`` (w = 0).
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -46,8 +47,10 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     page.check("a direction keeps its length", abs(np.linalg.norm(moved_dir) - np.linalg.norm(p3)), 1e-15)
 
     xh = homogeneous(p3)
-    page.say(f"homogeneous(x) = {xh[0]}; dehomogenize(k x_h) for k = 3, -0.5: "
-             f"{dehomogenize(3.0 * xh)[0]}, {dehomogenize(-0.5 * xh)[0]}")
+    page.say(
+        f"homogeneous(x) = {xh[0]}; dehomogenize(k x_h) for k = 3, -0.5: "
+        f"{dehomogenize(3.0 * xh)[0]}, {dehomogenize(-0.5 * xh)[0]}"
+    )
     err = max(np.abs(dehomogenize(k * xh) - p3).max() for k in (3.0, -0.5, 1e-3, 250.0))
     page.check("dehomogenize(k x_h) == x for k != 0 (Definition 1.1)", err, 1e-15)
     uv = np.array([[412.0, 87.0]])
@@ -61,8 +64,12 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     ax.plot(*x, "o", color="tab:red", ms=8)
     ax.annotate("", xy=moved_dir[:2], xytext=o, arrowprops={"arrowstyle": "->", "color": "tab:cyan", "lw": 2})
     ax.plot(*moved_point[:2], "o", color="tab:orange", ms=8)
-    ax.annotate("", xy=moved_point[:2], xytext=x,
-                arrowprops={"arrowstyle": "->", "color": "0.6", "ls": "--", "connectionstyle": "arc3,rad=0.3"})
+    ax.annotate(
+        "",
+        xy=moved_point[:2],
+        xytext=x,
+        arrowprops={"arrowstyle": "->", "color": "0.6", "ls": "--", "connectionstyle": "arc3,rad=0.3"},
+    )
     ax.text(*(x + [0.1, -0.3]), "point (2, -2, 1)", color="tab:red")
     ax.text(*(moved_point[:2] + [0.1, 0.1]), "T (2, -2, 1)", color="tab:orange")
     ax.text(0.2, -1.4, "direction (2, -2, 0)", color="tab:blue")

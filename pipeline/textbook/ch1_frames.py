@@ -7,6 +7,7 @@ camloop calls ``T_a_b`` (p_a = T_a_b p_b, docs/CONVENTIONS.md): here ``T_world_f
 camloop: ``transforms.transform_from(R, t)`` with R = [u v w], t = e; ``transform_points``;
 ``invert_transform`` for the way back.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -29,8 +30,8 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     u, v, w = R[:, 0], R[:, 1], R[:, 2]
     e = np.array([1.5, 0.8, 0.4])
     p_uvw = np.array([0.8, 0.6, 0.5])
-    p_by_hand = e + p_uvw[0] * u + p_uvw[1] * v + p_uvw[2] * w          # eq. 1.2
-    T_world_frame = transform_from(R, e)                                   # Definition 1.2
+    p_by_hand = e + p_uvw[0] * u + p_uvw[1] * v + p_uvw[2] * w  # eq. 1.2
+    T_world_frame = transform_from(R, e)  # Definition 1.2
     p_xyz = transform_points(T_world_frame, p_uvw[None])[0]
     page.matrix("T_world_frame = [u v w e; 0 0 0 1]", T_world_frame)
     page.say(f"p in (u, v, w, e): {p_uvw};  in (x, y, z, o): {np.round(p_xyz, 6)}")
@@ -39,11 +40,13 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     translation[:3, 3] = e
     basis = np.eye(4)
     basis[:3, :3] = R
-    page.check("translation @ basis matrix == transform_from(R, e)", np.abs(translation @ basis - T_world_frame).max(),
-               0.0)
+    page.check(
+        "translation @ basis matrix == transform_from(R, e)", np.abs(translation @ basis - T_world_frame).max(), 0.0
+    )
     back = transform_points(invert_transform(T_world_frame), p_xyz[None])[0]
-    page.check("the way back: invert_transform vs np.linalg.solve",
-               np.abs(back - np.linalg.solve(R, p_xyz - e)).max(), 1e-15)
+    page.check(
+        "the way back: invert_transform vs np.linalg.solve", np.abs(back - np.linalg.solve(R, p_xyz - e)).max(), 1e-15
+    )
     page.say("using homogeneous coordinates, A x + b (x in R^3) becomes T (x, 1) (errata E1: the book swaps the words)")
 
     fig = new_figure(6.5, 5.5)
@@ -55,8 +58,14 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     ax.scatter(*p_xyz, color="k", s=30)
     ax.plot(*np.stack([e, p_xyz]).T, color="0.5", ls="--")
     ax.plot(*np.stack([np.zeros(3), p_xyz]).T, color="0.5", ls=":")
-    ax.text2D(0.02, 0.9, f"p_xyz = ({p_xyz[0]:.3f}, {p_xyz[1]:.3f}, {p_xyz[2]:.3f})\n"
-            f"p_uvw = ({p_uvw[0]:.1f}, {p_uvw[1]:.1f}, {p_uvw[2]:.1f})", transform=ax.transAxes, fontsize=9)
+    ax.text2D(
+        0.02,
+        0.9,
+        f"p_xyz = ({p_xyz[0]:.3f}, {p_xyz[1]:.3f}, {p_xyz[2]:.3f})\n"
+        f"p_uvw = ({p_uvw[0]:.1f}, {p_uvw[1]:.1f}, {p_uvw[2]:.1f})",
+        transform=ax.transAxes,
+        fontsize=9,
+    )
     ax.text(*(p_xyz + [0.0, 0.0, 0.08]), "p")
     ax.text(0, 0, -0.15, "o")
     ax.text(*(e - [0, 0, 0.15]), "e")

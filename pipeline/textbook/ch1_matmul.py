@@ -5,6 +5,7 @@ its rows are A's rows times B. Multiplying on the left transforms coordinates (x
 right it transforms a basis ((i j k) C = (u v w), Definition 1.3). In camloop the same distinction
 is pose vs extrinsic: ``compose(T_a_b, T_b_c)`` chains frames, ``transform_points`` moves coordinates.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -29,8 +30,10 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     columns = np.stack([B[0, j] * A[:, 0] + B[1, j] * A[:, 1] for j in range(4)], axis=1)
     rows = np.stack([A[i, 0] * B[0] + A[i, 1] * B[1] for i in range(3)])
     dots = np.array([[A[i] @ B[:, j] for j in range(4)] for i in range(3)])
-    page.say(f"columns: gamma_j = b_1j a_1 + b_2j a_2; gamma_2 = 3 a_1 + 3 a_2 = {3 * A[:, 0] + 3 * A[:, 1]} "
-             f"(errata E2: the book prints 3 a_1 + 1 a_2 = {3 * A[:, 0] + A[:, 1]})")
+    page.say(
+        f"columns: gamma_j = b_1j a_1 + b_2j a_2; gamma_2 = 3 a_1 + 3 a_2 = {3 * A[:, 0] + 3 * A[:, 1]} "
+        f"(errata E2: the book prints 3 a_1 + 1 a_2 = {3 * A[:, 0] + A[:, 1]})"
+    )
     page.check("A columns x B rows (sum of outer products) == A @ B", np.abs(outer - AB).max(), 0.0)
     page.check("A columns, B columns (gamma_j) == A @ B", np.abs(columns - AB).max(), 0.0)
     page.check("A rows, B rows (eta_i) == A @ B", np.abs(rows - AB).max(), 0.0)
@@ -42,8 +45,10 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     page.matrix("B A", B2 @ A2, 0)
     page.check("A B == [[1, 0], [4, 4]] (the book)", np.abs(A2 @ B2 - [[1, 0], [4, 4]]).max(), 0.0)
     page.check("B A == [[1, 0], [2, 4]] (the book)", np.abs(B2 @ A2 - [[1, 0], [2, 4]]).max(), 0.0)
-    page.say("A B: B's columns read as coordinates, each scaled by A (y doubled);"
-             " B A: B's columns read as a basis, the second basis vector doubled")
+    page.say(
+        "A B: B's columns read as coordinates, each scaled by A (y doubled);"
+        " B A: B's columns read as a basis, the second basis vector doubled"
+    )
 
     fig = new_figure(9.0, 3.4)
     axes = fig.subplots(1, 3)

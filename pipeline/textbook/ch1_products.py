@@ -5,6 +5,7 @@
 a x b = a^ b, with the hat operator (vector -> skew-symmetric matrix) and its inverse vee.
 camloop: ``rotations.hat`` / ``rotations.vee`` (batched); the products are numpy's.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -37,11 +38,12 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     page.check("vee(hat(a)) == a", np.abs(vee(hat(a)) - a).max(), 0.0)
     # Area of the parallelogram from the Gram determinant, |a|^2 |b|^2 - (a.b)^2 (no cross product).
     area = np.sqrt((a @ a) * (b @ b) - (a @ b) ** 2)
-    page.say(f"|a x b| = {np.linalg.norm(c):.6f}, |a| |b| sin(theta) = "
-             f"{np.linalg.norm(a) * np.linalg.norm(b) * np.sin(theta):.6f}, Gram area = {area:.6f}")
+    page.say(
+        f"|a x b| = {np.linalg.norm(c):.6f}, |a| |b| sin(theta) = "
+        f"{np.linalg.norm(a) * np.linalg.norm(b) * np.sin(theta):.6f}, Gram area = {area:.6f}"
+    )
     page.check("|a x b| vs the parallelogram's area (Gram determinant)", abs(np.linalg.norm(c) - area), 1e-15)
-    page.check("right-hand rule: det[a, b, a x b] > 0", np.linalg.det(np.stack([a, b, c], axis=1)), 0.0,
-               at_least=True)
+    page.check("right-hand rule: det[a, b, a x b] > 0", np.linalg.det(np.stack([a, b, c], axis=1)), 0.0, at_least=True)
     page.check("a x b is perpendicular to a and b", max(abs(c @ a), abs(c @ b)), 1e-15)
 
     fig = new_figure(6.0, 5.0)

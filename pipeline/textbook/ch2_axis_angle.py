@@ -8,6 +8,7 @@ through the origin: move a point x2 of it to the origin, rotate, move back, T(x2
 camloop: ``rotations.matrix_from_rotvec`` (= ``so3_exp``), ``rotvec_from_matrix``,
 ``quaternions.quaternion_from_axis_angle``; ``transforms.compose`` for the off-origin axis.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -31,15 +32,20 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     n /= np.linalg.norm(n)
     theta = np.radians(110.0)
     N = hat(n)
-    R_book = np.eye(3) + (1 - np.cos(theta)) * N @ N + np.sin(theta) * N      # Theorem 2.2
+    R_book = np.eye(3) + (1 - np.cos(theta)) * N @ N + np.sin(theta) * N  # Theorem 2.2
     R = matrix_from_rotvec(theta * n)
     page.matrix("I + (1 - cos theta) N^2 + sin theta N", R_book, 6)
-    page.check("Theorem 2.2 vs scipy Rotation.from_rotvec", np.abs(R_book - Rotation.from_rotvec(theta * n).as_matrix()).max(),
-               1e-15)
+    page.check(
+        "Theorem 2.2 vs scipy Rotation.from_rotvec",
+        np.abs(R_book - Rotation.from_rotvec(theta * n).as_matrix()).max(),
+        1e-15,
+    )
     page.check("Theorem 2.2 vs camloop matrix_from_rotvec", np.abs(R_book - R).max(), 1e-15)
     omega = rotvec_from_matrix(R)
-    page.say(f"omega = theta n = {np.round(theta * n, 6)}; rotvec_from_matrix gives {np.round(omega, 6)}, "
-             f"theta = |omega| = {np.degrees(np.linalg.norm(omega)):.6f} deg")
+    page.say(
+        f"omega = theta n = {np.round(theta * n, 6)}; rotvec_from_matrix gives {np.round(omega, 6)}, "
+        f"theta = |omega| = {np.degrees(np.linalg.norm(omega)):.6f} deg"
+    )
     page.check("rotvec_from_matrix recovers theta n", np.abs(omega - theta * n).max(), 1e-14)
 
     rng = np.random.default_rng(222)
@@ -51,8 +57,11 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     x2 = np.array([0.5, -0.4, 0.2])
     T_axis = compose(transform_from(np.eye(3), x2), transform_from(R, np.zeros(3)), transform_from(np.eye(3), -x2))
     on_axis = x2 + np.linspace(-2, 2, 9)[:, None] * n
-    page.check("off-origin axis: T(x2) R T(-x2) fixes every point of the axis",
-               np.abs(transform_points(T_axis, on_axis) - on_axis).max(), 1e-15)
+    page.check(
+        "off-origin axis: T(x2) R T(-x2) fixes every point of the axis",
+        np.abs(transform_points(T_axis, on_axis) - on_axis).max(),
+        1e-15,
+    )
 
     v = np.array([0.9, -0.2, 0.5])
     v_par = (n @ v) * n

@@ -4,6 +4,7 @@ R_x(alpha), R_y(beta), R_z(gamma); note the sign pattern of R_y (its sin sits th
 round, because z x x = y). camloop: ``rotations.Rx``, ``Ry``, ``Rz`` (3x3, batched; shortcuts of
 ``matrix_from_axis_angle``).
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -35,17 +36,25 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     a = np.radians(30.0)
     c, s = np.cos(a), np.sin(a)
-    book = {"x": np.array([[1, 0, 0], [0, c, -s], [0, s, c]]),
-            "y": np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]),
-            "z": np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])}
+    book = {
+        "x": np.array([[1, 0, 0], [0, c, -s], [0, s, c]]),
+        "y": np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]),
+        "z": np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]),
+    }
     ours = {"x": Rx(a), "y": Ry(a), "z": Rz(a)}
     for axis in "xyz":
         page.matrix(f"R{axis}(30 deg)", ours[axis], 6)
-        page.check(f"R{axis} vs scipy from_euler('{axis}')",
-                   np.abs(ours[axis] - Rotation.from_euler(axis, a).as_matrix()).max(), 1e-15)
+        page.check(
+            f"R{axis} vs scipy from_euler('{axis}')",
+            np.abs(ours[axis] - Rotation.from_euler(axis, a).as_matrix()).max(),
+            1e-15,
+        )
         page.check(f"R{axis} vs the book's Figure 2.4", np.abs(ours[axis] - book[axis]).max(), 1e-15)
-    page.check("Ry == matrix_from_axis_angle((0, 1, 0), 30 deg)",
-               np.abs(Ry(30.0, degrees=True) - matrix_from_axis_angle([0, 1, 0], 30.0, degrees=True)).max(), 1e-15)
+    page.check(
+        "Ry == matrix_from_axis_angle((0, 1, 0), 30 deg)",
+        np.abs(Ry(30.0, degrees=True) - matrix_from_axis_angle([0, 1, 0], 30.0, degrees=True)).max(),
+        1e-15,
+    )
     page.say("Ry's sin sits at [0, 2] = +sin, [2, 0] = -sin (the cyclic order x -> y -> z -> x: z x x = y)")
 
     intr = small_camera(240, 180)

@@ -9,6 +9,7 @@ camloop: ``rotations.rotvec_from_matrix`` (= ``so3_log``, robust at 0 and pi), `
 ``matrix_from_quaternion`` / ``quaternion_from_matrix``, ``quaternions.rotvec_from_quaternion`` /
 ``quaternion_from_rotvec``, ``euler.euler_from_matrix`` / ``matrix_from_euler``.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -44,13 +45,21 @@ def _max_abs(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def run(out_dir: Path, echo=print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     Rs = Rotation.random(N_ROTATIONS, random_state=2251).as_matrix()
-    page.check("SO(3): max |R R^T - I| of scipy's random rotations",
-               np.abs(Rs @ np.swapaxes(Rs, 1, 2) - np.eye(3)).max(), 1e-14)
+    page.check(
+        "SO(3): max |R R^T - I| of scipy's random rotations",
+        np.abs(Rs @ np.swapaxes(Rs, 1, 2) - np.eye(3)).max(),
+        1e-14,
+    )
     omega = rotvec_from_matrix(Rs)
     theta_trace = np.arccos(np.clip((np.trace(Rs, axis1=1, axis2=2) - 1) / 2, -1, 1))
-    page.check("theta = arccos((tr R - 1) / 2) vs |rotvec_from_matrix(R)|",
-               np.abs(theta_trace - np.linalg.norm(omega, axis=1)).max(), 1e-7)
-    page.check("rotvec_from_matrix vs scipy as_rotvec", np.abs(omega - Rotation.from_matrix(Rs).as_rotvec()).max(), 1e-12)
+    page.check(
+        "theta = arccos((tr R - 1) / 2) vs |rotvec_from_matrix(R)|",
+        np.abs(theta_trace - np.linalg.norm(omega, axis=1)).max(),
+        1e-7,
+    )
+    page.check(
+        "rotvec_from_matrix vs scipy as_rotvec", np.abs(omega - Rotation.from_matrix(Rs).as_rotvec()).max(), 1e-12
+    )
     q = quaternion_from_matrix(Rs)
     page.check("S^3: max |q q* - 1|", np.abs(np.sum(q * q, axis=1) - 1).max(), 1e-15)
 
@@ -67,8 +76,10 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     R = Rz(np.pi / 2)
     theta = np.arccos((np.trace(R) - 1) / 2)
     wrong = matrix_from_rotvec(theta * np.array([0.0, 0.0, -1.0]))
-    page.say(f"Rz(90 deg): theta from the trace = {np.degrees(theta):.6f} deg; with n = -z (also R n = n) the "
-             f"matrix is off by {np.abs(wrong - R).max():.6f}")
+    page.say(
+        f"Rz(90 deg): theta from the trace = {np.degrees(theta):.6f} deg; with n = -z (also R n = n) the "
+        f"matrix is off by {np.abs(wrong - R).max():.6f}"
+    )
     n = vee(R - R.T) / (2 * np.sin(theta))
     page.say(f"n = vee(R - R^T) / (2 sin theta) = {n}")
     page.check("the matched axis rebuilds R", np.abs(matrix_from_rotvec(theta * n) - R).max(), 1e-15)
@@ -81,8 +92,11 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     bins = np.linspace(-18, -13, 41)
     for name, err in trips.items():
         ax.hist(np.log10(np.maximum(err, 1e-18)), bins=bins, histtype="step", lw=1.5, label=name)
-    ax.set(xlabel="log10 max |round trip - start| (0 shown as -18)", ylabel="rotations",
-           title=f"round trips between the forms, {N_ROTATIONS} random rotations")
+    ax.set(
+        xlabel="log10 max |round trip - start| (0 shown as -18)",
+        ylabel="rotations",
+        title=f"round trips between the forms, {N_ROTATIONS} random rotations",
+    )
     ax.legend(fontsize=8)
     page.figure(fig, FIGURES[0])
     return page.done()

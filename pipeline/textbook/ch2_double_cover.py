@@ -5,6 +5,7 @@ about -n, and (-q) v (-q)* = q v q*. So two arcs of the 4-sphere join two orient
 one (q0 . q1 > 0) and the long one. camloop's interpolators take the short arc unless told
 ``shortest=False`` (the book's formulas as printed); ``canonical_quaternion`` picks w >= 0.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -33,8 +34,11 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     theta = np.radians(70.0)
     q = quaternion_from_axis_angle(n, theta)
     page.say(f"q = {np.round(q, 6)}, -q = {np.round(-q, 6)}")
-    page.check("matrix_from_quaternion(-q) == matrix_from_quaternion(q)",
-               np.abs(matrix_from_quaternion(-q) - matrix_from_quaternion(q)).max(), 0.0)
+    page.check(
+        "matrix_from_quaternion(-q) == matrix_from_quaternion(q)",
+        np.abs(matrix_from_quaternion(-q) - matrix_from_quaternion(q)).max(),
+        0.0,
+    )
     alt = quaternion_from_axis_angle(-n, 2 * np.pi - theta)
     page.check("-q == rotation by 2 pi - theta about -n", np.abs(alt - (-q)).max(), 1e-15)
     v = np.array([0.3, -1.0, 2.0])
@@ -42,7 +46,7 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     page.say(f"canonical_quaternion(-q) = {np.round(canonical_quaternion(-q), 6)} (w >= 0)")
 
     q0 = np.array([1.0, 0.0, 0.0, 0.0])
-    q1 = quaternion_from_axis_angle([0.0, 0.0, 1.0], np.radians(300.0))     # w < 0: q0 . q1 < 0
+    q1 = quaternion_from_axis_angle([0.0, 0.0, 1.0], np.radians(300.0))  # w < 0: q0 . q1 < 0
     t = np.linspace(0.0, 1.0, 41)
     short = slerp(q0, q1, t, shortest=True)
     long = slerp(q0, q1, t, shortest=False)
@@ -51,8 +55,10 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     # Signed angle about +z: the short way turns -60 deg, the long way +300 deg.
     signed_s = np.degrees(2 * np.arctan2(short[:, 3], short[:, 0]))
     signed_l = np.degrees(np.unwrap(2 * np.arctan2(long[:, 3], long[:, 0])))
-    page.say(f"q1 = 300 deg about z, q0 . q1 = {q0 @ q1:.6f} < 0: the short arc turns {signed_s[-1]:.2f} deg, "
-             f"the long one {signed_l[-1]:.2f} deg")
+    page.say(
+        f"q1 = 300 deg about z, q0 . q1 = {q0 @ q1:.6f} < 0: the short arc turns {signed_s[-1]:.2f} deg, "
+        f"the long one {signed_l[-1]:.2f} deg"
+    )
     page.check("short arc ends on q1's rotation (as -q1)", np.abs(short[-1] + q1).max(), 1e-15)
     page.check("long arc (the book's eq. 2.6) ends on q1", np.abs(long[-1] - q1).max(), 1e-15)
     page.check("short arc, turned at t = 1/2 (deg) vs 30", abs(abs(signed_s[20]) - 30.0), 1e-12)

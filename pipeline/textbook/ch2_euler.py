@@ -13,6 +13,7 @@ is why camloop interpolates quaternions, never Euler angles.
 camloop: ``euler.matrix_from_euler``, ``euler_from_matrix`` (warns ``GimbalLockWarning`` and sets the
 third angle to 0, scipy's choice), ``quaternion_from_euler``.
 """
+
 from __future__ import annotations
 
 import warnings
@@ -57,8 +58,10 @@ def smallest_singular_value(beta: float, h: float = 1e-6) -> float:
     for i in range(3):
         step = np.zeros(3)
         step[i] = h
-        J[:, i] = (rotvec_from_matrix(R0.T @ matrix_from_euler(angles + step, "xyz"))
-                   - rotvec_from_matrix(R0.T @ matrix_from_euler(angles - step, "xyz"))) / (2 * h)
+        J[:, i] = (
+            rotvec_from_matrix(R0.T @ matrix_from_euler(angles + step, "xyz"))
+            - rotvec_from_matrix(R0.T @ matrix_from_euler(angles - step, "xyz"))
+        ) / (2 * h)
     return float(np.linalg.svd(J, compute_uv=False)[-1])
 
 
@@ -76,8 +79,11 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     upper = matrix_from_euler([a, b, g], "XYZ")
     page.matrix("the book's Rz(60) Ry(45) Rx(30)", book, 6)
     page.check("matrix_from_euler(..., 'xyz') == Rz Ry Rx", np.abs(lower - book).max(), 1e-15)
-    page.check("'xyz' vs scipy from_euler('xyz')", np.abs(lower - Rotation.from_euler("xyz", [a, b, g]).as_matrix()).max(),
-               1e-15)
+    page.check(
+        "'xyz' vs scipy from_euler('xyz')",
+        np.abs(lower - Rotation.from_euler("xyz", [a, b, g]).as_matrix()).max(),
+        1e-15,
+    )
     page.check("'XYZ' == Rx Ry Rz", np.abs(upper - Rx(a) @ Ry(b) @ Rz(g)).max(), 1e-15)
     page.check("'XYZ' is another rotation: max |'XYZ' - book|", np.abs(upper - book).max(), 0.5, at_least=True)
     angle = np.degrees(np.linalg.norm(rotvec_from_matrix(book.T @ upper)))
@@ -100,8 +106,10 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     betas = np.radians([0.0, 45.0, 80.0, 89.0, 90.0])
     sigma = np.array([smallest_singular_value(beta) for beta in betas])
     closed = np.sqrt(1.0 - np.abs(np.sin(betas)))
-    page.say("smallest singular value of d rotation / d angles: "
-             + ", ".join(f"{s:.4g} at {np.degrees(bb):g} deg" for s, bb in zip(sigma, betas)))
+    page.say(
+        "smallest singular value of d rotation / d angles: "
+        + ", ".join(f"{s:.4g} at {np.degrees(bb):g} deg" for s, bb in zip(sigma, betas))
+    )
     page.check("singular value by differences vs sqrt(1 - |sin beta|)", np.abs(sigma - closed).max(), 1e-6)
 
     images = _renders([book, upper], 240, 180)

@@ -8,6 +8,7 @@ speed. Nlerp and Slerp agree at t = 1/2. In eq. 2.6, theta is the angle between 
 camloop: ``quaternions.lerp`` / ``nlerp`` / ``slerp`` (``shortest=True`` by default, the book's
 formulas with ``shortest=False``: differences.md 2), ``transforms.interpolate_transforms`` (poses).
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -40,9 +41,12 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     v0, v1 = np.array([0.0, 0.0, 1.0]), np.array([2.0, 1.0, 1.5])
     ts = np.array([0.25, 0.5, 0.75])
-    page.say(f"eq. 2.3, camera positions at t = 1/4, 1/2, 3/4: {np.round((1 - ts[:, None]) * v0 + ts[:, None] * v1, 4).tolist()}")
+    page.say(
+        "eq. 2.3, camera positions at t = 1/4, 1/2, 3/4: "
+        f"{np.round((1 - ts[:, None]) * v0 + ts[:, None] * v1, 4).tolist()}"
+    )
     q0 = np.array([1.0, 0.0, 0.0, 0.0])
-    q1 = quaternion_from_axis_angle([0.0, 0.0, 1.0], np.radians(150.0))       # a wide turn shows the differences
+    q1 = quaternion_from_axis_angle([0.0, 0.0, 1.0], np.radians(150.0))  # a wide turn shows the differences
     t = np.linspace(0.0, 1.0, 21)
     q_lerp = lerp(q0, q1, t, shortest=False)
     q_nlerp = nlerp(q0, q1, t, shortest=False)
@@ -50,14 +54,15 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     norms = np.linalg.norm(q_lerp, axis=1)
     page.say(f"q0 = identity, q1 = 150 deg about z; q0 . q1 = {q0 @ q1:.6f} = cos(75 deg): theta of eq. 2.6 is 75 deg")
     page.say(f"|Lerp| along t: min {norms.min():.6f} at t = {t[norms.argmin()]:g}, 1 only at t = 0 and 1")
-    page.check("eq. 2.4 by hand vs lerp(shortest=False)",
-               np.abs((1 - t[:, None]) * q0 + t[:, None] * q1 - q_lerp).max(), 1e-15)
+    page.check(
+        "eq. 2.4 by hand vs lerp(shortest=False)", np.abs((1 - t[:, None]) * q0 + t[:, None] * q1 - q_lerp).max(), 1e-15
+    )
     page.check("|Lerp(t)| = 1 only at the ends: |1 - |q_0.5||", abs(1 - norms[10]), 0.1, at_least=True)
     page.check("eq. 2.5 by hand vs nlerp(shortest=False)", np.abs(q_lerp / norms[:, None] - q_nlerp).max(), 1e-15)
     page.check("eq. 2.6 by hand vs slerp", np.abs(eq_2_6(q0, q1, t) - q_slerp).max(), 1e-15)
     spline = Slerp([0.0, 1.0], Rotation.from_quat(np.stack([q0, q1])[:, [1, 2, 3, 0]]))
     theirs = spline(t).as_quat()[:, [3, 0, 1, 2]]
-    theirs *= np.sign(np.sum(theirs * q_slerp, axis=1))[:, None]            # same sign (double cover)
+    theirs *= np.sign(np.sum(theirs * q_slerp, axis=1))[:, None]  # same sign (double cover)
     page.check("slerp vs scipy Slerp", np.abs(theirs - q_slerp).max(), 1e-15)
     page.check("Nlerp == Slerp at t = 1/2", np.abs(q_nlerp[10] - q_slerp[10]).max(), 1e-15)
     angle_slerp, angle_nlerp = rotation_angle(q_slerp), rotation_angle(q_nlerp)

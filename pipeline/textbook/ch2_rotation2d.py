@@ -6,6 +6,7 @@ points, right multiplication moves the basis. det R = +1 keeps handedness; a mir
 flips it (a left hand becomes a right hand). Rotation about a point c: translate c to the origin,
 rotate, translate back, T(c) R T(-c).
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -20,9 +21,26 @@ EQUATIONS = ("Theorem 2.1",)
 FIGURES = ("2_2_rotation_2d.png",)
 
 # A flat "hand": palm and thumb, whose thumb tells left from right.
-_HAND = np.array([[0, 0], [1.0, 0], [1.0, 1.4], [0.8, 1.4], [0.8, 0.9], [0.6, 0.9], [0.6, 1.6], [0.4, 1.6],
-                  [0.4, 0.9], [0.2, 0.9], [0.2, 1.4], [0.0, 1.4], [0.0, 0.6], [-0.45, 0.95], [-0.55, 0.8],
-                  [0.0, 0.3]])
+_HAND = np.array(
+    [
+        [0, 0],
+        [1.0, 0],
+        [1.0, 1.4],
+        [0.8, 1.4],
+        [0.8, 0.9],
+        [0.6, 0.9],
+        [0.6, 1.6],
+        [0.4, 1.6],
+        [0.4, 0.9],
+        [0.2, 0.9],
+        [0.2, 1.4],
+        [0.0, 1.4],
+        [0.0, 0.6],
+        [-0.45, 0.95],
+        [-0.55, 0.8],
+        [0.0, 0.3],
+    ]
+)
 
 
 def rotation_2d(theta: float) -> np.ndarray:
@@ -71,8 +89,11 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     ax1.text(0.4, 0.08, "30 deg")
     ax1.set(aspect="equal", xlim=(-0.8, 1.4), ylim=(-0.3, 1.3), title="R's columns are the turned basis")
     ax1.grid(alpha=0.3)
-    for poly, colour, label in ((_HAND, "tab:blue", "hand"), (_HAND @ R.T + [2.2, 0], "tab:green", "rotated"),
-                                (_HAND @ mirror.T + [0, -0.4], "tab:red", "mirrored (det -1)")):
+    for poly, colour, label in (
+        (_HAND, "tab:blue", "hand"),
+        (_HAND @ R.T + [2.2, 0], "tab:green", "rotated"),
+        (_HAND @ mirror.T + [0, -0.4], "tab:red", "mirrored (det -1)"),
+    ):
         ax2.fill(*poly.T, alpha=0.4, color=colour, label=label)
     ax2.set(aspect="equal", title="rotation keeps the thumb's side, a mirror flips it")
     ax2.legend(fontsize=8, loc="lower right")

@@ -7,6 +7,7 @@ allows any real s, errata E10; camloop refuses s <= 0).
 camloop: ``transforms.transform_from``, ``invert_transform``, ``compose``, ``sim3_from``, ``sim3_scale``,
 ``invert_sim3``, ``check_sim3_transform``.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -14,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from pipeline.geometry.camera import look_at
 from pipeline.geometry.rotations import matrix_from_axis_angle
 from pipeline.geometry.transforms import (
     compose,
@@ -24,8 +26,16 @@ from pipeline.geometry.transforms import (
     transform_from,
     transform_points,
 )
-from pipeline.textbook.common import Page, SectionResult, floor_mesh, new_figure, posed, render_colors, show_images, small_camera
-from pipeline.geometry.camera import look_at
+from pipeline.textbook.common import (
+    Page,
+    SectionResult,
+    floor_mesh,
+    new_figure,
+    posed,
+    render_colors,
+    show_images,
+    small_camera,
+)
 
 SECTION = "2.3"
 TITLE = "SE(3), scaling and Sim(3)"
@@ -53,16 +63,18 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     R = matrix_from_axis_angle([0.0, 0.0, 1.0], np.radians(35.0))
     t = np.array([1.0, 0.4, 0.0])
     s = 1.8
-    T = transform_from(R, t)                                   # eq. 2.7
-    S = sim3_from(R, t, s)                                     # eq. 2.10
+    T = transform_from(R, t)  # eq. 2.7
+    S = sim3_from(R, t, s)  # eq. 2.10
     page.matrix("Sim(3) [[s R, t], [0, 1]], s = 1.8", S, 4)
-    scale = np.diag([s, s, s, 1.0])                            # eq. 2.8
+    scale = np.diag([s, s, s, 1.0])  # eq. 2.8
     page.check("eq. 2.10 == T @ diag(s, s, s, 1) (scale first, then SE(3))", np.abs(S - T @ scale).max(), 1e-15)
     box = cube((60, 120, 220))
     verts = np.asarray(box.vertices)
     L = edge_lengths(verts)
     page.check("SE(3) keeps lengths: max |L' - L|", np.abs(edge_lengths(transform_points(T, verts)) - L).max(), 1e-15)
-    page.check("eq. 2.9: |L'| = s |L| under Sim(3)", np.abs(edge_lengths(transform_points(S, verts)) - s * L).max(), 1e-15)
+    page.check(
+        "eq. 2.9: |L'| = s |L| under Sim(3)", np.abs(edge_lengths(transform_points(S, verts)) - s * L).max(), 1e-15
+    )
     page.check("sim3_scale recovers s", abs(sim3_scale(S) - s), 1e-15)
     page.check("invert_transform vs np.linalg.inv", np.abs(invert_transform(T) - np.linalg.inv(T)).max(), 1e-15)
     page.check("invert_sim3 vs np.linalg.inv", np.abs(invert_sim3(S) - np.linalg.inv(S)).max(), 1e-15)
@@ -82,6 +94,8 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     images = render_colors([floor, original, posed(cube((60, 120, 220)), T)], small_camera(), [VIEW])
     images += render_colors([floor, original, posed(cube((220, 110, 40)), S)], small_camera(), [VIEW])
     fig = new_figure(8.0, 3.2)
-    show_images(fig, images, ["white cube -> SE(3): same size (blue)", "white cube -> Sim(3), s = 1.8 (orange)"], cols=2)
+    show_images(
+        fig, images, ["white cube -> SE(3): same size (blue)", "white cube -> Sim(3), s = 1.8 (orange)"], cols=2
+    )
     page.figure(fig, FIGURES[0])
     return page.done()

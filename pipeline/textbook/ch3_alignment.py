@@ -7,6 +7,7 @@ camera sees but the depth camera, 2.5 cm away, does not (disocclusions at depth 
 camloop: ``render.rig.align_depth_to_color`` (surfel splatting: exact on planes), ``occlusion_mask``,
 ``alignment_picture``.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -41,14 +42,21 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     err = np.abs(aligned - direct)[both]
     holes = (direct > 0) & (aligned == 0)
     occluded = occlusion_mask(direct, color_intr, depth_d, depth_intr, rig.T_color_depth)
-    page.say(f"aligned vs the colour camera's own depth render: {both.sum()} pixels, median |dz| "
-             f"{np.median(err) * 1000:.3f} mm, {np.mean(err <= 0.001) * 100:.1f} % within 1 mm")
-    page.say(f"holes: {holes.sum()} colour pixels get no depth; {np.sum(holes & occluded)} of them are surfaces "
-             "the depth camera cannot see (outside its narrower view, or hidden from it)")
+    page.say(
+        f"aligned vs the colour camera's own depth render: {both.sum()} pixels, median |dz| "
+        f"{np.median(err) * 1000:.3f} mm, {np.mean(err <= 0.001) * 100:.1f} % within 1 mm"
+    )
+    page.say(
+        f"holes: {holes.sum()} colour pixels get no depth; {np.sum(holes & occluded)} of them are surfaces "
+        "the depth camera cannot see (outside its narrower view, or hidden from it)"
+    )
     page.check("median |aligned - direct render| (m)", np.median(err), 5e-4)
     page.check("fraction of pixels within 1 mm", np.mean(err <= 0.001), 0.95, at_least=True)
-    page.check("holes the depth camera could see (fraction of the holes)", np.sum(holes & ~occluded) / max(1, holes.sum()),
-               0.01)
+    page.check(
+        "holes the depth camera could see (fraction of the holes)",
+        np.sum(holes & ~occluded) / max(1, holes.sum()),
+        0.01,
+    )
 
     picture = alignment_picture(aligned, direct, tol_m=0.001, occluded=occluded)
     fig = new_figure(9.0, 2.8)

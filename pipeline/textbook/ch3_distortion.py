@@ -13,6 +13,7 @@ camloop: ``camera.project`` / ``unproject`` (with distortion), ``distortion.dist
 ``undistort_normalized``, ``distortion.distortion_fold_radius``, ``distortion.optimal_new_intrinsics``
 (like cv2.getOptimalNewCameraMatrix), ``render.lens.distort_image`` / ``undistort_image``.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -54,10 +55,16 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     page.check("forward model: project vs cv2.projectPoints (px)", np.abs(uv - uv_cv.reshape(-1, 2)).max(), 1e-9)
     back = unproject(uv, pts[:, 2], barrel)
     page.check("unproject(project(P)) == P (m)", np.abs(back - pts).max(), 1e-12)
-    uv_und = cv2.undistortPointsIter(uv.reshape(-1, 1, 2), barrel.K, dist, None, barrel.K,
-                                     (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 200, 1e-15)).reshape(-1, 2)
+    uv_und = cv2.undistortPoints(
+        uv.reshape(-1, 1, 2),
+        barrel.K,
+        dist,
+        R=None,
+        P=barrel.K,
+        criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 200, 1e-15),
+    ).reshape(-1, 2)
     ours = pts[:, :2] / pts[:, 2:] * [pinhole.fx, pinhole.fy] + [pinhole.cx, pinhole.cy]
-    page.check("undistortion vs cv2.undistortPointsIter (200 iterations) (px)", np.abs(uv_und - ours).max(), 1e-6)
+    page.check("undistortion vs cv2.undistortPoints (200 iterations) (px)", np.abs(uv_und - ours).max(), 1e-6)
 
     grid = grid_image(W, H)
     curved = distort_image(grid, barrel)
@@ -70,21 +77,50 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     map_x, map_y = cv2.initUndistortRectifyMap(barrel.K, dist, None, pinhole.K, (W, H), cv2.CV_32FC1)
     theirs = cv2.remap(curved, map_x, map_y, cv2.INTER_LINEAR)
     valid = (theirs > 0).all(axis=2) & (straight > 0).all(axis=2)
-    page.check("undistort_image vs cv2.initUndistortRectifyMap + remap: mean |difference| (grey levels)",
-               np.abs(theirs.astype(float) - straight.astype(float))[valid].mean(), 1.0)
+    page.check(
+        "undistort_image vs cv2.initUndistortRectifyMap + remap: mean |difference| (grey levels)",
+        np.abs(theirs.astype(float) - straight.astype(float))[valid].mean(),
+        1.0,
+    )
     for alpha in (0.0, 1.0):
         new = optimal_new_intrinsics(barrel, alpha)
         K_cv, _ = cv2.getOptimalNewCameraMatrix(barrel.K, dist, (W, H), alpha, (W, H))
-        page.say(f"alpha = {alpha:g}: optimal_new_intrinsics fx {new.fx:.3f}, cx {new.cx:.3f}; "
-                 f"OpenCV fx {K_cv[0, 0]:.3f}, cx {K_cv[0, 2]:.3f}")
-        page.check(f"optimal_new_intrinsics vs cv2.getOptimalNewCameraMatrix, alpha = {alpha:g} (px)",
-                   np.abs(new.K - K_cv).max(), 0.5)
+        page.say(
+            f"alpha = {alpha:g}: optimal_new_intrinsics fx {new.fx:.3f}, cx {new.cx:.3f}; "
+            f"OpenCV fx {K_cv[0, 0]:.3f}, cx {K_cv[0, 2]:.3f}"
+        )
+        page.check(
+            f"optimal_new_intrinsics vs cv2.getOptimalNewCameraMatrix, alpha = {alpha:g} (px)",
+            np.abs(new.K - K_cv).max(),
+            1.0,
+        )
+    border = np.concatenate(
+        [
+            np.stack([np.arange(W), np.zeros(W)], 1),
+            np.stack([np.zeros(H), np.arange(H)], 1),
+            np.stack([np.arange(W), np.full(W, H - 1)], 1),
+            np.stack([np.full(H, W - 1), np.arange(H)], 1),
+        ]
+    )
+    quick = cv2.undistortPoints(border.reshape(-1, 1, 2).astype(np.float64), barrel.K, dist, P=barrel.K).reshape(-1, 2)
+    exact = cv2.undistortPoints(
+        border.reshape(-1, 1, 2).astype(np.float64),
+        barrel.K,
+        dist,
+        P=barrel.K,
+        criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 200, 1e-15),
+    ).reshape(-1, 2)
+    page.say(
+        f"(OpenCV's getOptimalNewCameraMatrix undistorts the border with its default iterations, up to "
+        f"{np.abs(quick - exact).max():.2f} px off for this lens: the gap above comes from there)"
+    )
 
     # The fold: k1 = -0.6 only, fx = fy = 200, 640 x 480, centred.
     fold = Intrinsics(640, 480, 200.0, 200.0, 319.5, 239.5, distortion=(-0.6, 0.0, 0.0, 0.0))
     r_max, rd_max = distortion_fold_radius(fold.distortion)
-    page.say(f"k1 = -0.6: r_max = {r_max:.6f} (closed form 1 / sqrt(1.8) = {1 / np.sqrt(1.8):.6f}), "
-             f"r_d_max = {rd_max:.6f}")
+    page.say(
+        f"k1 = -0.6: r_max = {r_max:.6f} (closed form 1 / sqrt(1.8) = {1 / np.sqrt(1.8):.6f}), r_d_max = {rd_max:.6f}"
+    )
     page.check("fold radius vs the closed form r_max^2 = -1 / (3 k1)", abs(r_max - 1 / np.sqrt(1.8)), 1e-9)
     uv_all = pixel_grid(640, 480)
     r_d = np.hypot((uv_all[:, 0] - fold.cx) / fold.fx, (uv_all[:, 1] - fold.cy) / fold.fy)
@@ -95,8 +131,11 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     page.check("NaN exactly beyond the fold (pixels that differ)", float(np.sum(nan != beyond)), 0.0)
     re_uv, _ = project_points_cam(rays[~nan], fold)
     page.check("every other pixel's ray re-projects onto it (px)", np.abs(re_uv - uv_all[~nan]).max(), 1e-9)
-    page.check("undistort_normalized is NaN past r_d_max", float(np.isfinite(
-        undistort_normalized(np.array([[rd_max * 1.01, 0.0]]), fold.distortion)).sum()), 0.0)
+    page.check(
+        "undistort_normalized is NaN past r_d_max",
+        float(np.isfinite(undistort_normalized(np.array([[rd_max * 1.01, 0.0]]), fold.distortion)).sum()),
+        0.0,
+    )
 
     scene = default_scene()
     from pipeline.render.renderer import Renderer
@@ -107,10 +146,19 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     tight, K0 = undistort_image(photo_barrel, barrel, optimal_new_intrinsics(barrel, 0.0))
     loose, K1 = undistort_image(photo_barrel, barrel, optimal_new_intrinsics(barrel, 1.0))
     fig = new_figure(9.0, 4.6)
-    show_images(fig, [curved, pincushion, straight, photo_barrel, tight, loose],
-                ["grid, barrel (k1 = -0.25)", "grid, pincushion (k1 = +0.2)", "barrel grid undistorted",
-                 "render, barrel", f"undistorted, alpha = 0 (fx {K0.fx:.0f})", f"undistorted, alpha = 1 (fx {K1.fx:.0f})"],
-                cols=3)
+    show_images(
+        fig,
+        [curved, pincushion, straight, photo_barrel, tight, loose],
+        [
+            "grid, barrel (k1 = -0.25)",
+            "grid, pincushion (k1 = +0.2)",
+            "barrel grid undistorted",
+            "render, barrel (black: beyond the pinhole render)",
+            f"undistorted, alpha = 0 (fx {K0.fx:.0f})",
+            f"undistorted, alpha = 1 (fx {K1.fx:.0f})",
+        ],
+        cols=3,
+    )
     page.figure(fig, FIGURES[0])
 
     fig = new_figure(9.0, 3.6)

@@ -11,6 +11,7 @@ camloop: ``camera.Intrinsics`` (``.K``, ``from_fov``, ``from_focal_mm``), ``proj
 ``look_at`` (returns the pose), ``projection_matrix``, ``ray_length_from_z`` / ``z_from_ray_length``;
 ``transforms.invert_transform``.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -37,8 +38,9 @@ FIGURES = ("3_1_projection.png", "3_1_extrinsics.png")
 
 def _frustum(T_world_cam: np.ndarray, intr: Intrinsics, depth: float) -> np.ndarray:
     """(5, 3) world points: the camera centre and the four image corners at ``depth``."""
-    corners = np.array([[-0.5, -0.5], [intr.width - 0.5, -0.5], [intr.width - 0.5, intr.height - 0.5],
-                        [-0.5, intr.height - 0.5]])
+    corners = np.array(
+        [[-0.5, -0.5], [intr.width - 0.5, -0.5], [intr.width - 0.5, intr.height - 0.5], [-0.5, intr.height - 0.5]]
+    )
     x = (corners[:, 0] - intr.cx) / intr.fx
     y = (corners[:, 1] - intr.cy) / intr.fy
     pts_cam = np.stack([x * depth, y * depth, np.full(4, depth)], axis=1)
@@ -51,15 +53,20 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     # eq. 3.1-3.3 from a physical camera: f = 4 mm, pixels 1.4 um (alpha = 1 / 1.4 um).
     phone = Intrinsics.from_focal_mm(4000, 3000, 4.0, 1.4)
     alpha = 1.0 / 1.4e-6
-    page.say(f"f = 4 mm, pixel pitch 1.4 um: f_x = alpha f = {alpha * 4e-3:.4f} px; "
-             f"Intrinsics.from_focal_mm gives fx = {phone.fx:.4f}, cx = {phone.cx}")
+    page.say(
+        f"f = 4 mm, pixel pitch 1.4 um: f_x = alpha f = {alpha * 4e-3:.4f} px; "
+        f"Intrinsics.from_focal_mm gives fx = {phone.fx:.4f}, cx = {phone.cx}"
+    )
     page.check("eq. 3.3: from_focal_mm's fx == alpha f", abs(phone.fx - alpha * 4e-3), 1e-9)
     x, y, z = 0.12, -0.05, 2.0
-    xp, yp = 4e-3 * x / z, 4e-3 * y / z                                          # eq. 3.1
-    u_by_hand = alpha * xp + phone.cx                                             # eq. 3.2
+    xp, yp = 4e-3 * x / z, 4e-3 * y / z  # eq. 3.1
+    u_by_hand = alpha * xp + phone.cx  # eq. 3.2
     uv_phone, _ = project(np.array([[x, y, z]]), np.eye(4), phone)
-    page.check("eq. 3.1 + 3.2 by hand vs project (px)", abs(u_by_hand - uv_phone[0, 0]) + abs(alpha * yp + phone.cy
-                                                                                              - uv_phone[0, 1]), 1e-9)
+    page.check(
+        "eq. 3.1 + 3.2 by hand vs project (px)",
+        abs(u_by_hand - uv_phone[0, 0]) + abs(alpha * yp + phone.cy - uv_phone[0, 1]),
+        1e-9,
+    )
     scene = default_scene()
     intr = scene.camera
     T_world_cam = default_view()
@@ -79,16 +86,26 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     K_cv, R_cv, c_cv = cv2.decomposeProjectionMatrix(P)[:3]
     page.check("cv2.decomposeProjectionMatrix gives back K", np.abs(K_cv / K_cv[2, 2] - intr.K).max(), 1e-9)
     page.check("... and R", np.abs(R_cv - T_cam_world[:3, :3]).max(), 1e-9)
-    page.check("... and the camera centre (the pose's last column, eq. 3.6)",
-               np.abs(c_cv[:3, 0] / c_cv[3, 0] - T_world_cam[:3, 3]).max(), 1e-9)
-    page.check("eq. 3.6: invert_transform([R | t]) == [[R^T, -R^T t], [0, 1]]",
-               np.abs(T_world_cam[:3, 3] + T_cam_world[:3, :3].T @ T_cam_world[:3, 3]).max(), 1e-14)
-    page.say(f"pose columns (eq. 3.6): x1 = {np.round(T_world_cam[:3, 0], 4)}, y1 = {np.round(T_world_cam[:3, 1], 4)}, "
-             f"z1 = {np.round(T_world_cam[:3, 2], 4)}, e1 = {np.round(T_world_cam[:3, 3], 4)}")
+    page.check(
+        "... and the camera centre (the pose's last column, eq. 3.6)",
+        np.abs(c_cv[:3, 0] / c_cv[3, 0] - T_world_cam[:3, 3]).max(),
+        1e-9,
+    )
+    page.check(
+        "eq. 3.6: invert_transform([R | t]) == [[R^T, -R^T t], [0, 1]]",
+        np.abs(T_world_cam[:3, 3] + T_cam_world[:3, :3].T @ T_cam_world[:3, 3]).max(),
+        1e-14,
+    )
+    page.say(
+        f"pose columns (eq. 3.6): x1 = {np.round(T_world_cam[:3, 0], 4)}, y1 = {np.round(T_world_cam[:3, 1], 4)}, "
+        f"z1 = {np.round(T_world_cam[:3, 2], 4)}, e1 = {np.round(T_world_cam[:3, 3], 4)}"
+    )
     corner = np.array([[0.0, 0.0]])
     length = ray_length_from_z(corner, np.array([2.0]), intr)
     page.say(f"depth is z, not the ray length: the corner pixel's ray at z = 2 m is {length[0]:.4f} m long")
-    page.check("z_from_ray_length(ray_length_from_z(z)) == z", abs(z_from_ray_length(corner, length, intr)[0] - 2.0), 1e-14)
+    page.check(
+        "z_from_ray_length(ray_length_from_z(z)) == z", abs(z_from_ray_length(corner, length, intr)[0] - 2.0), 1e-14
+    )
     by_hand = 2.0 * np.sqrt(((0 - intr.cx) / intr.fx) ** 2 + ((0 - intr.cy) / intr.fy) ** 2 + 1)
     page.check("ray length by hand, z |(x, y, 1)|", abs(length[0] - by_hand), 1e-14)
 
@@ -106,14 +123,18 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     # The rendered depth read at each projected (sub-pixel) position, bilinearly.
     at = cv2.remap(frame.depth, ball_uv[:, :1].astype(np.float32), ball_uv[:, 1:].astype(np.float32), cv2.INTER_LINEAR)
     dz = np.abs(at[:, 0] - ball_z)
-    page.say(f"{facing.sum()} ball vertices facing the camera: rendered depth at their projection - projected z: "
-             f"median {np.median(dz) * 1000:.3f} mm, max {dz.max() * 1000:.3f} mm")
+    page.say(
+        f"{facing.sum()} ball vertices facing the camera: rendered depth at their projection - projected z: "
+        f"median {np.median(dz) * 1000:.3f} mm, max {dz.max() * 1000:.3f} mm"
+    )
     page.check("facing ball vertices: max |rendered depth - projected z| (m)", dz.max(), 0.005)
 
     fig = new_figure(8.0, 6.0)
     ax = fig.subplots()
     ax.imshow(frame.color)
-    ax.plot(ball_uv[:, 0], ball_uv[:, 1], ".", ms=1.5, color="yellow", label="ball vertices facing the camera, project()")
+    ax.plot(
+        ball_uv[:, 0], ball_uv[:, 1], ".", ms=1.5, color="yellow", label="ball vertices facing the camera, project()"
+    )
     ax.plot(uv[:, 0], uv[:, 1], "+", ms=4, color="cyan", alpha=0.6, label="random points, K [R | t]")
     ax.set(xlim=(-0.5, intr.width - 0.5), ylim=(intr.height - 0.5, -0.5), title="camloop render with projected points")
     ax.legend(fontsize=8, loc="lower right")

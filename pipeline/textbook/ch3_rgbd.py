@@ -11,6 +11,7 @@ camloop: ``geometry.rig.DepthRig``, ``scene.presets`` (``kinect_v1``), ``render.
 (``quantize_disparity``, ``disparity_levels``, ``axial_sigma``, ``add_axial_noise``,
 ``drop_out_of_range``); ``render.rig.SensorRenderer`` renders whole sensor sequences.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -24,7 +25,15 @@ from pipeline.geometry.transforms import transform_from
 from pipeline.render.noise import add_axial_noise, axial_sigma, disparity_levels, drop_out_of_range, quantize_disparity
 from pipeline.scene import Scene
 from pipeline.scene.presets import DEPTH_SENSOR_PRESETS, NOISE_PRESETS
-from pipeline.textbook.common import Page, SectionResult, arrow3d, default_scene, default_view, new_figure, render_depths
+from pipeline.textbook.common import (
+    Page,
+    SectionResult,
+    arrow3d,
+    default_scene,
+    default_view,
+    new_figure,
+    render_depths,
+)
 
 SECTION = "3.2"
 TITLE = "RGB-D cameras"
@@ -36,7 +45,7 @@ def kinect_rig(width: int = 320, height: int = 240) -> DepthRig:
     """The kinect_v1 preset's rig at ``width x height``, both cameras pinhole (no lens distortion)."""
     d = DEPTH_SENSOR_PRESETS["kinect_v1"]
     depth = Intrinsics(d["width"], d["height"], d["fx"], d["fy"], d["cx"], d["cy"]).resized(width, height)
-    color = Intrinsics(640, 480, 517.3, 516.5, 318.6, 255.3).resized(width, height)   # TUM fr1 RGB, pinhole part
+    color = Intrinsics(640, 480, 517.3, 516.5, 318.6, 255.3).resized(width, height)  # TUM fr1 RGB, pinhole part
     return DepthRig(color, depth, transform_from(np.eye(3), d["T_color_depth"]["translation"]))
 
 
@@ -58,13 +67,19 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     f = rig.depth.fx
     levels = disparity_levels(f, q["baseline"], q["subpixel"], 1.9, 2.1)
     k = np.rint(f * q["baseline"] / (levels * q["subpixel"]))
-    page.say(f"depth levels near 2 m (f = {f:.2f} px, b = {q['baseline']} m, s = {q['subpixel']} px): "
-             f"{np.round(levels[:4], 4).tolist()} ..., step {np.diff(levels).mean() * 1000:.1f} mm "
-             f"(z^2 s / (f b) = {4 * q['subpixel'] / (f * q['baseline']) * 1000:.1f} mm)")
-    page.check("levels == f b / (k s) by hand (m)", np.abs(levels - f * q["baseline"] / (k * q["subpixel"])).max(), 1e-12)
-    page.check("quantize_disparity snaps 2.0 m onto a level (m)",
-               np.abs(levels - quantize_disparity(np.full((1, 1), 2.0), f, q["baseline"], q["subpixel"])[0, 0]).min(),
-               1e-12)
+    page.say(
+        f"depth levels near 2 m (f = {f:.2f} px, b = {q['baseline']} m, s = {q['subpixel']} px): "
+        f"{np.round(levels[:4], 4).tolist()} ..., step {np.diff(levels).mean() * 1000:.1f} mm "
+        f"(z^2 s / (f b) = {4 * q['subpixel'] / (f * q['baseline']) * 1000:.1f} mm)"
+    )
+    page.check(
+        "levels == f b / (k s) by hand (m)", np.abs(levels - f * q["baseline"] / (k * q["subpixel"])).max(), 1e-12
+    )
+    page.check(
+        "quantize_disparity snaps 2.0 m onto a level (m)",
+        np.abs(levels - quantize_disparity(np.full((1, 1), 2.0), f, q["baseline"], q["subpixel"])[0, 0]).min(),
+        1e-12,
+    )
 
     # A flat wall 2 m in front of the depth camera: the noise's sample std against sigma_z(2 m).
     wall = trimesh.creation.box(extents=(8.0, 6.0, 0.1))
@@ -75,10 +90,15 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     noisy = add_axial_noise(clean, np.random.default_rng(32), ax["a"], ax["b"], ax["z0"], ax["c"])
     residual = (noisy - clean)[clean > 0]
     sigma = float(axial_sigma(2.0, ax["a"], ax["b"], ax["z0"], ax["c"]))
-    page.say(f"flat wall at 2 m: sample std {residual.std() * 1000:.3f} mm over {residual.size} px, "
-             f"sigma_z(2 m) = {sigma * 1000:.3f} mm")
-    page.check("sample std vs axial_sigma (relative; 5 standard errors)", abs(residual.std() / sigma - 1),
-               5 / np.sqrt(2 * residual.size))
+    page.say(
+        f"flat wall at 2 m: sample std {residual.std() * 1000:.3f} mm over {residual.size} px, "
+        f"sigma_z(2 m) = {sigma * 1000:.3f} mm"
+    )
+    page.check(
+        "sample std vs axial_sigma (relative; 5 standard errors)",
+        abs(residual.std() / sigma - 1),
+        5 / np.sqrt(2 * residual.size),
+    )
 
     scene = default_scene()
     T_world_cam = default_view()
@@ -90,9 +110,16 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     clean_d = render_depths(scene, rig.depth, [rig.T_world_depth(T_world_cam)])[0].astype(np.float64)
     sensor = sensor_depth(clean_d, rig, np.random.default_rng(320))
     dropped = np.mean((clean_d > 0) & (sensor == 0))
-    page.say(f"default room: the sensor drops {dropped * 100:.1f} % of the depth pixels (beyond its 0.8-4 m range: the far walls)")
-    page.check("colour and depth cameras see the same room (fraction with depth, both > 0.9)",
-               min(np.mean(color > 0), np.mean(clean_d > 0)), 0.9, at_least=True)
+    page.say(
+        f"default room: the sensor drops {dropped * 100:.1f} % of the depth pixels "
+        "(beyond its 0.8-4 m range: the far walls)"
+    )
+    page.check(
+        "colour and depth cameras see the same room (fraction with depth, both > 0.9)",
+        min(np.mean(color > 0), np.mean(clean_d > 0)),
+        0.9,
+        at_least=True,
+    )
 
     fig = new_figure(9.0, 5.0)
     axes = fig.subplots(2, 2)

@@ -7,6 +7,7 @@ extracted by marching cubes, and the mesh rendered by camloop beside the scene i
 camloop: ``reconstruct.tsdf.TSDFVolume`` (``dense``, ``integrate``, ``extract_mesh``),
 ``reconstruct.evaluate.SurfaceDistance``; ``camloop reconstruct`` does this for a whole sequence.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -50,31 +51,46 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     for depth, color, T in zip(depths, colors, poses):
         volume.integrate(depth, intr, T, color)
     mesh = volume.extract_mesh(min_weight=1.0)
-    page.say(f"TSDF: {volume.n_voxels} voxels of {VOXEL_M * 100:g} cm, {volume.nbytes / 1e6:.1f} MB; "
-             f"mesh {len(mesh.vertices)} vertices, {len(mesh.faces)} triangles")
+    page.say(
+        f"TSDF: {volume.n_voxels} voxels of {VOXEL_M * 100:g} cm, {volume.nbytes / 1e6:.1f} MB; "
+        f"mesh {len(mesh.vertices)} vertices, {len(mesh.faces)} triangles"
+    )
     accuracy = SurfaceDistance(scene.world_mesh(), spacing=0.005)(np.asarray(mesh.vertices))
     observed = backproject_frames(depths, intr, poses).points
     observed = observed[in_box(observed, TABLE_BOX)][::10]
     completeness = SurfaceDistance(mesh, spacing=0.005)(observed)
-    page.say(f"accuracy (mesh vertices -> scene): median {np.median(accuracy) * 1000:.2f} mm, "
-             f"p90 {np.percentile(accuracy, 90) * 1000:.2f} mm")
-    page.say(f"completeness (observed points -> mesh): median {np.median(completeness) * 1000:.2f} mm, "
-             f"p90 {np.percentile(completeness, 90) * 1000:.2f} mm")
-    page.check("accuracy: median distance of the mesh to the scene (m), under a fifth of a voxel",
-               np.median(accuracy), VOXEL_M / 5)
-    page.check("completeness: median distance of the observed points to the mesh (m)", np.median(completeness),
-               VOXEL_M / 5)
+    page.say(
+        f"accuracy (mesh vertices -> scene): median {np.median(accuracy) * 1000:.2f} mm, "
+        f"p90 {np.percentile(accuracy, 90) * 1000:.2f} mm"
+    )
+    page.say(
+        f"completeness (observed points -> mesh): median {np.median(completeness) * 1000:.2f} mm, "
+        f"p90 {np.percentile(completeness, 90) * 1000:.2f} mm"
+    )
+    page.check(
+        "accuracy: median distance of the mesh to the scene (m), under a fifth of a voxel",
+        np.median(accuracy),
+        VOXEL_M / 5,
+    )
+    page.check(
+        "completeness: median distance of the observed points to the mesh (m)", np.median(completeness), VOXEL_M / 5
+    )
 
     from pipeline.render.renderer import Renderer
     from pipeline.scene import Scene
 
-    objects = Scene.from_meshes([m for m in scene.meshes if m.name in ("table", "ball", "can", "vase")], intr,
-                                background=BACKGROUND)
+    objects = Scene.from_meshes(
+        [m for m in scene.meshes if m.name in ("table", "ball", "can", "vase")], intr, background=BACKGROUND
+    )
     with Renderer(objects, intr) as renderer:
         truth = renderer.render(VIEW).color
     recon = render_colors([mesh], intr, [VIEW])[0]
     fig = new_figure(8.0, 3.2)
-    show_images(fig, [truth, recon], ["the scene's meshes (table, ball, can, vase)",
-                                      f"TSDF mesh from 4 depth frames, {VOXEL_M * 100:g} cm voxels"], cols=2)
+    show_images(
+        fig,
+        [truth, recon],
+        ["the scene's meshes (table, ball, can, vase)", f"TSDF mesh from 4 depth frames, {VOXEL_M * 100:g} cm voxels"],
+        cols=2,
+    )
     page.figure(fig, FIGURES[0])
     return page.done()

@@ -7,6 +7,7 @@ put them in one frame). The book's chapter 4 introduction is cut off mid-sentenc
 camloop: ``reconstruct.backproject.backproject_frames`` (with colours), ``backproject_depth``,
 ``reconstruct.voxels.voxel_downsample``, ``reconstruct.evaluate.SurfaceDistance``, ``formats.ply``.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -53,15 +54,20 @@ def run(out_dir: Path, echo=print) -> SectionResult:
         worst = max(worst, float(np.abs(uv - np.stack([pix % intr.width, pix // intr.width], axis=1)).max()))
     page.check("back-projected points re-project onto their pixels (px)", worst, 1e-9)
     by_hand = depths[0].reshape(-1)[cloud.pixel_index[cloud.frame_index == 0]]
-    page.check("their camera-frame z is the depth (eq. 3.4 backwards) (m)",
-               np.abs((cloud.points[cloud.frame_index == 0] - poses[0][:3, 3]) @ poses[0][:3, 2] - by_hand).max(), 1e-9)
+    page.check(
+        "their camera-frame z is the depth (eq. 3.4 backwards) (m)",
+        np.abs((cloud.points[cloud.frame_index == 0] - poses[0][:3, 3]) @ poses[0][:3, 2] - by_hand).max(),
+        1e-9,
+    )
     keep = in_box(cloud.points, TABLE_BOX)
     points, point_colors = cloud.points[keep], cloud.colors[keep]
     distance = SurfaceDistance(scene.world_mesh(), spacing=0.01)
     sample = points[:: max(1, len(points) // 20000)]
     d = distance(sample)
-    page.say(f"{keep.sum()} points on and around the table; distance to the scene's mesh: median "
-             f"{np.median(d) * 1000:.3f} mm, p99 {np.percentile(d, 99) * 1000:.3f} mm ({len(sample)} points)")
+    page.say(
+        f"{keep.sum()} points on and around the table; distance to the scene's mesh: median "
+        f"{np.median(d) * 1000:.3f} mm, p99 {np.percentile(d, 99) * 1000:.3f} mm ({len(sample)} points)"
+    )
     page.check("points lie on the scene's surfaces: median distance (m)", np.median(d), 5e-4)
     thin_points, _ = voxel_downsample(points, 0.01)
     page.say(f"voxel_downsample at 1 cm: {len(thin_points)} points")

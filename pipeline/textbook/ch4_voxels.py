@@ -6,6 +6,7 @@ voxel multiplies a dense grid by 8.
 camloop: ``reconstruct.voxels.voxel_indices``, ``occupancy_from_points``, ``grid_bytes``,
 ``voxel_cubes_mesh`` (a mesh of the occupied cubes, rendered here), ``carve_free_space``.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -51,12 +52,20 @@ def run(out_dir: Path, echo=print) -> SectionResult:
         by_hand = np.unique(np.floor(points / h).astype(np.int64), axis=0)
         grid = occupancy_from_points(ijk, h)
         grids[h] = grid
-        page.say(f"h = {h * 100:g} cm: {grid.occupancy.sum()} occupied voxels in a {grid.shape} grid, "
-                 f"{grid_bytes(grid.shape)} bytes dense")
-        page.check(f"h = {h * 100:g} cm: occupied voxels == unique floor(p / h) by hand",
-                   abs(int(grid.occupancy.sum()) - len(by_hand)), 0)
-        page.check(f"h = {h * 100:g} cm: grid_bytes == the dense array's nbytes",
-                   abs(grid_bytes(grid.shape) - grid.occupancy.nbytes), 0)
+        page.say(
+            f"h = {h * 100:g} cm: {grid.occupancy.sum()} occupied voxels in a {grid.shape} grid, "
+            f"{grid_bytes(grid.shape)} bytes dense"
+        )
+        page.check(
+            f"h = {h * 100:g} cm: occupied voxels == unique floor(p / h) by hand",
+            abs(int(grid.occupancy.sum()) - len(by_hand)),
+            0,
+        )
+        page.check(
+            f"h = {h * 100:g} cm: grid_bytes == the dense array's nbytes",
+            abs(grid_bytes(grid.shape) - grid.occupancy.nbytes),
+            0,
+        )
     extent = TABLE_BOX[1] - TABLE_BOX[0]
     hs = np.geomspace(0.005, 0.1, 12)
     mem = np.array([grid_bytes(np.ceil(extent / h).astype(int)) for h in hs])

@@ -15,6 +15,7 @@ hand) and draws its figures into ``out_dir``. This module holds the pieces they 
 
 Frames and pixels follow docs/CONVENTIONS.md.
 """
+
 from __future__ import annotations
 
 import functools
@@ -36,17 +37,40 @@ if TYPE_CHECKING:
 
     from pipeline.scene import Scene
 
-__all__ = ["Check", "SectionResult", "Page", "new_figure", "show_images", "small_camera", "toy_mesh",
-           "floor_mesh", "posed", "render_colors", "render_depths", "default_scene", "default_view", "arrow3d",
-           "equation_labels", "TOY_VIEW", "BACKGROUND", "fmt", "TABLE_BOX", "table_views", "render_frames", "in_box",
-           "area_resize_depth", "resize_shifts", "mosaic"]
+__all__ = [
+    "Check",
+    "SectionResult",
+    "Page",
+    "new_figure",
+    "show_images",
+    "small_camera",
+    "toy_mesh",
+    "floor_mesh",
+    "posed",
+    "render_colors",
+    "render_depths",
+    "default_scene",
+    "default_view",
+    "arrow3d",
+    "equation_labels",
+    "TOY_VIEW",
+    "BACKGROUND",
+    "fmt",
+    "TABLE_BOX",
+    "table_views",
+    "render_frames",
+    "in_box",
+    "area_resize_depth",
+    "resize_shifts",
+    "mosaic",
+]
 
 Echo = Callable[[str], None]
 
 DPI = 100
-MAX_FIGURE_INCHES = (9.0, 6.0)   # figures stay within 900 x 600 px
+MAX_FIGURE_INCHES = (9.0, 6.0)  # figures stay within 900 x 600 px
 
-BACKGROUND = (0.92, 0.93, 0.95, 1.0)   # light grey behind the companion's renders (RGBA)
+BACKGROUND = (0.92, 0.93, 0.95, 1.0)  # light grey behind the companion's renders (RGBA)
 
 # A camera that sees the toy (about 1 m across) whole from above-front-right, world +Z up.
 TOY_VIEW = look_at([2.4, -1.8, 1.5], [0.0, 0.0, 0.0])
@@ -77,12 +101,12 @@ class Check:
 class SectionResult:
     """What one section printed, checked and drew."""
 
-    section: str                  # "2.2.4.1"
-    title: str                    # "Interpolation"
-    equations: tuple[str, ...]    # the book's numbers covered: ("2.3", "2.4", "2.5", "2.6")
-    lines: tuple[str, ...]        # everything printed, in order
+    section: str  # "2.2.4.1"
+    title: str  # "Interpolation"
+    equations: tuple[str, ...]  # the book's numbers covered: ("2.3", "2.4", "2.5", "2.6")
+    lines: tuple[str, ...]  # everything printed, in order
     checks: tuple[Check, ...]
-    figures: tuple[Path, ...]     # PNGs written under out_dir
+    figures: tuple[Path, ...]  # PNGs written under out_dir
     seconds: float
 
     @property
@@ -116,8 +140,9 @@ class Page:
     echo : called with each printed line (``print`` on the command line, ``list.append`` in tests).
     """
 
-    def __init__(self, section: str, title: str, equations: Sequence[str], out_dir: str | Path,
-                 echo: Echo = print) -> None:
+    def __init__(
+        self, section: str, title: str, equations: Sequence[str], out_dir: str | Path, echo: Echo = print
+    ) -> None:
         self.section, self.title, self.equations = section, title, tuple(equations)
         self.out_dir = Path(out_dir)
         self.out_dir.mkdir(parents=True, exist_ok=True)
@@ -138,7 +163,7 @@ class Page:
     def matrix(self, name: str, M: ArrayLike, digits: int = 4) -> None:
         """Print ``name = [[...], ...]`` with ``digits`` decimals (one row per line for 2D)."""
         A = np.asarray(M, dtype=np.float64)
-        A = np.where(np.abs(A) < 0.5 * 10.0**-digits, 0.0, A)   # no "-0.0000"
+        A = np.where(np.abs(A) < 0.5 * 10.0**-digits, 0.0, A)  # no "-0.0000"
         text = np.array2string(A, precision=digits, suppress_small=True, separator=", ", floatmode="maxprec")
         pad = " " * (len(name) + 3)
         self.say(f"{name} = " + text.replace("\n", "\n" + pad))
@@ -162,11 +187,19 @@ class Page:
 
     def done(self) -> SectionResult:
         """The section's result (call once, at the end of ``run``)."""
-        return SectionResult(self.section, self.title, self.equations, tuple(self._lines), tuple(self._checks),
-                             tuple(self._figures), time.perf_counter() - self._start)
+        return SectionResult(
+            self.section,
+            self.title,
+            self.equations,
+            tuple(self._lines),
+            tuple(self._checks),
+            tuple(self._figures),
+            time.perf_counter() - self._start,
+        )
 
 
 # ----------------------------------------------------------------------------- figures
+
 
 def new_figure(width_in: float = 8.0, height_in: float = 4.0) -> Figure:
     """A matplotlib figure (Agg, no pyplot) of at most 9 x 6 inches (900 x 600 px)."""
@@ -176,8 +209,9 @@ def new_figure(width_in: float = 8.0, height_in: float = 4.0) -> Figure:
     return Figure(figsize=(w, h), dpi=DPI, layout="constrained")
 
 
-def show_images(fig: Figure, images: Sequence[NDArray[Any]], titles: Sequence[str], cols: int,
-                fontsize: float = 9) -> list[Any]:
+def show_images(
+    fig: Figure, images: Sequence[NDArray[Any]], titles: Sequence[str], cols: int, fontsize: float = 9
+) -> list[Any]:
     """Images in a grid of ``cols`` columns on ``fig``, one title each; returns the axes."""
     rows = -(-len(images) // cols)
     axes = fig.subplots(rows, cols, squeeze=False).ravel()
@@ -199,12 +233,13 @@ def mosaic(images: Sequence[NDArray[Any]], cols: int, pad: int = 2, fill: int = 
     out = np.full((rows * (h + pad) - pad, cols * (w + pad) - pad, 3), fill, np.uint8)
     for k, image in enumerate(images):
         r, c = divmod(k, cols)
-        out[r * (h + pad):r * (h + pad) + h, c * (w + pad):c * (w + pad) + w] = image
+        out[r * (h + pad) : r * (h + pad) + h, c * (w + pad) : c * (w + pad) + w] = image
     return out
 
 
-def arrow3d(ax: Any, origin: ArrayLike, vector: ArrayLike, color: str, label: str | None = None,
-            lw: float = 2.0) -> None:
+def arrow3d(
+    ax: Any, origin: ArrayLike, vector: ArrayLike, color: str, label: str | None = None, lw: float = 2.0
+) -> None:
     """One arrow on a 3D matplotlib axis (``quiver`` with a visible head)."""
     o, v = np.asarray(origin, float), np.asarray(vector, float)
     ax.quiver(*o, *v, color=color, lw=lw, arrow_length_ratio=0.12)
@@ -213,6 +248,7 @@ def arrow3d(ax: Any, origin: ArrayLike, vector: ArrayLike, color: str, label: st
 
 
 # ----------------------------------------------------------------------------- rendering
+
 
 def small_camera(width: int = 320, height: int = 240, fov_x_deg: float = 34.0) -> Intrinsics:
     """A centred pinhole camera for the companion's renders (square pixels)."""
@@ -266,8 +302,11 @@ def floor_mesh(size: float = 3.0, squares: int = 6, z: float = -0.6) -> trimesh.
     return trimesh.util.concatenate(tiles)
 
 
-def render_colors(meshes: Sequence[trimesh.Trimesh], intrinsics: Intrinsics,
-                  poses: Sequence[NDArray[np.float64]] | NDArray[np.float64]) -> list[NDArray[np.uint8]]:
+def render_colors(
+    meshes: Sequence[trimesh.Trimesh],
+    intrinsics: Intrinsics,
+    poses: Sequence[NDArray[np.float64]] | NDArray[np.float64],
+) -> list[NDArray[np.uint8]]:
     """(H, W, 3) uint8 colour images of world-frame ``meshes`` seen from each ``T_world_cam``."""
     from pipeline.render.renderer import Renderer
     from pipeline.scene import Scene
@@ -277,8 +316,9 @@ def render_colors(meshes: Sequence[trimesh.Trimesh], intrinsics: Intrinsics,
         return [renderer.render(T).color for T in poses]
 
 
-def render_depths(scene: Scene, intrinsics: Intrinsics,
-                  poses: Sequence[NDArray[np.float64]] | NDArray[np.float64]) -> list[NDArray[np.float32]]:
+def render_depths(
+    scene: Scene, intrinsics: Intrinsics, poses: Sequence[NDArray[np.float64]] | NDArray[np.float64]
+) -> list[NDArray[np.float32]]:
     """(H, W) float32 depth (z, metres, 0 = nothing) of ``scene`` from each ``T_world_cam``."""
     from pipeline.render.renderer import Renderer
 
@@ -312,8 +352,9 @@ def table_views(n: int = 4) -> NDArray[np.float64]:
     return np.stack([look_at(eye, target) for eye in eyes])
 
 
-def render_frames(scene: Scene, intrinsics: Intrinsics, poses: NDArray[np.float64]
-                  ) -> tuple[NDArray[np.float32], NDArray[np.uint8]]:
+def render_frames(
+    scene: Scene, intrinsics: Intrinsics, poses: NDArray[np.float64]
+) -> tuple[NDArray[np.float32], NDArray[np.uint8]]:
     """((F, H, W) float32 depth, (F, H, W, 3) uint8 colour) of ``scene`` from each pose, one renderer."""
     from pipeline.render.renderer import Renderer
 
@@ -355,8 +396,10 @@ def resize_shifts(scale: float) -> dict[str, tuple[float, float]]:
     scene = default_scene()
     hi, T = scene.camera, default_view()
     w, h = round(hi.width * scale), round(hi.height * scale)
-    cameras = {"book": Intrinsics(w, h, scale * hi.fx, scale * hi.fy, scale * hi.cx, scale * hi.cy),
-               "camloop": hi.resized(w, h)}
+    cameras = {
+        "book": Intrinsics(w, h, scale * hi.fx, scale * hi.fy, scale * hi.cx, scale * hi.cy),
+        "camloop": hi.resized(w, h),
+    }
     with Renderer(scene, hi) as renderer:
         reduced = area_resize_depth(renderer.render_depth(T).astype(np.float64), w, h)
     out = {}

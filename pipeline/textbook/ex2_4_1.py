@@ -7,6 +7,7 @@ columns of R are the images R e_i of the standard basis (Theorem 2.1), so
 det R = +1: it is connected to I through rotations, and det is continuous with values +-1.)
 camloop: ``rotations.check_rotation_matrix`` (n = 3) refuses anything not orthonormal with det +1.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -35,8 +36,10 @@ def random_rotation(n: int, rng: np.random.Generator) -> np.ndarray:
 
 def run(out_dir: Path, echo=print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
-    page.say("proof: |R x| = |x| for all x, so (R x).(R y) = x.y (polarisation); R's columns are R e_i, "
-             "so (R^T R)_ij = e_i . e_j: R^T R = I")
+    page.say(
+        "proof: |R x| = |x| for all x, so (R x).(R y) = x.y (polarisation); R's columns are R e_i, "
+        "so (R^T R)_ij = e_i . e_j: R^T R = I"
+    )
     rng = np.random.default_rng(241)
     worst = {}
     for n in SIZES:
@@ -50,8 +53,11 @@ def run(out_dir: Path, echo=print) -> SectionResult:
         page.check(f"n = {n}: det R = 1", np.abs(np.linalg.det(Rs) - 1).max(), 1e-13)
     Rs3 = Rotation.random(1000, random_state=2411).as_matrix()
     check_rotation_matrix(Rs3, "Rs3")
-    page.check("1000 scipy rotations pass check_rotation_matrix: max |R^T R - I|",
-               np.abs(np.swapaxes(Rs3, 1, 2) @ Rs3 - np.eye(3)).max(), 1e-14)
+    page.check(
+        "1000 scipy rotations pass check_rotation_matrix: max |R^T R - I|",
+        np.abs(np.swapaxes(Rs3, 1, 2) @ Rs3 - np.eye(3)).max(),
+        1e-14,
+    )
     shear = np.array([[1.0, 0.3, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
     try:
         check_rotation_matrix(shear, "shear")
@@ -64,7 +70,12 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     fig = new_figure(6.0, 3.5)
     ax = fig.subplots()
     ax.bar([str(n) for n in SIZES], [max(worst[n], 1e-17) for n in SIZES], color="tab:blue")
-    ax.set(yscale="log", ylim=(1e-17, 1e-13), xlabel="n", ylabel="max |R^T R - I| (200 rotations)",
-           title="rotations of R^n are orthogonal to rounding")
+    ax.set(
+        yscale="log",
+        ylim=(1e-17, 1e-13),
+        xlabel="n",
+        ylabel="max |R^T R - I| (200 rotations)",
+        title="rotations of R^n are orthogonal to rounding",
+    )
     page.figure(fig, FIGURES[0])
     return page.done()

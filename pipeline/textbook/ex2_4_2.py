@@ -11,6 +11,7 @@ theta about its optical axis (fx = fy, centred principal point).
 camloop: ``geometry.image.image_rotation_matrix(width, height, angle_deg)`` (the top two rows of M; the same
 matrix as ``cv2.getRotationMatrix2D``), applied with ``cv2.warpAffine``.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -46,8 +47,11 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     M = image_rotation_matrix(W, H, angle)
     page.matrix("image_rotation_matrix(320, 240, 30)", M, 6)
     page.check("== T(C) F^-1 R F T(-C) by hand", np.abs(M - M_by_hand(W, H, np.radians(angle))[:2]).max(), 1e-12)
-    page.check("== cv2.getRotationMatrix2D(((W-1)/2, (H-1)/2), 30, 1)",
-               np.abs(M - cv2.getRotationMatrix2D(((W - 1) / 2, (H - 1) / 2), angle, 1.0)).max(), 1e-12)
+    page.check(
+        "== cv2.getRotationMatrix2D(((W-1)/2, (H-1)/2), 30, 1)",
+        np.abs(M - cv2.getRotationMatrix2D(((W - 1) / 2, (H - 1) / 2), angle, 1.0)).max(),
+        1e-12,
+    )
     tile = np.arange(64, dtype=np.float32).reshape(8, 8)
     turned = cv2.warpAffine(tile, image_rotation_matrix(8, 8, 90.0), (8, 8), flags=cv2.INTER_NEAREST)
     page.check("8x8 image turned 90 deg == np.rot90 (exact)", np.abs(turned - np.rot90(tile)).max(), 0.0)
@@ -62,7 +66,9 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     uv_rolled, z_rolled = project(points, invert_transform(rolled), intr)
     front = (z > 0.1) & np.isfinite(uv).all(axis=1)
     uv_M = uv[front] @ M[:, :2].T + M[:, 2]
-    page.check("rolled camera's pixels == M applied to the unrolled ones (px)", np.abs(uv_M - uv_rolled[front]).max(), 1e-9)
+    page.check(
+        "rolled camera's pixels == M applied to the unrolled ones (px)", np.abs(uv_M - uv_rolled[front]).max(), 1e-9
+    )
 
     from pipeline.render.renderer import Renderer
 
@@ -72,12 +78,18 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     depth_warp = cv2.warpAffine(frame.depth, M, (W, H), flags=cv2.INTER_LINEAR)
     both = (depth_warp > 0) & (frame_rolled.depth > 0)
     dz = np.abs(depth_warp[both] - frame_rolled.depth[both])
-    page.say(f"rendered: warped depth vs the rolled camera's depth, median |dz| {np.median(dz) * 1000:.3f} mm "
-             f"over {both.sum()} pixels (edges and resampling make the rest)")
+    page.say(
+        f"rendered: warped depth vs the rolled camera's depth, median |dz| {np.median(dz) * 1000:.3f} mm "
+        f"over {both.sum()} pixels (edges and resampling make the rest)"
+    )
     page.check("median |warped depth - rolled render depth| (m)", np.median(dz), 1e-3)
     diff = np.abs(warped.astype(np.int16) - frame_rolled.color.astype(np.int16)).max(axis=2).astype(np.uint8)
     fig = new_figure(9.0, 2.6)
-    show_images(fig, [frame.color, warped, frame_rolled.color, diff],
-                ["render", "warpAffine(render, M), 30 deg", "camera rolled by 30 deg", "|difference|"], cols=4)
+    show_images(
+        fig,
+        [frame.color, warped, frame_rolled.color, diff],
+        ["render", "warpAffine(render, M), 30 deg", "camera rolled by 30 deg", "|difference|"],
+        cols=4,
+    )
     page.figure(fig, FIGURES[0])
     return page.done()

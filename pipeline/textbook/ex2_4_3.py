@@ -8,13 +8,19 @@ a x (b x c) = (a.c) b - (a.b) c, n x (n x v) = (n.v) n - v, so the vector part i
 camloop: ``quaternions.quaternion_rotate`` (the expanded sandwich), ``quaternion_multiply``,
 ``rotations.matrix_from_rotvec``.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
 
 import numpy as np
 
-from pipeline.geometry.quaternions import quaternion_conjugate, quaternion_from_axis_angle, quaternion_multiply, quaternion_rotate
+from pipeline.geometry.quaternions import (
+    quaternion_conjugate,
+    quaternion_from_axis_angle,
+    quaternion_multiply,
+    quaternion_rotate,
+)
 from pipeline.geometry.rotations import matrix_from_rotvec
 from pipeline.textbook.common import Page, SectionResult, new_figure
 
@@ -46,8 +52,11 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     page.check(f"real part of q v q*, worst of {N}", np.abs(sandwich[:, 0]).max(), 1e-14)
     page.check("vector part of q v q* vs the closed form", np.abs(sandwich[:, 1:] - right).max(), 1e-14)
     page.check("quaternion_rotate(q, v) vs the closed form", np.abs(quaternion_rotate(q, v) - right).max(), 1e-14)
-    page.check("matrix_from_rotvec(theta n) v vs the closed form",
-               np.abs(np.einsum("kij,kj->ki", matrix_from_rotvec(theta[:, None] * n), v) - right).max(), 1e-14)
+    page.check(
+        "matrix_from_rotvec(theta n) v vs the closed form",
+        np.abs(np.einsum("kij,kj->ki", matrix_from_rotvec(theta[:, None] * n), v) - right).max(),
+        1e-14,
+    )
     triple = np.cross(n, np.cross(n, v)) - (np.sum(n * v, axis=1, keepdims=True) * n - v)
     page.check("a x (b x c) = (a.c) b - (a.b) c with a = b = n", np.abs(triple).max(), 1e-14)
 

@@ -13,6 +13,7 @@ only the depth tells, z scaled by |q_t|^2. (Rejected readings: 20 applications o
 of 2.4 #2, which needs no projection; 20 iterations of an undistortion solver, a later topic.)
 camloop: ``quaternions.slerp`` / ``lerp``, ``render.renderer.Renderer`` (a moving camera), ``Scene.from_meshes``.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -41,8 +42,9 @@ EQUATIONS = ("3.8",)
 FIGURES = ("3_3_1_twenty_frames.png",)
 FRAMES = 20
 # Only a camera-frame light: then moving the camera instead of the model gives the same picture.
-HEADLIGHT = SceneLight("directional", np.ones(3), 3.0, frame="camera", direction=np.array([0.0, 0.0, 1.0]),
-                       name="headlight")
+HEADLIGHT = SceneLight(
+    "directional", np.ones(3), 3.0, frame="camera", direction=np.array([0.0, 0.0, 1.0]), name="headlight"
+)
 
 
 def equivalent_camera(q: np.ndarray, T_world_cam: np.ndarray) -> tuple[np.ndarray, float]:
@@ -76,8 +78,10 @@ def run(out_dir: Path, echo=print) -> SectionResult:
             frames[name] = [r.color for r in results]
             depths[name] = [r.depth.astype(np.float64) * equivalent_camera(q, TOY_VIEW)[1] for r, q in zip(results, qs)]
     scales = np.array([q @ q for q in sequences["Lerp"]])
-    page.say(f"Lerp frames: the model is scaled by |q_t|^2, down to {scales.min():.4f}; in the image that is the camera "
-             f"backing away to {1 / scales.min():.2f} x its distance")
+    page.say(
+        f"Lerp frames: the model is scaled by |q_t|^2, down to {scales.min():.4f}; in the image that is the camera "
+        f"backing away to {1 / scales.min():.2f} x its distance"
+    )
 
     # The model moved, the camera still: one renderer per pose (the direct reading of the exercise).
     worst_pixels, worst_depth = 0.0, 0.0
@@ -101,7 +105,10 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     ax.set_xticks([])
     h = intr.height + 2
     ax.set_yticks([h, 3 * h], ["Slerp", "Lerp"])
-    fig.suptitle("20 frames each: Slerp (top two rows, a turntable) and Lerp (bottom two: it shrinks, like a camera "
-                 "backing away)", fontsize=9)
+    fig.suptitle(
+        "20 frames each: Slerp (top two rows, a turntable) and Lerp (bottom two: it shrinks, like a camera "
+        "backing away)",
+        fontsize=9,
+    )
     page.figure(fig, FIGURES[0])
     return page.done()

@@ -10,6 +10,7 @@ Measured here on renders: a 640 x 480 depth render reduced by area averaging of 
 against direct renders with each rule's K', the sub-pixel shift fitted on inverse depth.
 camloop: ``camera.Intrinsics.resized``, ``Intrinsics.cropped``, ``compare.metrics.estimate_image_shift``.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -39,22 +40,36 @@ def run(out_dir: Path, echo=print) -> SectionResult:
         ours = hi.resized(w, h)
         book = Intrinsics(w, h, s * hi.fx, s * hi.fy, s * hi.cx, s * hi.cy)
         page.check(f"s = {s:g}: resized's cx' == s (cx + 0.5) - 0.5", abs(ours.cx - (s * (hi.cx + 0.5) - 0.5)), 1e-12)
-        page.check(f"s = {s:g}: the book's rule is off by 0.5 (1 - s) px", abs(abs(book.cx - ours.cx) - 0.5 * (1 - s)),
-                   1e-12)
+        page.check(
+            f"s = {s:g}: the book's rule is off by 0.5 (1 - s) px", abs(abs(book.cx - ours.cx) - 0.5 * (1 - s)), 1e-12
+        )
         shifts = resize_shifts(s)
         for name, K in (("book", book), ("camloop", ours)):
             shift = np.array(shifts[name])
             measured[name].append(shift)
-            page.say(f"s = {s:g}, {name} K' (cx' = {K.cx:g}): rendered image shifted by ({shift[0]:.4f}, {shift[1]:.4f}) px")
-        page.check(f"s = {s:g}: camloop's K' renders in place (max |shift|, px)", np.abs(measured["camloop"][-1]).max(),
-                   0.02)
-        page.check(f"s = {s:g}: the book's K' is off by ~0.5 (1 - s) (max |shift - 0.5 (1 - s)|, px)",
-                   np.abs(measured["book"][-1] - 0.5 * (1 - s)).max(), 0.03)
+            page.say(
+                f"s = {s:g}, {name} K' (cx' = {K.cx:g}): rendered image shifted by ({shift[0]:.4f}, {shift[1]:.4f}) px"
+            )
+        page.check(
+            f"s = {s:g}: camloop's K' renders in place (max |shift|, px)", np.abs(measured["camloop"][-1]).max(), 0.02
+        )
+        page.check(
+            f"s = {s:g}: the book's K' is off by ~0.5 (1 - s) (max |shift - 0.5 (1 - s)|, px)",
+            np.abs(measured["book"][-1] - 0.5 * (1 - s)).max(),
+            0.03,
+        )
     fov_y = hi.fov_y_deg
-    page.check("fixed field of view: fy / H is the same at every size",
-               max(abs(hi.resized(round(hi.width * s), round(hi.height * s)).fy / round(hi.height * s) - hi.fy / hi.height)
-                   for s in SCALES), 1e-12)
-    page.say(f"fov_y = {fov_y:.4f} deg: fy = H / (2 tan(fov_y / 2)) = {hi.height / (2 * np.tan(np.radians(fov_y) / 2)):.4f}")
+    page.check(
+        "fixed field of view: fy / H is the same at every size",
+        max(
+            abs(hi.resized(round(hi.width * s), round(hi.height * s)).fy / round(hi.height * s) - hi.fy / hi.height)
+            for s in SCALES
+        ),
+        1e-12,
+    )
+    page.say(
+        f"fov_y = {fov_y:.4f} deg: fy = H / (2 tan(fov_y / 2)) = {hi.height / (2 * np.tan(np.radians(fov_y) / 2)):.4f}"
+    )
 
     x0, y0, w, h = 200, 120, 256, 192
     crop = hi.cropped(x0, y0, w, h)
@@ -63,11 +78,16 @@ def run(out_dir: Path, echo=print) -> SectionResult:
         full = renderer.render(T).color
     with Renderer(scene, crop) as renderer:
         window = renderer.render(T).color
-    diff = np.abs(window.astype(int) - full[y0:y0 + h, x0:x0 + w].astype(int)).max(axis=2)
-    page.say(f"render with the cropped K vs the crop of the full render: {np.count_nonzero(diff)} of {diff.size} pixels "
-             f"differ, by at most {diff.max()} grey levels (texture sampling of a different projection)")
-    page.check("render with cropped K == crop of the full render (fraction of pixels that differ)",
-               np.count_nonzero(diff) / diff.size, 0.005)
+    diff = np.abs(window.astype(int) - full[y0 : y0 + h, x0 : x0 + w].astype(int)).max(axis=2)
+    page.say(
+        f"render with the cropped K vs the crop of the full render: {np.count_nonzero(diff)} of {diff.size} pixels "
+        f"differ, by at most {diff.max()} grey levels (texture sampling of a different projection)"
+    )
+    page.check(
+        "render with cropped K == crop of the full render (fraction of pixels that differ)",
+        np.count_nonzero(diff) / diff.size,
+        0.005,
+    )
 
     fig = new_figure(6.5, 3.8)
     ax = fig.subplots()
@@ -77,8 +97,11 @@ def run(out_dir: Path, echo=print) -> SectionResult:
         m = np.array(measured[name])
         ax.plot(SCALES, m[:, 0], marker, label=f"{name} K', u shift")
         ax.plot(SCALES, m[:, 1], marker, mfc="none", label=f"{name} K', v shift")
-    ax.set(xlabel="scale s = W' / W", ylabel="measured image shift (px)",
-           title="resized renders: where the book's cx' = s cx puts the image")
+    ax.set(
+        xlabel="scale s = W' / W",
+        ylabel="measured image shift (px)",
+        title="resized renders: where the book's cx' = s cx puts the image",
+    )
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     page.figure(fig, FIGURES[0])

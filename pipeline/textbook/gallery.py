@@ -3,6 +3,7 @@
 Per section: its title and the book's equation numbers, the checks (value, tolerance, verdict), the
 figures inline and, folded, everything the section printed.
 """
+
 from __future__ import annotations
 
 from collections.abc import Sequence
@@ -24,15 +25,23 @@ def index_markdown(results: Sequence[SectionResult], out_dir: Path) -> str:
     failed = sum(len(r.failed) for r in results)
     figures = sum(len(r.figures) for r in results)
     seconds = sum(r.seconds for r in results)
-    out = ["# camloop textbook companion: the gallery", "",
-           "Written by `camloop textbook`; the guide to the book's sections is docs/textbook/README.md in the "
-           "camloop repository.", "",
-           f"{len(results)} sections, {checks} checks ({failed} failed), {figures} figures, {seconds:.1f} s.", "",
-           "| section | title | equations | checks | figures | seconds |", "|---|---|---|---|---|---|"]
+    out = [
+        "# camloop textbook companion: the gallery",
+        "",
+        "Written by `camloop textbook`; the guide to the book's sections is docs/textbook/README.md in the "
+        "camloop repository.",
+        "",
+        f"{len(results)} sections, {checks} checks ({failed} failed), {figures} figures, {seconds:.1f} s.",
+        "",
+        "| section | title | equations | checks | figures | seconds |",
+        "|---|---|---|---|---|---|",
+    ]
     for r in results:
         verdict = f"{len(r.checks) - len(r.failed)}/{len(r.checks)}"
-        out.append(f"| [{r.section}](#{_anchor(r)}) | {r.title} | {', '.join(r.equations)} | {verdict} | "
-                   f"{len(r.figures)} | {r.seconds:.1f} |")
+        out.append(
+            f"| [{r.section}](#{_anchor(r)}) | {r.title} | {', '.join(r.equations)} | {verdict} | "
+            f"{len(r.figures)} | {r.seconds:.1f} |"
+        )
     for r in results:
         out += ["", f'<a id="{_anchor(r)}"></a>', "", f"## {r.section} {r.title}", ""]
         if r.equations:
@@ -40,8 +49,10 @@ def index_markdown(results: Sequence[SectionResult], out_dir: Path) -> str:
         if r.checks:
             out += ["| check | value | | tolerance | |", "|---|---|---|---|---|"]
             for c in r.checks:
-                out.append(f"| {c.name} | {fmt(c.value)} | {c.relation} | {fmt(c.tolerance)} | "
-                           f"{'ok' if c.passed else '**FAIL**'} |")
+                out.append(
+                    f"| {c.name} | {fmt(c.value)} | {c.relation} | {fmt(c.tolerance)} | "
+                    f"{'ok' if c.passed else '**FAIL**'} |"
+                )
             out.append("")
         for path in r.figures:
             rel = Path(path).relative_to(out_dir) if Path(path).is_relative_to(out_dir) else Path(path)
