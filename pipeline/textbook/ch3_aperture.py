@@ -83,7 +83,7 @@ def run(out_dir: Path, echo=print) -> SectionResult:
                 acc += renderer.render(moved).color[y0 : y0 + intr.height, x0 : x0 + intr.width]
             images.append((acc / len(shifts)).astype(np.uint8))
             focus_uv, blur_uv = np.array(focus_uv), np.array(blur_uv)
-            page.say(f"aperture radius A = {A * 100:.2f} cm ({len(shifts)} pinhole views)")
+            page.say(f"aperture radius A = {A * 100:.2f} cm ({len(shifts)} pinhole views), focus z_f = {FOCUS_M} m")
             page.check(
                 f"A = {A * 100:.2f} cm: the focus plane lands on the same pixels in every view (px)",
                 np.abs(focus_uv - focus_uv[0]).max(),

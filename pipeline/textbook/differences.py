@@ -110,8 +110,8 @@ def _centre(page: Page) -> None:
 def _resize(page: Page) -> None:
     shifts = resize_shifts(0.5)
     page.say(
-        f"4. 640 x 480 -> 320 x 240: measured image shift, book's s cx ({0.5 * 319.5:g}) "
-        f"({shifts['book'][0]:.4f}, {shifts['book'][1]:.4f}) px, camloop's s (cx + 0.5) - 0.5 (159.5) "
+        f"4. 640 x 480 -> 320 x 240: the book's s cx, s cy = ({0.5 * 319.5:g}, {0.5 * 239.5:g}) renders shifted by "
+        f"({shifts['book'][0]:.4f}, {shifts['book'][1]:.4f}) px; camloop's s (cx + 0.5) - 0.5 = (159.5, 119.5) by "
         f"({shifts['camloop'][0]:.4f}, {shifts['camloop'][1]:.4f}) px"
     )
     page.check(

@@ -83,12 +83,13 @@ def run(out_dir: Path, echo=print) -> SectionResult:
         f"over {both.sum()} pixels (edges and resampling make the rest)"
     )
     page.check("median |warped depth - rolled render depth| (m)", np.median(dz), 1e-3)
-    diff = np.abs(warped.astype(np.int16) - frame_rolled.color.astype(np.int16)).max(axis=2).astype(np.uint8)
+    diff = np.abs(warped.astype(np.int16) - frame_rolled.color.astype(np.int16)).max(axis=2)
+    diff = np.repeat(255 - np.clip(3 * diff, 0, 255).astype(np.uint8)[..., None], 3, axis=2)  # dark = differs
     fig = new_figure(9.0, 2.6)
     show_images(
         fig,
         [frame.color, warped, frame_rolled.color, diff],
-        ["render", "warpAffine(render, M), 30 deg", "camera rolled by 30 deg", "|difference|"],
+        ["render", "warpAffine(render, M), 30 deg", "camera rolled by 30 deg", "|difference| x 3 (dark)"],
         cols=4,
     )
     page.figure(fig, FIGURES[0])
