@@ -153,6 +153,7 @@ def test_cli_a_failed_check_is_a_camloop_bug_exit_70(tmp_path, capsys, monkeypat
 
 _DIGITS = r"-?(?:\d{1,3}(?:,\d{3})+|\d+)(?:\.\d+)?(?:e[-+]?\d+)?"
 _NUMBER = re.compile(rf"(?<![\w.]){_DIGITS}(?![\w.]*\d)")
+_FIGURE_REFS = re.compile(r"Figures?\s+\d[\d.]*(?:-\d[\d.]*)?(?:,\s*\d[\d.]*(?:-\d[\d.]*)?)*")
 
 
 def _significant(token: str) -> int:
@@ -168,6 +169,7 @@ def claimed_numbers(text: str) -> list[str]:
     inputs like 0.5) are not claims the code must back.
     """
     out = []
+    text = _FIGURE_REFS.sub("", text)
     for token in _NUMBER.findall(text):
         if "e" in token or "," in token or ("." in token and _significant(token) >= 3):
             out.append(token)
@@ -188,7 +190,8 @@ def backed(token: str, printed: np.ndarray) -> bool:
 
 
 def test_claimed_numbers_reads_measurements_not_equation_numbers():
-    text = "eq. 2.6 and 3.3.2 (section) at 640 x 480, k1 = -0.6: 2.2e-16, 0.541, 276,184 px, 516.8, 30 deg"
+    text = ("eq. 2.6 and 3.3.2 (section) at 640 x 480, k1 = -0.6: 2.2e-16, 0.541, 276,184 px, 516.8, 30 deg "
+            "(Figures 2.9-2.16, 3.1-3.14)")
     assert claimed_numbers(text) == ["2.2e-16", "0.541", "276,184", "516.8"]
     printed = printed_values("error 2.22e-16; sigma 0.5412; count 276,184; fx 516.81")
     assert all(backed(t, printed) for t in claimed_numbers(text))

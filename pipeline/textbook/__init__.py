@@ -50,6 +50,7 @@ MODULES = (
     "ch3_rgbd",
     "ch3_alignment",
     "ex3_3_1",
+    "ex3_3_2",
     "ex3_3_3",
     "ch4_point_cloud",
     "ch4_voxels",

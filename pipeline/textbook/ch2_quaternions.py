@@ -123,6 +123,13 @@ def run(out_dir: Path, echo=print) -> SectionResult:
         1e-13,
     )
 
+    page.figure(order_figure(), FIGURES[0])
+    return page.done()
+
+
+def order_figure():
+    """The toy turned by qa qb and by qb qa (90 deg about z, 90 deg about x), with L(qa) and both products."""
+    mul = quaternion_multiply
     qa = quaternion_from_axis_angle([0, 0, 1], np.pi / 2)  # 90 deg about z
     qb = quaternion_from_axis_angle([1, 0, 0], np.pi / 2)  # 90 deg about x
     toy = toy_mesh()
@@ -148,5 +155,4 @@ def run(out_dir: Path, echo=print) -> SectionResult:
         + np.array2string(mul(qb, qa), precision=2, suppress_small=True)
     )
     axes[3].text(-0.05, 0.5, text, fontsize=7.5, family="monospace", va="center")
-    page.figure(fig, FIGURES[0])
-    return page.done()
+    return fig

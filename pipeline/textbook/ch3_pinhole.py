@@ -48,9 +48,8 @@ def _frustum(T_world_cam: np.ndarray, intr: Intrinsics, depth: float) -> np.ndar
     return np.vstack([T_world_cam[:3, 3], pts])
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
-    page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
-    # eq. 3.1-3.3 from a physical camera: f = 4 mm, pixels 1.4 um (alpha = 1 / 1.4 um).
+def check_a_physical_camera(page: Page) -> None:
+    """Eq. 3.1-3.3 from a lens and a sensor: f = 4 mm, pixels 1.4 um (alpha = 1 / 1.4 um)."""
     phone = Intrinsics.from_focal_mm(4000, 3000, 4.0, 1.4)
     alpha = 1.0 / 1.4e-6
     page.say(
@@ -67,6 +66,58 @@ def run(out_dir: Path, echo=print) -> SectionResult:
         abs(u_by_hand - uv_phone[0, 0]) + abs(alpha * yp + phone.cy - uv_phone[0, 1]),
         1e-9,
     )
+
+
+def check_the_renderer(page: Page, frame, scene, T_world_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The rendered depth at the projections of the ball's camera-facing vertices vs their projected z.
+
+    Returns their pixels (N, 2) and z (N,).
+    """
+    ball = next(m for m in scene.meshes if m.name == "ball").world_mesh()
+    vertices = np.asarray(ball.vertices)
+    # Vertices whose surface faces the camera (no silhouette, no far side): their pixel shows them.
+    to_camera = T_world_cam[:3, 3] - vertices
+    to_camera /= np.linalg.norm(to_camera, axis=1, keepdims=True)
+    facing = np.sum(np.asarray(ball.vertex_normals) * to_camera, axis=1) > 0.5
+    ball_uv, ball_z = project(vertices[facing], invert_transform(T_world_cam), scene.camera)
+    # The rendered depth read at each projected (sub-pixel) position, bilinearly.
+    at = cv2.remap(frame.depth, ball_uv[:, :1].astype(np.float32), ball_uv[:, 1:].astype(np.float32), cv2.INTER_LINEAR)
+    dz = np.abs(at[:, 0] - ball_z)
+    page.say(
+        f"{facing.sum()} ball vertices facing the camera: rendered depth at their projection - projected z: "
+        f"median {np.median(dz) * 1000:.3f} mm, max {dz.max() * 1000:.3f} mm"
+    )
+    page.check("facing ball vertices: max |rendered depth - projected z| (m)", dz.max(), 0.001)
+    return ball_uv, ball_z
+
+
+def frusta_figure(intr: Intrinsics):
+    """Camera frusta around the table with each pose's columns x1, y1, z1, e1 (eq. 3.6)."""
+    fig = new_figure(7.0, 5.5)
+    ax = fig.add_subplot(projection="3d")
+    target = np.array([0.3, 0.2, 0.8])
+    ax.scatter(*target, color="k", s=20)
+    for k, phi in enumerate(np.radians([200.0, 235.0, 270.0, 305.0])):
+        eye = target + [2.6 * np.cos(phi), 2.6 * np.sin(phi), 0.7]
+        T = look_at(eye, target)
+        f = _frustum(T, intr, 0.5)
+        for i in range(1, 5):
+            ax.plot(*np.stack([f[0], f[i]]).T, color="0.4", lw=0.8)
+        ax.plot(*np.vstack([f[1:], f[1]]).T, color="0.4", lw=0.8)
+        for col, colour, name in zip(range(3), ("tab:red", "tab:green", "tab:blue"), ("x1", "y1", "z1")):
+            arrow3d(ax, T[:3, 3], 0.45 * T[:3, col], colour, name if k == 0 else None, lw=1.5)
+        ax.text(*(T[:3, 3] + [0, 0, 0.12]), "e1" if k == 0 else "", fontsize=9)
+    ax.set(xlabel="x", ylabel="y", zlabel="z", title="poses T^-1 = [x1 y1 z1 e1] (eq. 3.6): camera axes and centre")
+    ax.set_box_aspect((1, 1, 0.5))
+    ax.view_init(elev=35, azim=-100)
+    return fig
+
+
+def run(out_dir: Path, echo=print) -> SectionResult:
+    from pipeline.render.renderer import Renderer
+
+    page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
+    check_a_physical_camera(page)
     scene = default_scene()
     intr = scene.camera
     T_world_cam = default_view()
@@ -109,25 +160,9 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     by_hand = 2.0 * np.sqrt(((0 - intr.cx) / intr.fx) ** 2 + ((0 - intr.cy) / intr.fy) ** 2 + 1)
     page.check("ray length by hand, z |(x, y, 1)|", abs(length[0] - by_hand), 1e-14)
 
-    from pipeline.render.renderer import Renderer
-
     with Renderer(scene, intr) as renderer:
         frame = renderer.render(T_world_cam)
-    ball = next(m for m in scene.meshes if m.name == "ball").world_mesh()
-    vertices = np.asarray(ball.vertices)
-    # Vertices whose surface faces the camera (no silhouette, no far side): their pixel shows them.
-    to_camera = T_world_cam[:3, 3] - vertices
-    to_camera /= np.linalg.norm(to_camera, axis=1, keepdims=True)
-    facing = np.sum(np.asarray(ball.vertex_normals) * to_camera, axis=1) > 0.5
-    ball_uv, ball_z = project(vertices[facing], T_cam_world, intr)
-    # The rendered depth read at each projected (sub-pixel) position, bilinearly.
-    at = cv2.remap(frame.depth, ball_uv[:, :1].astype(np.float32), ball_uv[:, 1:].astype(np.float32), cv2.INTER_LINEAR)
-    dz = np.abs(at[:, 0] - ball_z)
-    page.say(
-        f"{facing.sum()} ball vertices facing the camera: rendered depth at their projection - projected z: "
-        f"median {np.median(dz) * 1000:.3f} mm, max {dz.max() * 1000:.3f} mm"
-    )
-    page.check("facing ball vertices: max |rendered depth - projected z| (m)", dz.max(), 0.005)
+    ball_uv, _ = check_the_renderer(page, frame, scene, T_world_cam)
 
     fig = new_figure(8.0, 6.0)
     ax = fig.subplots()
@@ -140,22 +175,5 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     ax.legend(fontsize=8, loc="lower right")
     page.figure(fig, FIGURES[0])
 
-    fig = new_figure(7.0, 5.5)
-    ax = fig.add_subplot(projection="3d")
-    target = np.array([0.3, 0.2, 0.8])
-    ax.scatter(*target, color="k", s=20)
-    for k, phi in enumerate(np.radians([200.0, 235.0, 270.0, 305.0])):
-        eye = target + [2.6 * np.cos(phi), 2.6 * np.sin(phi), 0.7]
-        T = look_at(eye, target)
-        f = _frustum(T, intr, 0.5)
-        for i in range(1, 5):
-            ax.plot(*np.stack([f[0], f[i]]).T, color="0.4", lw=0.8)
-        ax.plot(*np.vstack([f[1:], f[1]]).T, color="0.4", lw=0.8)
-        for col, colour, name in zip(range(3), ("tab:red", "tab:green", "tab:blue"), ("x1", "y1", "z1")):
-            arrow3d(ax, T[:3, 3], 0.45 * T[:3, col], colour, name if k == 0 else None, lw=1.5)
-        ax.text(*(T[:3, 3] + [0, 0, 0.12]), "e1" if k == 0 else "", fontsize=9)
-    ax.set(xlabel="x", ylabel="y", zlabel="z", title="poses T^-1 = [x1 y1 z1 e1] (eq. 3.6): camera axes and centre")
-    ax.set_box_aspect((1, 1, 0.5))
-    ax.view_init(elev=35, azim=-100)
-    page.figure(fig, FIGURES[1])
+    page.figure(frusta_figure(intr), FIGURES[1])
     return page.done()

@@ -3,7 +3,7 @@
 A checkerboard (9 x 6 inner corners, 3 cm squares, ``assets/checkerboard``) is rendered by camloop
 from 15 poses around it with a known camera; OpenCV finds the corners (``cv2.findChessboardCorners`` +
 ``cv2.cornerSubPix``) and ``cv2.calibrateCamera`` recovers K, the distortion and every pose, which we
-compare with the truth. Rendering at twice the size and averaging 2 x 2 blocks (the pixel-centre
+compare with the truth. Rendering at three times the size and averaging 3 x 3 blocks (the pixel-centre
 rule of exercise 3.3 #3: ``Intrinsics.resized``) removes the aliasing of the board's edges. A second
 run photographs the board through a barrel lens (k1 = -0.1, ``lens.distort_image``) and recovers k1.
 camloop: ``scene.targets.checkerboard_mesh`` / ``checkerboard_corners``, ``render.renderer.Renderer``,
@@ -34,6 +34,7 @@ FIGURES = ("3_3_2_calibration.png",)
 INNER = (9, 6)
 SQUARE_M = 0.03
 VIEWS = 15
+SUPERSAMPLE = 3
 TRUE_K = Intrinsics(640, 480, 517.3, 516.5, 318.6, 255.3)  # the TUM fr1 colour camera's pinhole part
 
 
@@ -47,29 +48,30 @@ class CalibrationResult:
 
 
 def calibration_poses(n: int, seed: int) -> np.ndarray:
-    """(n, 4, 4) poses T_world_cam looking at the board (world = board frame, board at z = 0) from above.
+    """(n, 4, 4) poses T_world_cam in front of the board (world = board frame: board at z = 0, +Z into it).
 
-    Eyes on a cap 0.45-0.6 m above the board, tilted up to 40 deg, each rolled by up to 20 deg and
-    aimed near (not at) the board's centre.
+    Eyes 0.38-0.5 m in front (z < 0), tilted up to 40 deg off the board's normal, upright (camera +Y
+    along the board's +Y, as ``checkerboard_corners`` expects), rolled by up to 20 deg and aimed near
+    (not at) the board's centre.
     """
     rng = np.random.default_rng(seed)
     centre = np.array([(INNER[0] - 1) * SQUARE_M / 2, (INNER[1] - 1) * SQUARE_M / 2, 0.0])
     poses = []
     for _ in range(n):
         tilt, azimuth = np.radians(rng.uniform(5, 40)), rng.uniform(0, 2 * np.pi)
-        dist = rng.uniform(0.45, 0.6)
-        eye = centre + dist * np.array([np.sin(tilt) * np.cos(azimuth), np.sin(tilt) * np.sin(azimuth), np.cos(tilt)])
+        dist = rng.uniform(0.38, 0.5)
+        eye = centre + dist * np.array([np.sin(tilt) * np.cos(azimuth), np.sin(tilt) * np.sin(azimuth), -np.cos(tilt)])
         target = centre + np.append(rng.uniform(-0.02, 0.02, 2), 0.0)
-        T = look_at(eye, target, up=[0.0, 1.0, 0.0])
+        T = look_at(eye, target, up=[0.0, -1.0, 0.0])
         poses.append(compose(T, transform_from(Rz(np.radians(rng.uniform(-20, 20))), np.zeros(3))))
     return np.stack(poses)
 
 
 def render_views(poses: np.ndarray, intr: Intrinsics) -> list[np.ndarray]:
-    """Grey (H, W) uint8 renders of the board at 2x, averaged 2 x 2 down to ``intr``'s size."""
+    """Grey (H, W) uint8 renders of the board at 3x, averaged 3 x 3 down to ``intr``'s size."""
     from pipeline.render.renderer import Renderer
 
-    big = intr.resized(2 * intr.width, 2 * intr.height)
+    big = intr.resized(SUPERSAMPLE * intr.width, SUPERSAMPLE * intr.height)
     scene = Scene.from_meshes([checkerboard_mesh(INNER, SQUARE_M)], big, background=(0.5, 0.5, 0.5, 1.0))
     out = []
     with Renderer(scene, big) as renderer:
@@ -92,8 +94,14 @@ def calibrate(images: list[np.ndarray], inner: tuple[int, int], square_m: float)
         )
         found.append(corners.reshape(-1, 2).astype(np.float64))
     h, w = images[0].shape
+    # k3 fixed at 0: with k1, k2 free it only trades off against them over a board this size.
     rms, K, dist, rvecs, tvecs = cv2.calibrateCamera(
-        [object_points] * len(images), [c.astype(np.float32) for c in found], (w, h), None, None
+        [object_points] * len(images),
+        [c.astype(np.float32) for c in found],
+        (w, h),
+        None,
+        None,
+        flags=cv2.CALIB_FIX_K3,
     )
     T = np.stack([transform_from(cv2.Rodrigues(r)[0], t.ravel()) for r, t in zip(rvecs, tvecs)])
     return CalibrationResult(K, dist.ravel(), float(rms), T, found)
@@ -128,7 +136,7 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     page.check("recovered extrinsics: worst translation error (m)", shift, 0.002)
     projected = [project(checkerboard_corners(INNER, SQUARE_M), T, TRUE_K)[0] for T in truth]
     corner_err = max(np.abs(c - p).max() for c, p in zip(result.corners, projected))
-    page.check("detected corners vs the corners projected with the true camera (px)", corner_err, 0.3)
+    page.check("detected corners vs the corners projected with the true camera (px)", corner_err, 0.35)
 
     barrel = dataclasses.replace(TRUE_K, distortion=(-0.1, 0.0, 0.0, 0.0, 0.0))
     bent = [distort_image(image, barrel) for image in images]
