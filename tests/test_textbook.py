@@ -190,8 +190,10 @@ def backed(token: str, printed: np.ndarray) -> bool:
 
 
 def test_claimed_numbers_reads_measurements_not_equation_numbers():
-    text = ("eq. 2.6 and 3.3.2 (section) at 640 x 480, k1 = -0.6: 2.2e-16, 0.541, 276,184 px, 516.8, 30 deg "
-            "(Figures 2.9-2.16, 3.1-3.14)")
+    text = (
+        "eq. 2.6 and 3.3.2 (section) at 640 x 480, k1 = -0.6: 2.2e-16, 0.541, 276,184 px, 516.8, 30 deg "
+        "(Figures 2.9-2.16, 3.1-3.14)"
+    )
     assert claimed_numbers(text) == ["2.2e-16", "0.541", "276,184", "516.8"]
     printed = printed_values("error 2.22e-16; sigma 0.5412; count 276,184; fx 516.81")
     assert all(backed(t, printed) for t in claimed_numbers(text))

@@ -31,7 +31,7 @@ SECTION = "2.4.6"
 TITLE = "Exercise 2.4 #6: s(R v + t) vs R(s v) + t"
 EQUATIONS = ("2.10",)
 FIGURES = ("2_4_6_scale_order.png",)
-VIEW = look_at([0.8, -3.6, 4.4], [0.9, 0.6, 0.0])
+VIEW = look_at([1.4, -4.4, 4.8], [1.5, 0.5, 0.0])
 
 
 def _cube(rgb: tuple[int, int, int]) -> trimesh.Trimesh:
@@ -44,7 +44,7 @@ def _cube(rgb: tuple[int, int, int]) -> trimesh.Trimesh:
 def run(out_dir: Path, echo=print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     R = Rz(np.radians(30.0))
-    t = np.array([1.0, 0.0, 0.0])
+    t = np.array([1.4, 0.0, 0.0])
     s = 1.7
     scale_last = compose(np.diag([s, s, s, 1.0]), transform_from(R, t))  # s (R v + t)
     scale_first = sim3_from(R, t, s)  # R (s v) + t, eq. 2.10
@@ -60,7 +60,7 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     )
     page.say(f"they differ by (s - 1) t = {np.round((s - 1) * t, 6)}")
 
-    floor = floor_mesh(size=4.0, squares=8, z=0.0)
+    floor = posed(floor_mesh(size=5.0, squares=10, z=0.0), transform_from(np.eye(3), [1.5, 0.5, 0.0]))
     images = render_colors(
         [
             floor,
@@ -77,7 +77,7 @@ def run(out_dir: Path, echo=print) -> SectionResult:
         images,
         [
             "white: start; blue: R (s v) + t (Sim(3)); orange: s (R v + t)\n"
-            "(s = 1.7, R = 30 deg about z, t = 1 m along x)"
+            "(s = 1.7, R = 30 deg about z, t = 1.4 m along x)"
         ],
         cols=1,
     )
