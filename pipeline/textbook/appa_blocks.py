@@ -14,7 +14,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from pipeline.geometry.transforms import invert_sim3, invert_transform, sim3_from, transform_from
-from pipeline.textbook.common import Page, SectionResult, new_figure
+from pipeline.textbook.common import Echo, Page, SectionResult, new_figure
 
 SECTION = "A.3"
 TITLE = "Inverse of a block matrix"
@@ -22,7 +22,7 @@ EQUATIONS = ()
 FIGURES = ("A_3_block_inverse.png",)
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     rng = np.random.default_rng(13)
     A, B, C = rng.normal(size=(3, 3)), rng.normal(size=(2, 2)), rng.normal(size=(3, 2))

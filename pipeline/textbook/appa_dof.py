@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.textbook.common import Page, SectionResult
+from pipeline.textbook.common import Echo, Page, SectionResult
 
 SECTION = "A.2"
 TITLE = "Degrees of freedom"
@@ -38,7 +38,7 @@ def dof(n_params: int, constraints, x: np.ndarray) -> int:
     return n_params - int(np.linalg.matrix_rank(jacobian(constraints, x), tol=1e-6))
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     rng = np.random.default_rng(12)
     # 1: [[c, -s], [s, c]] as a subset of R^4: constraints a = d, b = -c, a^2 + c^2 = 1.

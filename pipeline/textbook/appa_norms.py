@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from pipeline.textbook.common import Page, SectionResult, new_figure
+from pipeline.textbook.common import Echo, Page, SectionResult, new_figure
 
 SECTION = "A.1"
 TITLE = "Norms"
@@ -24,7 +24,7 @@ EQUATIONS = ("A.1", "Theorem A.1", "Corollary A.1")
 FIGURES = ("A_1_norm_balls.png",)
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     rng = np.random.default_rng(11)
     v = rng.normal(size=6)

@@ -23,7 +23,7 @@ from pipeline.geometry.quaternions import (
     quaternion_multiply,
     quaternion_rotate,
 )
-from pipeline.textbook.common import Page, SectionResult, new_figure
+from pipeline.textbook.common import Echo, Page, SectionResult, new_figure
 
 SECTION = "B.2"
 TITLE = "Quaternions and 3D rotation"
@@ -35,7 +35,7 @@ def pure(v: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], v])
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     mul = quaternion_multiply
     rng = np.random.default_rng(22)

@@ -18,7 +18,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from pipeline.geometry.rotations import hat, matrix_from_rotvec
-from pipeline.textbook.common import Page, SectionResult, new_figure
+from pipeline.textbook.common import Echo, Page, SectionResult, new_figure
 
 SECTION = "B.1"
 TITLE = "Rodrigues' formula"
@@ -32,7 +32,7 @@ def printed_small_angle(omega: np.ndarray) -> np.ndarray:
     return np.array([[1.0, -wz, wy], [wz, 1.0, wx], [-wy, wx, 1.0]])
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     rng = np.random.default_rng(21)
     n = rng.normal(size=3)

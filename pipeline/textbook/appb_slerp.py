@@ -15,7 +15,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from pipeline.geometry.quaternions import slerp
-from pipeline.textbook.common import Page, SectionResult, new_figure
+from pipeline.textbook.common import Echo, Page, SectionResult, new_figure
 
 SECTION = "B.3"
 TITLE = "Slerp"
@@ -23,7 +23,7 @@ EQUATIONS = ("2.6",)
 FIGURES = ("B_3_slerp_geometry.png",)
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     q0 = Rotation.random(random_state=31).as_quat()[[3, 0, 1, 2]]
     q1 = Rotation.random(random_state=32).as_quat()[[3, 0, 1, 2]]

@@ -14,7 +14,7 @@ import numpy as np
 
 from pipeline.geometry.camera import look_at
 from pipeline.geometry.conventions import GL_FLIP, opencv_from_opengl, opengl_from_opencv
-from pipeline.textbook.common import Page, SectionResult, new_figure
+from pipeline.textbook.common import Echo, Page, SectionResult, new_figure
 
 SECTION = "1.5"
 TITLE = "A linear map in different bases"
@@ -22,7 +22,7 @@ EQUATIONS = ("Figure 1.9",)
 FIGURES = ("1_5_reflection_bases.png",)
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     A = np.array([[0.0, 1.0], [1.0, 0.0]])
     P = np.array([[1.0, -1.0], [1.0, 1.0]])

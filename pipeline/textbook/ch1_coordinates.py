@@ -21,7 +21,7 @@ from pipeline.geometry.transforms import (
     transform_from,
     transform_points,
 )
-from pipeline.textbook.common import Page, SectionResult, new_figure
+from pipeline.textbook.common import Echo, Page, SectionResult, new_figure
 
 SECTION = "1.2"
 TITLE = "Vectors and coordinates"
@@ -29,7 +29,7 @@ EQUATIONS = ("Definition 1.1",)
 FIGURES = ("1_2_points_vs_directions.png",)
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     x = np.array([2.0, -2.0])
     page.say(f"the tuple {x}: as a point (2, -2, 1), as a vector (2, -2, 0)")

@@ -16,7 +16,7 @@ import numpy as np
 
 from pipeline.geometry.rotations import matrix_from_rotvec
 from pipeline.geometry.transforms import invert_transform, transform_from, transform_points
-from pipeline.textbook.common import Page, SectionResult, arrow3d, new_figure
+from pipeline.textbook.common import Echo, Page, SectionResult, arrow3d, new_figure
 
 SECTION = "1.3"
 TITLE = "Change of coordinates"
@@ -24,7 +24,7 @@ EQUATIONS = ("1.1", "1.2", "Definition 1.2")
 FIGURES = ("1_3_change_of_frame.png",)
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     R = matrix_from_rotvec([0.0, 0.0, np.radians(35.0)]) @ matrix_from_rotvec([np.radians(20.0), 0.0, 0.0])
     u, v, w = R[:, 0], R[:, 1], R[:, 2]

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.textbook.common import Page, SectionResult, new_figure
+from pipeline.textbook.common import Echo, Page, SectionResult, new_figure
 
 SECTION = "1.4"
 TITLE = "Matrix multiplication (1.4.1, 1.4.2)"
@@ -20,7 +20,7 @@ EQUATIONS = ("Definition 1.3",)
 FIGURES = ("1_4_left_right.png",)
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     A = np.array([[1, 2], [2, 1], [3, 4]])
     B = np.array([[1, 3, 2, 1], [2, 3, 1, 2]])

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.geometry.rotations import hat, vee
-from pipeline.textbook.common import Page, SectionResult, arrow3d, new_figure
+from pipeline.textbook.common import Echo, Page, SectionResult, arrow3d, new_figure
 
 SECTION = "1.1"
 TITLE = "Inner product and cross product"
@@ -21,7 +21,7 @@ EQUATIONS = ()
 FIGURES = ("1_1_cross_product.png",)
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     a, b = np.array([1.2, 0.2, 0.1]), np.array([0.4, 1.0, 0.2])
     page.say(f"a = {a}, b = {b}")

@@ -18,7 +18,7 @@ from scipy.spatial.transform import Rotation
 
 from pipeline.geometry.rotations import hat, matrix_from_rotvec, rotvec_from_matrix
 from pipeline.geometry.transforms import compose, transform_from, transform_points
-from pipeline.textbook.common import Page, SectionResult, arrow3d, new_figure
+from pipeline.textbook.common import Echo, Page, SectionResult, arrow3d, new_figure
 
 SECTION = "2.2.2"
 TITLE = "Axis-angle"
@@ -26,7 +26,7 @@ EQUATIONS = ("Theorem 2.2",)
 FIGURES = ("2_2_2_rodrigues.png",)
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     n = np.array([0.2, 0.3, 1.0])
     n /= np.linalg.norm(n)

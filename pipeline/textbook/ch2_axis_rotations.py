@@ -16,6 +16,7 @@ from pipeline.geometry.rotations import Rx, Ry, Rz, matrix_from_axis_angle
 from pipeline.geometry.transforms import transform_from
 from pipeline.textbook.common import (
     TOY_VIEW,
+    Echo,
     Page,
     SectionResult,
     new_figure,
@@ -32,7 +33,7 @@ EQUATIONS = ("Figure 2.4",)
 FIGURES = ("2_2_1_axis_rotations.png",)
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     a = np.radians(30.0)
     c, s = np.cos(a), np.sin(a)

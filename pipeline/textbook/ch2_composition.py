@@ -19,6 +19,7 @@ from pipeline.geometry.rotations import Rx, Rz, matrix_from_axis_angle
 from pipeline.geometry.transforms import compose, transform_from
 from pipeline.textbook.common import (
     TOY_VIEW,
+    Echo,
     Page,
     SectionResult,
     new_figure,
@@ -35,7 +36,7 @@ EQUATIONS = ()
 FIGURES = ("2_2_5_2_composition.png",)
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     v = np.array([1.0, 2.0, 3.0])
     R1, R2 = Rx(0.3), Rz(0.9)

@@ -27,7 +27,7 @@ from pipeline.geometry.rotations import (
     rotvec_from_matrix,
     vee,
 )
-from pipeline.textbook.common import Page, SectionResult, new_figure
+from pipeline.textbook.common import Echo, Page, SectionResult, new_figure
 
 SECTION = "2.2.5.1"
 TITLE = "Converting between the forms of a rotation (with the 2.2.5 summary)"
@@ -42,7 +42,7 @@ def _max_abs(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return d.reshape(len(d), -1).max(axis=1)
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     Rs = Rotation.random(N_ROTATIONS, random_state=2251).as_matrix()
     page.check(

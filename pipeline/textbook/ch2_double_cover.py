@@ -20,7 +20,7 @@ from pipeline.geometry.quaternions import (
     slerp,
 )
 from pipeline.geometry.rotations import matrix_from_quaternion
-from pipeline.textbook.common import Page, SectionResult, new_figure
+from pipeline.textbook.common import Echo, Page, SectionResult, new_figure
 
 SECTION = "2.2.4.2"
 TITLE = "Double cover"
@@ -28,7 +28,7 @@ EQUATIONS = ()
 FIGURES = ("2_2_4_2_double_cover.png",)
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     n = np.array([0.0, 0.6, 0.8])
     theta = np.radians(70.0)

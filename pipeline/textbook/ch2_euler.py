@@ -27,6 +27,7 @@ from pipeline.geometry.rotations import Rx, Ry, Rz, rotvec_from_matrix
 from pipeline.geometry.transforms import transform_from
 from pipeline.textbook.common import (
     TOY_VIEW,
+    Echo,
     Page,
     SectionResult,
     mosaic,
@@ -71,7 +72,7 @@ def _renders(rotations: list[np.ndarray], width: int, height: int) -> list[np.nd
     return [render_colors([posed(toy, transform_from(R, np.zeros(3)))], intr, [TOY_VIEW])[0] for R in rotations]
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     a, b, g = np.radians([30.0, 45.0, 60.0])
     book = Rz(g) @ Ry(b) @ Rx(a)

@@ -17,7 +17,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from pipeline.geometry.quaternions import lerp, nlerp, quaternion_from_axis_angle, slerp
-from pipeline.textbook.common import Page, SectionResult, new_figure
+from pipeline.textbook.common import Echo, Page, SectionResult, new_figure
 
 SECTION = "2.2.4.1"
 TITLE = "Interpolation: Lerp, Nlerp, Slerp"
@@ -37,7 +37,7 @@ def rotation_angle(q: np.ndarray) -> np.ndarray:
     return np.degrees(2.0 * np.arctan2(np.linalg.norm(q[:, 1:], axis=1), np.abs(q[:, 0])))
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     v0, v1 = np.array([0.0, 0.0, 1.0]), np.array([2.0, 1.0, 1.5])
     ts = np.array([0.25, 0.5, 0.75])

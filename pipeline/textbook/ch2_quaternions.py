@@ -14,6 +14,7 @@ camloop: ``quaternions.quaternion_multiply``, ``quaternion_left_matrix`` / ``qua
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -31,6 +32,7 @@ from pipeline.geometry.rotations import Rz, matrix_from_quaternion, matrix_from_
 from pipeline.geometry.transforms import transform_from
 from pipeline.textbook.common import (
     TOY_VIEW,
+    Echo,
     Page,
     SectionResult,
     new_figure,
@@ -39,6 +41,9 @@ from pipeline.textbook.common import (
     small_camera,
     toy_mesh,
 )
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 SECTION = "2.2.4"
 TITLE = "Quaternions"
@@ -50,7 +55,7 @@ def _scipy(q: np.ndarray) -> Rotation:
     return Rotation.from_quat(q[..., [1, 2, 3, 0]])  # scipy is scalar last
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     gamma = 0.7
     eig = np.linalg.eigvals(Rz(gamma))
@@ -127,7 +132,7 @@ def run(out_dir: Path, echo=print) -> SectionResult:
     return page.done()
 
 
-def order_figure():
+def order_figure() -> Figure:
     """The toy turned by qa qb and by qb qa (90 deg about z, 90 deg about x), with L(qa) and both products."""
     mul = quaternion_multiply
     qa = quaternion_from_axis_angle([0, 0, 1], np.pi / 2)  # 90 deg about z

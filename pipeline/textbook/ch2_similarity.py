@@ -27,6 +27,7 @@ from pipeline.geometry.transforms import (
     transform_points,
 )
 from pipeline.textbook.common import (
+    Echo,
     Page,
     SectionResult,
     floor_mesh,
@@ -58,7 +59,7 @@ def edge_lengths(vertices: np.ndarray) -> np.ndarray:
     return np.array([np.linalg.norm(vertices[k] - corner) for k in (1, 2, 4)])
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     R = matrix_from_axis_angle([0.0, 0.0, 1.0], np.radians(35.0))
     t = np.array([1.0, 0.4, 0.0])

@@ -14,6 +14,7 @@ import numpy as np
 from pipeline.geometry.transforms import transform_from, transform_points
 from pipeline.textbook.common import (
     TOY_VIEW,
+    Echo,
     Page,
     SectionResult,
     floor_mesh,
@@ -31,7 +32,7 @@ EQUATIONS = ()
 FIGURES = ("2_1_translation.png",)
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     t = np.array([0.0, 0.9, 0.3])
     T = transform_from(np.eye(3), t)

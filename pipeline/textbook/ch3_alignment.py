@@ -19,7 +19,7 @@ from pipeline.geometry.rig import DepthRig
 from pipeline.geometry.transforms import transform_from
 from pipeline.render.rig import align_depth_to_color, alignment_picture, occlusion_mask
 from pipeline.scene.presets import DEPTH_SENSOR_PRESETS
-from pipeline.textbook.common import Page, SectionResult, default_scene, default_view, new_figure, render_depths
+from pipeline.textbook.common import Echo, Page, SectionResult, default_scene, default_view, new_figure, render_depths
 
 SECTION = "3.2.1"
 TITLE = "Aligning depth to colour"
@@ -27,7 +27,7 @@ EQUATIONS = ()
 FIGURES = ("3_2_1_alignment.png",)
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     d = DEPTH_SENSOR_PRESETS["kinect_v1"]
     depth_intr = Intrinsics(d["width"], d["height"], d["fx"], d["fy"], d["cx"], d["cy"]).resized(320, 240)

@@ -20,7 +20,7 @@ import numpy as np
 
 from pipeline.geometry.camera import Intrinsics, project
 from pipeline.geometry.transforms import compose, invert_transform, transform_from
-from pipeline.textbook.common import Page, SectionResult, default_scene, default_view, new_figure, show_images
+from pipeline.textbook.common import Echo, Page, SectionResult, default_scene, default_view, new_figure, show_images
 
 SECTION = "3.1.1"
 TITLE = "The effect of aperture size"
@@ -51,7 +51,7 @@ def sample_camera(
     return wide.cropped(x0, y0, intr.width, intr.height), moved
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     from pipeline.render.renderer import Renderer
 
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)

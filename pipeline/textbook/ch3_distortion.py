@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -25,7 +26,10 @@ import numpy as np
 from pipeline.geometry.camera import Intrinsics, pixel_grid, project_points_cam, unproject
 from pipeline.geometry.distortion import distortion_fold_radius, optimal_new_intrinsics, undistort_normalized
 from pipeline.render.lens import distort_image, undistort_image
-from pipeline.textbook.common import Page, SectionResult, default_scene, default_view, new_figure, show_images
+from pipeline.textbook.common import Echo, Page, SectionResult, default_scene, default_view, new_figure, show_images
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 SECTION = "3.1.2"
 TITLE = "Distortion (and the fold)"
@@ -132,7 +136,7 @@ def check_the_fold(page: Page) -> tuple[float, float, np.ndarray, np.ndarray]:
     return r_max, rd_max, r_d.reshape(480, 640), nan.reshape(480, 640)
 
 
-def fold_figure(r_max: float, rd_max: float, r_d: np.ndarray, nan: np.ndarray):
+def fold_figure(r_max: float, rd_max: float, r_d: np.ndarray, nan: np.ndarray) -> Figure:
     fig = new_figure(9.0, 3.6)
     ax1, ax2 = fig.subplots(1, 2)
     r = np.linspace(0, 1.3, 300)
@@ -150,7 +154,7 @@ def fold_figure(r_max: float, rd_max: float, r_d: np.ndarray, nan: np.ndarray):
     return fig
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     from pipeline.render.renderer import Renderer
 
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)

@@ -15,6 +15,7 @@ camloop: ``camera.Intrinsics`` (``.K``, ``from_fov``, ``from_focal_mm``), ``proj
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -28,7 +29,13 @@ from pipeline.geometry.camera import (
     z_from_ray_length,
 )
 from pipeline.geometry.transforms import invert_transform
-from pipeline.textbook.common import Page, SectionResult, arrow3d, default_scene, default_view, new_figure
+from pipeline.textbook.common import Echo, Page, SectionResult, arrow3d, default_scene, default_view, new_figure
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from pipeline.render.renderer import RenderResult
+    from pipeline.scene import Scene
 
 SECTION = "3.1"
 TITLE = "The pinhole camera model"
@@ -68,7 +75,9 @@ def check_a_physical_camera(page: Page) -> None:
     )
 
 
-def check_the_renderer(page: Page, frame, scene, T_world_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def check_the_renderer(
+    page: Page, frame: RenderResult, scene: Scene, T_world_cam: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """The rendered depth at the projections of the ball's camera-facing vertices vs their projected z.
 
     Returns their pixels (N, 2) and z (N,).
@@ -91,7 +100,7 @@ def check_the_renderer(page: Page, frame, scene, T_world_cam: np.ndarray) -> tup
     return ball_uv, ball_z
 
 
-def frusta_figure(intr: Intrinsics):
+def frusta_figure(intr: Intrinsics) -> Figure:
     """Camera frusta around the table with each pose's columns x1, y1, z1, e1 (eq. 3.6)."""
     fig = new_figure(7.0, 5.5)
     ax = fig.add_subplot(projection="3d")
@@ -113,7 +122,7 @@ def frusta_figure(intr: Intrinsics):
     return fig
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     from pipeline.render.renderer import Renderer
 
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)

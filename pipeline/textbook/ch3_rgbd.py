@@ -26,6 +26,7 @@ from pipeline.render.noise import add_axial_noise, axial_sigma, disparity_levels
 from pipeline.scene import Scene
 from pipeline.scene.presets import DEPTH_SENSOR_PRESETS, NOISE_PRESETS
 from pipeline.textbook.common import (
+    Echo,
     Page,
     SectionResult,
     arrow3d,
@@ -58,7 +59,7 @@ def sensor_depth(clean: np.ndarray, rig: DepthRig, rng: np.random.Generator) -> 
     return drop_out_of_range(z, rg["min"], rg["max"])
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     rig = kinect_rig()
     page.matrix("T_color_depth (kinect_v1 preset)", rig.T_color_depth, 3)

@@ -21,6 +21,7 @@ from pipeline.reconstruct.tsdf import TSDFVolume
 from pipeline.textbook.common import (
     BACKGROUND,
     TABLE_BOX,
+    Echo,
     Page,
     SectionResult,
     default_scene,
@@ -41,7 +42,7 @@ VOXEL_M = 0.01
 VIEW = look_at([0.3 - 1.2, 0.25 - 2.0, 1.7], [0.3, 0.25, 0.7])
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     scene = default_scene()
     intr = small_camera(320, 240, fov_x_deg=60.0)

@@ -21,6 +21,7 @@ from pipeline.reconstruct.evaluate import SurfaceDistance
 from pipeline.reconstruct.voxels import voxel_downsample
 from pipeline.textbook.common import (
     TABLE_BOX,
+    Echo,
     Page,
     SectionResult,
     default_scene,
@@ -37,7 +38,7 @@ EQUATIONS = ("3.4",)
 FIGURES = ("4_1_point_cloud.png",)
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     scene = default_scene()
     intr = small_camera(320, 240, fov_x_deg=60.0)

@@ -18,6 +18,7 @@ from pipeline.reconstruct.backproject import backproject_frames
 from pipeline.reconstruct.voxels import grid_bytes, occupancy_from_points, voxel_cubes_mesh, voxel_indices
 from pipeline.textbook.common import (
     TABLE_BOX,
+    Echo,
     Page,
     SectionResult,
     default_scene,
@@ -37,7 +38,7 @@ SIZES_M = (0.08, 0.04, 0.02)
 VIEW = look_at([0.3 - 1.3, 0.25 - 2.2, 1.9], [0.3, 0.25, 0.6])
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     scene = default_scene()
     intr = small_camera(320, 240, fov_x_deg=60.0)

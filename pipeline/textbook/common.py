@@ -39,6 +39,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "Check",
+    "Echo",
     "SectionResult",
     "Page",
     "new_figure",

@@ -25,7 +25,7 @@ from pipeline.geometry.image import image_rotation_matrix
 from pipeline.geometry.quaternions import canonical_quaternion, lerp, nlerp, quaternion_from_axis_angle, slerp
 from pipeline.geometry.rotations import Rx, Ry, Rz, rotvec_from_matrix
 from pipeline.geometry.transforms import invert_transform, sim3_from
-from pipeline.textbook.common import Page, SectionResult, resize_shifts
+from pipeline.textbook.common import Echo, Page, SectionResult, resize_shifts
 
 SECTION = "differences"
 TITLE = "Where camloop differs from the book"
@@ -181,7 +181,7 @@ def _smaller(page: Page) -> None:
     page.check("fov_x == 2 atan(W / (2 fx))", abs(fov - np.degrees(2 * np.arctan(640 / 1050))), 1e-12)
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     for part in (_euler, _interpolation, _centre, _resize, _sim3, _pose, _smaller):
         part(page)

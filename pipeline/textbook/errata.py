@@ -20,7 +20,7 @@ from scipy.linalg import expm
 from pipeline.geometry.camera import Intrinsics
 from pipeline.geometry.rotations import Rx, Rz, hat, matrix_from_rotvec, vee
 from pipeline.geometry.transforms import sim3_from, transform_from
-from pipeline.textbook.common import Page, SectionResult, resize_shifts
+from pipeline.textbook.common import Echo, Page, SectionResult, resize_shifts
 
 SECTION = "errata"
 TITLE = "The book's errata, with the numbers that decide them"
@@ -322,7 +322,7 @@ ERRATA: tuple[Erratum, ...] = (
 )
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     for e in ERRATA:
         page.say(f"{e.id} [{e.kind}] {e.where}: {e.summary}")

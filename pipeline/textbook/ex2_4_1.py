@@ -16,7 +16,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from pipeline.geometry.rotations import check_rotation_matrix
-from pipeline.textbook.common import Page, SectionResult, new_figure
+from pipeline.textbook.common import Echo, Page, SectionResult, new_figure
 
 SECTION = "2.4.1"
 TITLE = "Exercise 2.4 #1: rotation matrices are orthogonal"
@@ -34,7 +34,7 @@ def random_rotation(n: int, rng: np.random.Generator) -> np.ndarray:
     return Q
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     page.say(
         "proof: |R x| = |x| for all x, so (R x).(R y) = x.y (polarisation); R's columns are R e_i, "

@@ -23,7 +23,7 @@ from pipeline.geometry.camera import Intrinsics, look_at, project
 from pipeline.geometry.image import image_rotation_matrix
 from pipeline.geometry.rotations import Rz
 from pipeline.geometry.transforms import compose, invert_transform, transform_from
-from pipeline.textbook.common import Page, SectionResult, default_scene, new_figure, show_images
+from pipeline.textbook.common import Echo, Page, SectionResult, default_scene, new_figure, show_images
 
 SECTION = "2.4.2"
 TITLE = "Exercise 2.4 #2: turning an image about its centre"
@@ -41,7 +41,7 @@ def M_by_hand(width: int, height: int, theta: float) -> np.ndarray:
     return T @ np.linalg.inv(F) @ R @ F @ np.linalg.inv(T)
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     W, H, angle = 320, 240, 30.0
     M = image_rotation_matrix(W, H, angle)

@@ -22,7 +22,7 @@ from pipeline.geometry.quaternions import (
     quaternion_rotate,
 )
 from pipeline.geometry.rotations import matrix_from_rotvec
-from pipeline.textbook.common import Page, SectionResult, new_figure
+from pipeline.textbook.common import Echo, Page, SectionResult, new_figure
 
 SECTION = "2.4.3"
 TITLE = "Exercise 2.4 #3: q v q* in closed form"
@@ -37,7 +37,7 @@ def closed_form(n: np.ndarray, theta: np.ndarray, v: np.ndarray) -> np.ndarray:
     return c * v + (1 - c) * np.sum(n * v, axis=1, keepdims=True) * n + s * np.cross(n, v)
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     page.say("q v = [-s n.v, c v + s n x v];  q v q* = [0, (c^2 - s^2) v + 2 s^2 (n.v) n + 2 c s n x v]")
     rng = np.random.default_rng(243)

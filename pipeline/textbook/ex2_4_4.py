@@ -29,7 +29,7 @@ from pipeline.geometry.quaternions import (
     quaternion_rotate,
     slerp,
 )
-from pipeline.textbook.common import Page, SectionResult, new_figure, render_colors, show_images, toy_mesh
+from pipeline.textbook.common import Echo, Page, SectionResult, new_figure, render_colors, show_images, toy_mesh
 
 SECTION = "2.4.4"
 TITLE = "Exercise 2.4 #4: Lerp, Nlerp, Slerp on a model (the nautilus)"
@@ -55,7 +55,7 @@ def _turn(original: np.ndarray, moved: np.ndarray) -> float:
     return float(np.arctan2(a[0] * b[1] - a[1] * b[0], a[0] * b[0] + a[1] * b[1]))
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     q0 = np.array([1.0, 0.0, 0.0, 0.0])
     q1 = quaternion_from_axis_angle([0.0, 0.0, 1.0], np.radians(300.0))

@@ -17,6 +17,7 @@ from pipeline.geometry.camera import look_at
 from pipeline.geometry.rotations import Rz
 from pipeline.geometry.transforms import compose, sim3_from, transform_from, transform_points
 from pipeline.textbook.common import (
+    Echo,
     Page,
     SectionResult,
     floor_mesh,
@@ -41,7 +42,7 @@ def _cube(rgb: tuple[int, int, int]) -> trimesh.Trimesh:
     return box
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     R = Rz(np.radians(30.0))
     t = np.array([1.4, 0.0, 0.0])

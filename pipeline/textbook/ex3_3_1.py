@@ -27,6 +27,7 @@ from pipeline.scene import Scene, SceneLight
 from pipeline.textbook.common import (
     BACKGROUND,
     TOY_VIEW,
+    Echo,
     Page,
     SectionResult,
     mosaic,
@@ -59,7 +60,7 @@ def equivalent_camera(q: np.ndarray, T_world_cam: np.ndarray) -> tuple[np.ndarra
     return transform_from(R.T @ T_world_cam[:3, :3], R.T @ T_world_cam[:3, 3] / s), s
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     from pipeline.render.renderer import Renderer
 
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)

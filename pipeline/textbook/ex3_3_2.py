@@ -25,7 +25,7 @@ from pipeline.geometry.transforms import compose, invert_transform, transform_fr
 from pipeline.render.lens import distort_image
 from pipeline.scene import Scene
 from pipeline.scene.targets import checkerboard_corners, checkerboard_mesh
-from pipeline.textbook.common import Page, SectionResult, new_figure
+from pipeline.textbook.common import Echo, Page, SectionResult, new_figure
 
 SECTION = "3.3.2"
 TITLE = "Exercise 3.3 #2: camera calibration from camloop renders"
@@ -107,7 +107,7 @@ def calibrate(images: list[np.ndarray], inner: tuple[int, int], square_m: float)
     return CalibrationResult(K, dist.ravel(), float(rms), T, found)
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
     poses = calibration_poses(VIEWS, seed=332)
     images = render_views(poses, TRUE_K)

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.geometry.camera import Intrinsics
-from pipeline.textbook.common import Page, SectionResult, default_scene, default_view, new_figure, resize_shifts
+from pipeline.textbook.common import Echo, Page, SectionResult, default_scene, default_view, new_figure, resize_shifts
 
 SECTION = "3.3.3"
 TITLE = "Exercise 3.3 #3: resizing and cropping change the intrinsics"
@@ -27,7 +27,7 @@ FIGURES = ("3_3_3_resize.png",)
 SCALES = (0.25, 0.5, 0.75)
 
 
-def run(out_dir: Path, echo=print) -> SectionResult:
+def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     from pipeline.render.renderer import Renderer
 
     page = Page(SECTION, TITLE, EQUATIONS, out_dir, echo)
