@@ -1,8 +1,11 @@
 """Command line: `camloop` and `python -m pipeline` (the same entry point).
 
 Each subcommand lives in ``pipeline/cli/<name>.py`` with ``register(subparsers)``, which adds
-its parser and sets ``func(args) -> int``. User errors are :class:`pipeline.errors.CamloopError`:
-printed as one line on stderr, exit code 2, no traceback, and (the commands' job) nothing written.
+its parser and sets ``func(args) -> int``. The exit codes (README "Exit codes", pipeline.errors):
+0 success; 1 compare's "disagrees"; 2 every refusal -- a :class:`pipeline.errors.CamloopError` or an
+``OSError`` escaping a command (disk full, read-only, permission denied), printed as one line on stderr
+that names the path, the reason and how to continue, no traceback; 130 interrupted; 70 a genuine
+internal error: its traceback, then one line asking to report it.
 """
 from __future__ import annotations
 
@@ -10,12 +13,23 @@ import argparse
 import importlib
 import os
 import sys
+import traceback
 
 from pipeline import __version__
-from pipeline.errors import CamloopError
+from pipeline.errors import (
+    EXIT_INTERNAL,
+    EXIT_INTERRUPTED,
+    EXIT_REFUSED,
+    INTERNAL_ERROR_LINE,
+    CamloopError,
+    environment_error,
+    os_error_hint,
+)
 
 # Order is the order of `camloop --help`.
-COMMANDS = ("render", "demo", "compare", "reconstruct")
+COMMANDS = ("render", "demo", "compare", "reconstruct", "verify")
+# How each command is run again after an environment failure left its output folder part-written.
+_AGAIN_WITH = {"render": "--resume", "demo": "--resume", "reconstruct": "--overwrite"}
 
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):
@@ -57,19 +71,43 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run `camloop` with ``argv`` (default: sys.argv[1:]); returns the exit code (0, 1, 2 or 130)."""
+    """Run `camloop` with ``argv`` (default: sys.argv[1:]); returns the exit code (0, 1, 2, 70 or 130)."""
     # OpenGL picks its platform at import time: OSMesa (CPU, no display) unless the user chose.
     os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help(sys.stderr)
-        return 2
+        return EXIT_REFUSED
     try:
         return int(args.func(args) or 0)
     except CamloopError as err:
-        print(f"camloop: {err}", file=sys.stderr)
-        return 2
+        return _fault(str(err))
     except KeyboardInterrupt:
         print("camloop: interrupted; run again with --resume to finish", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+    except OSError as err:
+        return _fault(str(_os_fault(err, args)))
+    except MemoryError:
+        return _fault("out of memory; use smaller settings (fewer points, a coarser voxel, a smaller "
+                      "resolution) or free memory, then run again")
+    except Exception:  # the last resort: a bug, said as one
+        traceback.print_exc()
+        print(INTERNAL_ERROR_LINE, file=sys.stderr)
+        return EXIT_INTERNAL
+
+
+def _fault(line: str) -> int:
+    print(f"camloop: {line}", file=sys.stderr)
+    return EXIT_REFUSED
+
+
+def _os_fault(err: OSError, args: argparse.Namespace) -> CamloopError:
+    """The one line of an OSError that escaped a command: the path (the error's, else the command's
+    output), the OS's reason, and how to continue (render: "... then run again with --resume")."""
+    path = err.filename if err.filename is not None else err.filename2
+    if path is None:
+        path = next((getattr(args, k) for k in ("out", "out_dir", "seq_dir", "sequence", "scene")
+                     if getattr(args, k, None)), None)
+    hint = os_error_hint(err, again_with=_AGAIN_WITH.get(args.command))
+    return environment_error(err, path, hint=hint)

@@ -12,8 +12,10 @@ clipped to 65535, 0 = no surface, depth_scale 5000 (TUM RGB-D: 1 m = 5000, at mo
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import struct
+import zlib
 from pathlib import Path
 
 import cv2
@@ -67,9 +69,11 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as err:
         # Interrupted or failed: remove our temp file; the target is untouched.
         tmp.unlink(missing_ok=True)
+        if isinstance(err, OSError) and (err.filename is None or Path(err.filename) == tmp):
+            err.filename = str(path)  # a failed write() names no file; name the one being written
         raise
     _fsync_dir(path.parent)
     return path
@@ -170,13 +174,94 @@ def read_png_info(path: str | os.PathLike) -> tuple[int, int, int, int]:
             head = f.read(33)
     except FileNotFoundError:
         raise CamloopError("missing file", file=str(path)) from None
+    return _png_header(head, path)
+
+
+def _png_header(data: bytes | memoryview, path: Path) -> tuple[int, int, int, int]:
     # Signature (8) + chunk length (4) + b"IHDR" (4) + width, height (2 x 4) + bit depth, colour type.
-    if len(head) < 26 or head[:8] != _PNG_SIGNATURE or head[12:16] != b"IHDR":
+    if len(data) < 26 or bytes(data[:8]) != _PNG_SIGNATURE or bytes(data[12:16]) != b"IHDR":
         raise CamloopError("not a PNG file", file=str(path))
-    width, height, bit_depth, color_type = struct.unpack(">IIBB", head[16:26])
+    width, height, bit_depth, color_type = struct.unpack(">IIBB", bytes(data[16:26]))
     if color_type not in _PNG_CHANNELS:
         raise CamloopError(f"PNG with unknown colour type {color_type}", file=str(path))
     return width, height, bit_depth, _PNG_CHANNELS[color_type]
+
+
+def read_file_bytes(path: str | os.PathLike) -> bytes:
+    """A file's bytes; CamloopError "missing file" naming it when it does not exist."""
+    try:
+        with open(path, "rb") as f:
+            return f.read()
+    except FileNotFoundError:
+        raise CamloopError("missing file", file=str(path)) from None
+
+
+def png_problem(data: bytes) -> str | None:
+    """Why ``data`` is not a complete, intact PNG file, or None when it is.
+
+    Walks the chunks without inflating: the signature, IHDR first, every chunk inside the file with a
+    matching CRC-32, at least one IDAT whose zlib header is valid, IEND at the end. That catches a
+    truncated file and any changed byte at about a tenth of a full decode's cost (bytes after IEND are
+    ignored, as decoders do).
+    """
+    view = memoryview(data)
+    if len(view) < 8 or bytes(view[:8]) != _PNG_SIGNATURE:
+        return "no PNG signature"
+    pos, n, chunks, idat = 8, len(view), 0, None
+    while True:
+        if pos + 12 > n:
+            return f"truncated after {n} bytes (no IEND chunk)"
+        length, kind = struct.unpack(">I4s", view[pos:pos + 8])
+        end = pos + 12 + length
+        if end > n:
+            return f"truncated: the {kind.decode('latin-1')!r} chunk at byte {pos} ends past the file's {n} bytes"
+        crc = struct.unpack(">I", view[end - 4:end])[0]
+        if zlib.crc32(view[pos + 4:end - 4]) != crc:
+            return f"CRC mismatch in the {kind.decode('latin-1')!r} chunk at byte {pos} (changed bytes)"
+        if chunks == 0 and kind != b"IHDR":
+            return "the first chunk is not IHDR"
+        if kind == b"IDAT" and idat is None:
+            idat = view[pos + 8:end - 4]
+        chunks += 1
+        pos = end
+        if kind == b"IEND":
+            break
+    if idat is None:
+        return "no image data (no IDAT chunk)"
+    if len(idat) < 2 or idat[0] & 0x0F != 8 or (idat[0] * 256 + idat[1]) % 31:
+        return "the image data is not a zlib stream"
+    return None
+
+
+def check_png_bytes(data: bytes, path: str | os.PathLike) -> tuple[int, int, int, int]:
+    """``(width, height, bit_depth, channels)`` of PNG file bytes after :func:`png_problem`'s check.
+
+    Raises
+    ------
+    CamloopError
+        Not a PNG, or a corrupt or truncated one (the message names the file and what is wrong).
+    """
+    path = Path(path)
+    info = _png_header(data, path)
+    problem = png_problem(data)
+    if problem is not None:
+        raise CamloopError(f"corrupt PNG: {problem}", file=str(path))
+    return info
+
+
+def read_json_object(path: str | os.PathLike, hint: str = "") -> dict:
+    """A JSON file that must hold an object; CamloopError naming the file when it is missing, not
+    UTF-8 JSON, or not an object (``hint``, e.g. "; use --overwrite to start again", is appended)."""
+    path = Path(path)
+    try:
+        data = json.loads(read_file_bytes(path).decode("utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise CamloopError(f"not valid JSON ({err}){hint}", file=str(path)) from None
+    except RecursionError:
+        raise CamloopError(f"not valid JSON (nested too deeply){hint}", file=str(path)) from None
+    if not isinstance(data, dict):
+        raise CamloopError(f"expected a JSON object, got {type(data).__name__}{hint}", file=str(path))
+    return data
 
 
 def read_png(path: str | os.PathLike) -> np.ndarray:

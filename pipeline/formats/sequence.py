@@ -42,13 +42,14 @@ from typing import Any
 import numpy as np
 
 from pipeline.errors import CamloopError
+from pipeline.formats.integrity import check_against_manifest, check_frame_file
 from pipeline.formats.io import (
     DEPTH_SCALE,
     atomic_write_text,
     encode_depth_png,
     read_depth_png,
+    read_json_object,
     read_png,
-    read_png_info,
     sha256_file,
     write_png,
 )
@@ -477,15 +478,20 @@ def read_sequence(
     Returns
     -------
     Sequence
-        Frames in order; each depth frame gets the ground-truth pose nearest in time (frames with
-        no pose within ``max_difference`` are dropped, as TUM's evaluation tools do).
+        Frames in order. A camloop sequence (manifest.json of format camloop-rgbd-sequence) has
+        exactly one pose per frame at the frame's timestamp; in another folder (TUM's) each depth
+        frame gets the ground-truth pose nearest in time, and frames with no pose within
+        ``max_difference`` are dropped, as TUM's evaluation tools do.
 
     Raises
     ------
     CamloopError
-        One line naming the file: not a sequence folder (which required file is missing), no
-        intrinsics, a missing frame file, a depth PNG that is not 16-bit single channel, an image
-        whose size differs from the intrinsics.
+        One line naming the file and the value: not a sequence folder (which required file is
+        missing), no intrinsics, a missing frame file, a corrupt or truncated PNG (every frame is
+        checked, :func:`~pipeline.formats.io.png_problem`), a depth PNG that is not 16-bit single
+        channel, an image whose size differs from the intrinsics, a non-unit quaternion, timestamps
+        that do not increase strictly; for a camloop sequence also a missing or extra pose, a file
+        whose sha256 differs from the manifest, a file it does not list, a wrong frame count.
     """
     given = Path(seq_dir)
     if not given.is_dir():
@@ -497,9 +503,14 @@ def read_sequence(
     assoc = read_associations(root, max_difference=max_difference)
     camera, intrinsics, depth_scale, size_source = _load_camera(root, intrinsics, depth_scale)
 
+    manifest = read_json_object(root / MANIFEST) if (root / MANIFEST).is_file() else None
+    strict = _is_camloop_manifest(manifest, root / MANIFEST)
+
     gt_t, gt_T = read_groundtruth(gt_path)
     depth_t = np.asarray(assoc.depth_timestamps, dtype=np.float64)
-    if gt_t.shape == depth_t.shape and np.all(np.abs(gt_t - depth_t) <= 1e-6):
+    if strict:
+        keep, T = np.arange(depth_t.size), _pose_per_frame(gt_path, gt_t, gt_T, depth_t, assoc.depth_files)
+    elif gt_t.shape == depth_t.shape and np.all(np.abs(gt_t - depth_t) <= 1e-6):
         keep = np.arange(depth_t.size)  # camloop's own layout: one pose per frame, same times
         T = gt_T
     else:
@@ -512,13 +523,24 @@ def read_sequence(
     rgb_paths = [root / assoc.rgb_files[k] for k in keep]
     depth_paths = [root / assoc.depth_files[k] for k in keep]
     listed_in = "associations.txt" if (root / "associations.txt").is_file() else "rgb.txt / depth.txt"
+    size = (intrinsics.width, intrinsics.height)
+    digests: dict[Path, str | None] = {}
     for kind, paths in (("rgb", rgb_paths), ("depth", depth_paths)):
         for path in paths:
-            _check_frame_header(path, kind, intrinsics, size_source, listed_in)
+            digests[path] = check_frame_file(path, kind, size, size_source, listed_in, strict)
 
-    manifest = _read_json(root / MANIFEST) if (root / MANIFEST).is_file() else None
     scene_file = manifest.get("scene_file") if manifest else None
     extra = _sensor_fields(camera, root / "camera.json", root, depth_paths, intrinsics)
+    for path in extra.get("depth_gt_paths", []):
+        digests[path] = check_frame_file(path, "depth", size, "camera.json", "camera.json depth_gt_dir", strict)
+    if "depth_raw_paths" in extra:
+        raw = extra["depth_rig"].depth
+        for path in extra["depth_raw_paths"]:
+            digests[path] = check_frame_file(path, "depth", (raw.width, raw.height), "camera.json depth_sensor",
+                                         "camera.json depth_sensor", strict)
+    if strict:
+        text_files = [gt_path] + [root / n for n in ("associations.txt", "camera.json") if (root / n).is_file()]
+        check_against_manifest(root, manifest, len(depth_paths), text_files, digests)
     return Sequence(
         root=root,
         intrinsics=intrinsics,
@@ -534,12 +556,40 @@ def read_sequence(
     )
 
 
+def _is_camloop_manifest(manifest: dict | None, path: Path) -> bool:
+    """True for a camloop sequence's manifest (its files are then read strictly against it); another
+    program's manifest.json (a web app's) is not ours to judge."""
+    if manifest is None or manifest.get("format") != FORMAT_NAME:
+        return False
+    if manifest.get("format_version") != FORMAT_VERSION:
+        version = str(manifest.get("format_version"))[:80]
+        raise CamloopError(f"this camloop reads version {FORMAT_VERSION}, got {version!r}", file=str(path),
+                           field="format_version")
+    return True
+
+
+def _pose_per_frame(gt_path: Path, gt_t: np.ndarray, gt_T: np.ndarray, frame_t: np.ndarray,
+                    frame_files: list[str]) -> np.ndarray:
+    """camloop's layout: exactly one pose per frame, at the frame's timestamp (the same 6 decimals).
+    Returns (N, 4, 4) T_world_cam; a missing or extra pose is refused, never skipped."""
+    nearest, diff = nearest_timestamps(frame_t, gt_t)
+    missing = np.flatnonzero(diff > 1e-6)
+    if missing.size:
+        k = int(missing[0])
+        raise CamloopError(f"no pose for {missing.size} of {frame_t.size} frames (the first: {frame_files[k]} at "
+                           f"t = {frame_t[k]:.6f}); a camloop sequence has one pose per frame", file=str(gt_path))
+    if gt_t.size != frame_t.size:
+        raise CamloopError(f"has {gt_t.size} poses for {frame_t.size} frames; a camloop sequence has one pose "
+                           "per frame", file=str(gt_path))
+    return gt_T[nearest]
+
+
 def _load_camera(root: Path, intrinsics: Intrinsics | None,
                  depth_scale: float | None) -> tuple[dict | None, Intrinsics, float, str]:
     """camera.json (None without), the intrinsics and depth_scale (the given ones win) and where the
     image size comes from (for error messages)."""
     camera_path = root / "camera.json"
-    camera = _read_json(camera_path) if camera_path.is_file() else None
+    camera = read_json_object(camera_path) if camera_path.is_file() else None
     size_source = "camera.json"
     if intrinsics is not None:
         if not isinstance(intrinsics, Intrinsics):
@@ -603,37 +653,6 @@ def _sensor_fields(camera: dict | None, camera_path: Path, root: Path, depth_pat
                                file=str(camera_path), field="depth_sensor.depth_raw_dir")
         out["depth_raw_paths"] = [root / folder / n for n in names]
     return out
-
-
-def _read_json(path: Path) -> dict:
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise CamloopError(f"not valid JSON ({err})", file=str(path)) from None
-    if not isinstance(data, dict):
-        raise CamloopError(f"expected a JSON object, got {type(data).__name__}", file=str(path))
-    return data
-
-
-def _check_frame_header(
-    path: Path, kind: str, intrinsics: Intrinsics, size_source: str, listed_in: str
-) -> None:
-    """Check a frame PNG from its header alone: exists, is a PNG, right bit depth, right size."""
-    if not path.is_file():
-        raise CamloopError(f"missing frame file (listed in {listed_in})", file=str(path))
-    width, height, bits, channels = read_png_info(path)
-    if kind == "depth" and (bits != 16 or channels != 1):
-        raise CamloopError(
-            f"depth PNG must be 16-bit single channel, got {bits}-bit with {channels} channel(s)", file=str(path)
-        )
-    if kind == "rgb" and (bits != 8 or channels not in (1, 3, 4)):
-        raise CamloopError(
-            f"colour PNG must be 8-bit grey/RGB/RGBA, got {bits}-bit with {channels} channel(s)", file=str(path)
-        )
-    if (width, height) != (intrinsics.width, intrinsics.height):
-        raise CamloopError(
-            f"image is {width}x{height} but {size_source} says {intrinsics.width}x{intrinsics.height}", file=str(path)
-        )
 
 
 def _check_shape(image: np.ndarray, path: Path, intrinsics: Intrinsics) -> None:

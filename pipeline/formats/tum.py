@@ -12,7 +12,9 @@ Formats (https://cvg.cit.tum.de/data/datasets/rgbd-dataset/file_formats and its 
 - ``associations.txt``: ``t rgb/000000.png t depth/000000.png`` (the output of ``associate.py``).
 
 Readers accept TUM's own files: comments, commas or tabs as separators (as ``associate.py`` does),
-4-decimal quaternions that are only approximately unit (they are normalised).
+4-decimal quaternions that are unit only to their rounding (they are normalised). They refuse what
+would silently mislead: a quaternion further from unit than its decimals' rounding allows, timestamps
+that do not increase strictly, NaN or inf.
 """
 from __future__ import annotations
 
@@ -150,14 +152,15 @@ def read_groundtruth(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
     """Read a TUM trajectory file (ours or TUM's own) -> ``(timestamps (N,), T_world_cam (N, 4, 4))``.
 
     Lines ``t tx ty tz qx qy qz qw`` (quaternion scalar last); comment lines (#) and blank lines are
-    skipped; commas and tabs count as spaces. Quaternions are normalised (TUM's 4-decimal values are
-    only approximately unit).
+    skipped; commas and tabs count as spaces. Quaternions must be unit within the rounding of the
+    decimals they are written with (:func:`quaternion_tolerance`: 1e-9 for camloop's 9 decimals, 1e-4
+    for TUM's 4) and are then normalised.
 
     Raises
     ------
     CamloopError
-        Missing file, a line without 8 numbers, a zero quaternion, or no pose at all
-        (message names the file and the line).
+        Missing file, a line without 8 numbers, a zero or non-unit quaternion, timestamps that do not
+        increase strictly, or no pose at all (message names the file and the line).
     """
     path = Path(path)
     rows = _read_rows(path, 8, "t tx ty tz qx qy qz qw")
@@ -172,12 +175,54 @@ def read_groundtruth(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
         raise CamloopError(
             f"line {rows[k][0]}: quaternion must be finite and non-zero, got {q_xyzw[k].tolist()}", file=str(path)
         )
+    _check_unit_quaternions(path, rows, norm)
+    _check_increasing(path, rows, timestamps)
     q_wxyz = np.concatenate([q_xyzw[:, 3:], q_xyzw[:, :3]], axis=1) / norm[:, None]
     T = np.zeros((len(rows), 4, 4))
     T[:, :3, :3] = matrix_from_quaternion(q_wxyz)
     T[:, :3, 3] = numbers[:, 1:4]
     T[:, 3, 3] = 1.0
     return timestamps, T
+
+
+def quaternion_tolerance(fields: Sequence[str]) -> float:
+    """Largest | |q| - 1 | that rounding a unit quaternion to the decimals of ``fields`` can cause.
+
+    Each of the 4 values is off by at most half a unit of its last decimal, so the norm by at most
+    ``sqrt(4) * 0.5 * 10**-d = 10**-d`` with d the most decimals written (a "0" or "1" beside
+    "0.707106781" is exact, not a 0-decimal rounding). Exponent notation counts as full precision.
+    """
+    decimals = 0
+    for text in fields:
+        lower = text.lower()
+        if "e" in lower:
+            decimals = max(decimals, 15)
+        elif "." in lower:
+            decimals = max(decimals, len(lower) - lower.index(".") - 1)
+    return 10.0 ** -min(decimals, 15) * (1 + 1e-6) + 1e-15
+
+
+def _check_unit_quaternions(path: Path, rows: list[tuple[int, list[str]]], norm: np.ndarray) -> None:
+    for (number, fields), n in zip(rows, norm.tolist()):
+        tol = quaternion_tolerance(fields[4:8])
+        if abs(n - 1.0) > tol:
+            raise CamloopError(
+                f"line {number}: quaternion (qx qy qz qw) {' '.join(fields[4:8])} is not unit: norm {n:.12g}, "
+                f"more than the {tol:.0e} its decimals' rounding allows", file=str(path))
+
+
+def _check_increasing(path: Path, rows: list[tuple[int, list[str]]], t: np.ndarray, what: str = "timestamp",
+                      column: int = 0) -> None:
+    """Timestamps (field ``column`` of each row) must increase strictly, line after line: a repeated or
+    earlier time is an edit or a collapsed clock, and associating frames by time would be ambiguous."""
+    if t.size < 2:
+        return
+    bad = np.flatnonzero(~(np.diff(t) > 0))
+    if bad.size:
+        k = int(bad[0]) + 1
+        raise CamloopError(
+            f"line {rows[k][0]}: {what} {rows[k][1][column]} is not after the previous line's "
+            f"{rows[k - 1][1][column]} (timestamps must increase strictly)", file=str(path))
 
 
 # --------------------------------------------------------------------------------------------
@@ -236,6 +281,8 @@ def read_file_list(path: str | os.PathLike) -> tuple[np.ndarray, list[str]]:
     path = Path(path)
     rows = _read_rows(path, 2, "t filename", at_least=True)
     timestamps = _parse_floats(path, [(n, fields[:1]) for n, fields in rows]).reshape(-1)
+    _check_finite(path, rows, timestamps)
+    _check_increasing(path, rows, timestamps)
     return timestamps, [fields[1] for _, fields in rows]
 
 
@@ -270,6 +317,9 @@ def read_associations_file(path: str | os.PathLike) -> Associations:
     path = Path(path)
     rows = _read_rows(path, 4, "t_rgb rgb_file t_depth depth_file", at_least=True)
     t = _parse_floats(path, [(n, [fields[0], fields[2]]) for n, fields in rows]).reshape(-1, 2)
+    _check_finite(path, rows, t)
+    _check_increasing(path, rows, t[:, 0], "rgb timestamp")
+    _check_increasing(path, rows, t[:, 1], "depth timestamp", column=2)
     return Associations(t[:, 0], [f[1] for _, f in rows], t[:, 1], [f[3] for _, f in rows])
 
 
@@ -420,6 +470,14 @@ def _read_rows(path: Path, n_fields: int, form: str, at_least: bool = False) -> 
             raise CamloopError(f"line {number}: expected {n_fields} fields '{form}', got {len(fields)}", file=str(path))
         rows.append((number, fields))
     return rows
+
+
+def _check_finite(path: Path, rows: list[tuple[int, list[str]]], t: np.ndarray) -> None:
+    finite = np.isfinite(t).reshape(len(rows), -1).all(axis=1)
+    if not finite.all():
+        number, fields = rows[int(np.argmin(finite))]
+        raise CamloopError(f"line {number}: timestamp must be a finite number, got {' '.join(fields)!r}",
+                           file=str(path))
 
 
 def _parse_floats(path: Path, rows: list[tuple[int, list[str]]]) -> np.ndarray:

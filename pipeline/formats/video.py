@@ -12,9 +12,11 @@ the same frames give the same file. It is written to a hidden temporary file and
 """
 from __future__ import annotations
 
+import errno
 import functools
 import io as _io
 import os
+import shutil
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -226,20 +228,57 @@ def _write_mp4(path: Path, video_frames, fps: float, quality: float) -> Path:
             quality=quality,
             macro_block_size=2,  # frames are padded to even sides: never let ffmpeg rescale
             ffmpeg_params=_FFMPEG_PARAMS + fmt,
-            ffmpeg_log_level="error",
+            ffmpeg_log_level="quiet",  # a failure is reported once, as camloop's one line (below)
         )
         try:
             for frame in video_frames:
                 writer.append_data(frame)
         finally:
             writer.close()
+        _check_mp4_complete(tmp, path)
         with open(tmp, "rb") as f:
             os.fsync(f.fileno())
         os.replace(tmp, path)
+    except OSError as err:
+        tmp.unlink(missing_ok=True)
+        if err.errno is None:  # imageio-ffmpeg's "broken pipe": ffmpeg stopped while frames were sent
+            raise _encoder_failure(path) from err
+        raise
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
     return path
+
+
+def _check_mp4_complete(tmp: Path, path: Path) -> None:
+    """imageio-ffmpeg ignores ffmpeg's exit status (a full disk at the end of a video left a truncated
+    file), so check the file's top-level boxes: they must tile it exactly and include mdat and moov."""
+    size, pos, kinds = tmp.stat().st_size, 0, set()
+    with open(tmp, "rb") as f:
+        while pos < size:
+            f.seek(pos)
+            head = f.read(16)
+            if len(head) < 8:
+                break
+            box = int.from_bytes(head[:4], "big")
+            if box == 1 and len(head) == 16:
+                box = int.from_bytes(head[8:16], "big")
+            elif box == 0:
+                box = size - pos
+            if box < 8:
+                break
+            kinds.add(head[4:8])
+            pos += box
+    if pos != size or not {b"moov", b"mdat"} <= kinds:
+        raise _encoder_failure(path)
+
+
+def _encoder_failure(path: Path) -> Exception:
+    """The error of an mp4 ffmpeg did not finish: a full disk (OSError ENOSPC, said as camloop's one
+    line) when the folder has no space left, else an internal error."""
+    if shutil.disk_usage(path.parent).free < 1 << 20:
+        return OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+    return RuntimeError(f"{path}: ffmpeg did not finish the video (the file is incomplete)")
 
 
 def _write_gif(path: Path, video_frames, fps: float) -> Path:

@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.errors import CamloopError
-from pipeline.formats.io import atomic_write_text
+from pipeline.formats.io import atomic_write_text, read_json_object
 from pipeline.formats.sequence import SequenceWriter
 from pipeline.geometry.camera import Intrinsics
 from pipeline.geometry.rig import DepthRig
@@ -219,7 +219,7 @@ def _check_out_dir(out: Path, job: dict, *, overwrite: bool, resume: bool) -> No
                 raise CamloopError("is a finished sequence; nothing to resume (use --overwrite to redo it)",
                                    file=str(out))
             raise CamloopError("has no unfinished camloop job to resume", file=str(out))
-        previous = json.loads(job_file.read_text())
+        previous = read_json_object(job_file, hint="; cannot resume from it, render again with --overwrite")
         if previous != job:
             changed = sorted(k for k in set(previous) | set(job) if previous.get(k) != job.get(k))
             raise CamloopError(f"was started with different settings ({', '.join(changed)}); "
