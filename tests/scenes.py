@@ -1,6 +1,7 @@
 """Small procedural test scenes shared by the test files (import as ``from scenes import ...``)."""
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import trimesh
@@ -24,3 +25,13 @@ def write_small_room(folder: Path, name: str = "room.ply", coloured: bool = True
     path = Path(folder) / name
     trimesh.util.concatenate(parts).export(path)
     return path
+
+
+def as_if_camloop_wrote_it(root: Path) -> None:
+    """Re-checksum a sequence's manifest.json after a test edited its files: the reader refuses files
+    whose sha256 differs from the manifest, and such tests stand for a renderer that wrote them so."""
+    from pipeline.formats.sequence import checksum_files
+
+    manifest = json.loads((root / "manifest.json").read_text())
+    manifest["files"] = checksum_files(root)
+    (root / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")

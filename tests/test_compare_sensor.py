@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from scenes import as_if_camloop_wrote_it
 from test_rgbd import BASE_YAML, small_room
 
 from pipeline.compare import compare_sequence
@@ -86,6 +87,7 @@ def test_aligned_depth_replaced_by_shifted_ground_truth_fails_naming_the_aligned
         shifted = np.zeros_like(gt)
         shifted[:, 1:] = gt[:, :-1]
         write_png(seq.depth_paths[i], encode_depth_png(shifted, seq.depth_scale))
+    as_if_camloop_wrote_it(bad)
     report = compare_sequence(bad, pictures=0, write=False)
     assert not report.agrees
     assert report.summary.failed_kinds == ("aligned",)
@@ -161,6 +163,7 @@ def test_noisy_aligned_depth_fails_when_camera_json_drops_the_noise_block(noisy_
     camera = json.loads((bad / "camera.json").read_text())
     del camera["noise"]
     (bad / "camera.json").write_text(json.dumps(camera))
+    as_if_camloop_wrote_it(bad)
     report = compare_sequence(bad, pictures=0, write=False)
     assert not report.agrees
     assert any(not c.ok for c in _aligned_checks(report))

@@ -15,7 +15,7 @@ import pytest
 import trimesh
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
-from scenes import write_small_room
+from scenes import as_if_camloop_wrote_it, write_small_room
 
 from pipeline.errors import CamloopError
 from pipeline.geometry.camera import Intrinsics, pixel_grid, project, unproject
@@ -303,4 +303,5 @@ def test_compare_passes_on_a_distorted_sequence_and_fails_when_its_coefficients_
     shutil.copytree(seq, pinhole)
     camera.update(distortion=[], model="PINHOLE")
     (pinhole / "camera.json").write_text(json.dumps(camera))
+    as_if_camloop_wrote_it(pinhole)
     assert not compare_sequence(pinhole, tolerances=tol, pictures=0, points=4000, write=False).agrees

@@ -444,8 +444,8 @@ def test_cull_back_faces_culls_every_camera_of_a_sensor_scene_is_recorded_and_co
     for seq in (drawn, culled):
         report = compare_sequence(seq.root, pictures=0, write=False)
         assert report.agrees, report.reasons
-        assert {c["depth_kind"] for c in report.checks} == {"gt", "aligned", "raw"}
-    assert report.settings["back_faces"] == "culled"
+        assert {c.depth_kind for c in report.checks} == {"gt", "aligned", "raw"}
+    assert report.settings.back_faces == "culled"
     # The record matters: the same frames recorded as two-sided are caught missing the panel.
     misrecorded = tmp_path / "misrecorded"
     shutil.copytree(culled.root, misrecorded)
@@ -453,4 +453,4 @@ def test_cull_back_faces_culls_every_camera_of_a_sensor_scene_is_recorded_and_co
     manifest["renderer"]["back_faces"] = "drawn"
     (misrecorded / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
     report = compare_sequence(misrecorded, pictures=0, write=False)
-    assert not report.agrees and set(report.summary["failed_kinds"]) == {"gt", "aligned", "raw"}
+    assert not report.agrees and set(report.summary.failed_kinds) == {"gt", "aligned", "raw"}

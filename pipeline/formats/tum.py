@@ -473,6 +473,8 @@ def _read_rows(path: Path, n_fields: int, form: str, at_least: bool = False) -> 
 
 
 def _check_finite(path: Path, rows: list[tuple[int, list[str]]], t: np.ndarray) -> None:
+    if not rows:
+        return
     finite = np.isfinite(t).reshape(len(rows), -1).all(axis=1)
     if not finite.all():
         number, fields = rows[int(np.argmin(finite))]
