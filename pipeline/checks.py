@@ -11,7 +11,8 @@ from __future__ import annotations
 import itertools
 import math
 import numbers
-from collections.abc import Iterator, Mapping, Sequence
+import os
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -23,6 +24,11 @@ if TYPE_CHECKING:
     from pipeline.geometry.camera import Intrinsics
 
 __all__ = [
+    "MAX_IMAGE_SIDE",
+    "MAX_PIXELS",
+    "check_image_size",
+    "available_memory_bytes",
+    "available_cores",
     "format_value",
     "first_index",
     "label",
@@ -40,8 +46,15 @@ __all__ = [
     "format_literal",
 ]
 
+MAX_IMAGE_SIDE = 16384
+"""Largest image width or height, in pixels (every source: a scene's cameras, --width/--height, a lens's
+wider render)."""
+MAX_PIXELS = 8192 * 8192
+"""Largest image, in pixels, of every camera camloop renders or reads: one render of this size (colour,
+depth, OSMesa buffers, the lens resampling) takes a few GB."""
+
 _MAX_ITEMS = 8          # items of a list or mapping shown before "..."
-_MAX_DEPTH = 3          # nesting of lists shown before "[...]"
+_MAX_DEPTH = 3          # nesting of lists and mappings shown before "[...]"
 _ARRAY_THRESHOLD = 64   # arrays with more entries print their first and last 3 per axis only
 _MAX_CHARS = 200        # characters of a list's items (each level) or of any other object's text
 
@@ -64,17 +77,22 @@ def _format(value: Any, depth: int) -> str:
     if isinstance(value, np.ndarray):
         if value.ndim == 0:
             return _format(value.item(), depth)
+        if value.dtype == object:   # items are any Python objects: format them like a list's
+            items = (_format(v, depth + 1) for v in itertools.islice(value.flat, _MAX_ITEMS))
+            return _join("[", items, value.size > _MAX_ITEMS, "]")
         return np.array2string(value, precision=9, separator=", ", max_line_width=10**6,
                                threshold=_ARRAY_THRESHOLD, edgeitems=3)
     if isinstance(value, (bool, np.bool_)):
         return str(bool(value))
     if isinstance(value, numbers.Integral):
-        return str(int(value))
+        return _int_text(int(value))
     if isinstance(value, numbers.Real):
         return repr(float(value))
     if isinstance(value, (str, bytes)):
-        return _clip(repr(value))
+        return _clip(repr(value[: _MAX_CHARS + 1]))
     if isinstance(value, Mapping):
+        if depth >= _MAX_DEPTH:   # shared sub-mappings (a YAML alias bomb) would multiply the work
+            return "{...}" if len(value) else "{}"
         items = (f"{_format(k, depth + 1)}: {_format(v, depth + 1)}"
                  for k, v in itertools.islice(value.items(), _MAX_ITEMS))
         return _join("{", items, len(value) > _MAX_ITEMS, "}")
@@ -85,6 +103,13 @@ def _format(value: Any, depth: int) -> str:
         items = (_format(v, depth + 1) for v in itertools.islice(value, _MAX_ITEMS))
         return _join(open_, items, len(value) > _MAX_ITEMS, close)
     return _clip(repr(value))
+
+
+def _int_text(value: int) -> str:
+    """``str(value)``, but a huge integer (slow to print, refused past 4300 digits) by its size only."""
+    if value.bit_length() <= 256:
+        return str(value)
+    return f"{'-' if value < 0 else ''}<an integer of about {round(value.bit_length() * math.log10(2))} digits>"
 
 
 def _join(open_: str, items: Iterator[str], more: bool, close: str) -> str:
@@ -210,6 +235,16 @@ def check_positive_int(value: Any, name: str, maximum: int) -> int:
     return int(value)
 
 
+def check_image_size(width: int, height: int, name: str) -> None:
+    """CamloopError (``field=name``) when a ``width`` x ``height`` image exceeds :data:`MAX_IMAGE_SIDE`
+    a side or :data:`MAX_PIXELS` in all: the one cap of every source of a resolution."""
+    if width > MAX_IMAGE_SIDE or height > MAX_IMAGE_SIDE:
+        raise CamloopError(f"{width}x{height} is more than {MAX_IMAGE_SIDE} pixels a side", field=name)
+    if width * height > MAX_PIXELS:
+        raise CamloopError(f"{width}x{height} is {width * height} pixels, more than the {MAX_PIXELS} "
+                           f"(8192x8192) an image may have", field=name)
+
+
 def check_intrinsics(value: Any, name: str = "intrinsics") -> Intrinsics:
     """``value`` if it is an :class:`~pipeline.geometry.camera.Intrinsics`, else ValueError."""
     from pipeline.geometry.camera import Intrinsics  # camera imports this module
@@ -217,6 +252,31 @@ def check_intrinsics(value: Any, name: str = "intrinsics") -> Intrinsics:
     if not isinstance(value, Intrinsics):
         raise ValueError(f"{name}: must be an Intrinsics, got {type(value).__name__}")
     return value
+
+
+
+# ----------------------------------------------------------------------------- the machine
+
+
+def available_memory_bytes() -> int:
+    """Memory the process can use now: MemAvailable of /proc/meminfo, else total physical memory."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return int(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+
+
+def available_cores() -> int:
+    """CPU cores this process may run on (its affinity mask; all cores where there is none)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
 
 
 # ----------------------------------------------------------------------------- scene-file style values
@@ -237,11 +297,17 @@ def format_literal(value: Any, limit: int = 80) -> str:
 
 
 def _literal(value: Any, budget: int) -> str:
-    """:func:`format_literal` without the cut; stops adding items once longer than ``budget``."""
+    """:func:`format_literal` without the cut; stops adding items once longer than ``budget``.
+
+    Each item gets only the budget left, so the work is bounded by what is printed whatever the value
+    holds: a nesting deeper than the budget or a list of shared sub-lists (a YAML alias bomb) included.
+    """
+    if budget <= 0:
+        return "..."
     if isinstance(value, (bool, np.bool_)):
         return "true" if value else "false"
     if isinstance(value, (int, np.integer)):
-        return str(int(value))
+        return _int_text(int(value))
     if isinstance(value, (float, np.floating)):
         v = float(value)
         return str(int(v)) if v.is_integer() and abs(v) < 1e15 else f"{v:.9g}"
@@ -250,20 +316,28 @@ def _literal(value: Any, budget: int) -> str:
     if isinstance(value, np.ndarray):
         if value.ndim == 0:
             return _literal(value.item(), budget)
-        return _items("[", "]", (_literal(row, budget) for row in value), budget)
+        return _items("[", "]", value, budget)
     if isinstance(value, (list, tuple)):
-        return _items("[", "]", (_literal(v, budget) for v in value), budget)
+        return _items("[", "]", value, budget)
+    if isinstance(value, (set, frozenset)):
+        return _items("{", "}", value, budget)
     if isinstance(value, dict):
-        return _items("{", "}", (f"{k}: {_literal(v, budget)}" for k, v in value.items()), budget)
-    if isinstance(value, str) and len(value) > budget:
-        value = value[:budget]
-    return repr(value)
+        return _items("{", "}", value.items(), budget, keyed=True)
+    if isinstance(value, (str, bytes)):
+        return repr(value[:budget])
+    return _clip(repr(value))
 
 
-def _items(open_: str, close: str, parts: Iterator[str], budget: int) -> str:
+def _items(open_: str, close: str, items: Iterable[Any], budget: int, keyed: bool = False) -> str:
+    """``[a, b, ...`` item by item, each formatted with the budget left; stops once past ``budget``.
+    ``keyed``: the items are ``(key, value)`` pairs, written ``key: value``."""
     text = open_
-    for k, part in enumerate(parts):
-        text += (", " if k else "") + part
+    for k, item in enumerate(items):
+        text += ", " if k else ""
+        if keyed:
+            key, item = item
+            text += (key[:budget] if isinstance(key, str) else _literal(key, budget - len(text))) + ": "
+        text += _literal(item, budget - len(text))
         if len(text) > budget:
             return text
     return text + close

@@ -35,6 +35,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pipeline.checks import (
+    MAX_IMAGE_SIDE,
     check_4x4,
     check_finite,
     check_intrinsics,
@@ -58,8 +59,6 @@ __all__ = [
     "look_at_degeneracy",
 ]
 
-MAX_IMAGE_SIDE = 16384
-"""Largest image width or height, in pixels."""
 
 _F64 = NDArray[np.float64]
 

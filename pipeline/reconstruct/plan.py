@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.checks import available_memory_bytes
 from pipeline.errors import CamloopError
 from pipeline.formats.sequence import FORMAT_NAME, Sequence, read_sequence
 from pipeline.geometry.camera import Intrinsics
@@ -33,18 +34,6 @@ _DENSE_BUDGET = 2 << 30  # a dense TSDF up to 2 GiB (and a quarter of the free m
 _ACC_BYTES_PER_ROW = 160  # PointAccumulator row (88 B) + np.unique / bincount temporaries
 _PIXEL_BYTES = 96  # per-pixel working set of one frame (depth, colour, points, keys)
 _KEY_BATCH = 16  # frames of block keys merged per np.unique
-
-
-def available_memory_bytes() -> int:
-    """Memory the process can use now: MemAvailable of /proc/meminfo, else total physical memory."""
-    try:
-        with open("/proc/meminfo", encoding="ascii") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    return int(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
 
 
 @dataclass(frozen=True)

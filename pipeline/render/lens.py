@@ -47,7 +47,7 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.checks import check_intrinsics
+from pipeline.checks import MAX_PIXELS, check_intrinsics
 from pipeline.errors import CamloopError
 from pipeline.geometry.camera import (
     MAX_IMAGE_SIDE,
@@ -76,7 +76,6 @@ __all__ = [
 
 DEFAULT_MARGIN_PX = 2
 """Pixels of the pinhole render kept beyond the outermost sample (bilinear needs one neighbour)."""
-_MAX_RENDER_PIXELS = 8192 * 8192
 _FOLD_SAMPLES = 64                 # samples per ray from the centre to a border pixel's preimage
 _FD_STEP = 1e-6                    # central-difference step of the Jacobian (normalized units)
 
@@ -242,10 +241,10 @@ def render_intrinsics(intrinsics: Intrinsics, margin_px: int = DEFAULT_MARGIN_PX
     b = math.ceil(margin_px - intr.fy * y_lo - intr.cy - 1e-9)
     width = math.ceil(intr.fx * x_hi + intr.cx + a - 1e-9) + margin_px + 1
     height = math.ceil(intr.fy * y_hi + intr.cy + b - 1e-9) + margin_px + 1
-    if width > MAX_IMAGE_SIDE or height > MAX_IMAGE_SIDE or width * height > _MAX_RENDER_PIXELS:
+    if width > MAX_IMAGE_SIDE or height > MAX_IMAGE_SIDE or width * height > MAX_PIXELS:
         raise CamloopError(f"the undistorted footprint of the image needs a {width}x{height} pinhole render "
-                           f"(at most {MAX_IMAGE_SIDE} a side); the distortion is too strong for this field "
-                           f"of view, got {_coeffs_text(intr)}", field="distortion")
+                           f"(at most {MAX_IMAGE_SIDE} a side, {MAX_PIXELS} pixels); the distortion is too strong "
+                           f"for this field of view, got {_coeffs_text(intr)}", field="distortion")
     return Intrinsics(width, height, intr.fx, intr.fy, intr.cx + a, intr.cy + b)
 
 

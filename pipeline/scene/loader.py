@@ -16,7 +16,11 @@ the file's frame after this rotation and the ``scale``: ``p_mesh = diag(scale) R
 and ``p_world = T_world_mesh p_mesh``.
 
 Files a mesh refers to (a .gltf's .bin, an .obj's .mtl and textures) are read through trimesh's
-resolver, which (trimesh >= 5) refuses names that leave the mesh file's folder.
+resolver, which (trimesh >= 5) refuses names that leave the mesh file's folder. Each one is recorded
+(:mod:`pipeline.scene.mesh_files`): ``Scene.source_files`` lists them with the scene file and the mesh
+files, for the render job's fingerprint; one that is missing or a texture image that does not decode
+is an error naming it, unless the scene is loaded with ``allow_missing_textures`` (then those parts
+render with their material colour).
 """
 from __future__ import annotations
 
@@ -33,6 +37,7 @@ from pipeline.checks import format_literal
 from pipeline.errors import CamloopError
 from pipeline.geometry.camera import Intrinsics
 from pipeline.geometry.rig import DepthRig
+from pipeline.scene.mesh_files import RecordingResolver, drop_broken_images, reference_problems
 from pipeline.scene.schema import DEFAULT_AMBIENT, DEFAULT_BACKGROUND, validate_scene_file, validate_trajectory
 from pipeline.scene.specs import (
     TRAJECTORY_TYPES,
@@ -132,6 +137,10 @@ class Scene:
         The rest of that section (preset, hole filling); None exactly when ``depth_rig`` is None.
     noise : NoiseSpec
         The ``noise:`` section with its preset expanded; ``NoiseSpec()`` (nothing on) without one.
+    source_files : tuple of Path
+        Every file the scene was read from, absolute: the scene file, each mesh file and each file a
+        mesh referred to (buffers, materials, textures; one that was missing too). Empty for
+        :meth:`from_meshes`.
     """
 
     meshes: list[SceneMesh]
@@ -145,6 +154,7 @@ class Scene:
     depth_rig: DepthRig | None = None
     depth_sensor: DepthSensorSpec | None = None
     noise: NoiseSpec = field(default_factory=NoiseSpec)
+    source_files: tuple[Path, ...] = ()
 
     def __post_init__(self) -> None:
         if not isinstance(self.camera, Intrinsics):
@@ -160,6 +170,7 @@ class Scene:
         if not all(isinstance(m, SceneMesh) for m in self.meshes):
             raise ValueError("meshes: must be SceneMesh objects (use Scene.from_meshes for trimeshes)")
         self.lights = list(self.lights)
+        self.source_files = tuple(Path(p) for p in self.source_files)
         self.background = _colour(self.background, "background", (3, 4), pad_alpha=True)
         self.ambient = _colour(self.ambient, "ambient", (3,))
 
@@ -252,14 +263,20 @@ def _resolve_mesh_path(entry: MeshSpec, index: int, scene_dir: Path, root: Path 
     return resolved
 
 
-def _load_parts(path: Path, file: str, where: str) -> list[trimesh.Trimesh]:
-    """The triangle geometries of a mesh file, each with its scene-graph transform applied."""
+def _load_parts(path: Path, file: str, where: str, allow_missing_textures: bool
+                ) -> tuple[list[trimesh.Trimesh], list[Path]]:
+    """The triangle geometries of a mesh file, each with its scene-graph transform applied, and the
+    files it referred to (absolute; read or not)."""
+    resolver = RecordingResolver(path)
     try:
-        loaded = trimesh.load(str(path), force="scene")
+        loaded = trimesh.load(str(path), force="scene", resolver=resolver)
     except Exception as err:
+        _check_references(path, resolver, file, where, allow_missing=False, hint="")   # a missing .bin says more
         detail = " ".join(str(err).split())[:200]
         raise CamloopError(f"cannot load {path} as a mesh ({type(err).__name__}: {detail})",
                            file=file, field=where) from None
+    if _check_references(path, resolver, file, where, allow_missing=allow_missing_textures):
+        drop_broken_images(list(loaded.geometry.values()))   # before the copies below decode them
     parts = []
     for node in loaded.graph.nodes_geometry:
         T_file_geom, geom_name = loaded.graph[node]
@@ -270,11 +287,41 @@ def _load_parts(path: Path, file: str, where: str) -> list[trimesh.Trimesh]:
         part.apply_transform(T_file_geom)
         parts.append(part)
     if not parts:
+        _check_finite_vertices(path, file, where)   # trimesh drops the faces of non-finite vertices
         raise CamloopError(f"no triangles in {path} (not a mesh file, or empty geometry)", file=file, field=where)
     vertices = np.concatenate([p.vertices for p in parts])
     if not np.isfinite(vertices).all():
         raise CamloopError(f"non-finite vertex coordinates in {path}", file=file, field=where)
-    return parts
+    return parts, [ref.path for ref in resolver.references if ref.path is not None]
+
+
+_ALLOW_HINT = "; render with --allow-missing-textures to go on without it"
+
+
+def _check_references(path: Path, resolver: RecordingResolver, file: str, where: str, allow_missing: bool,
+                      hint: str = _ALLOW_HINT) -> bool:
+    """True when a file the mesh refers to is missing or a texture does not decode; an error naming it
+    unless ``allow_missing``."""
+    problems = reference_problems(path, resolver.references)
+    if problems and not allow_missing:
+        more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+        raise CamloopError(f"{problems[0]}{more}{hint}", file=file, field=where)
+    return bool(problems)
+
+
+def _check_finite_vertices(path: Path, file: str, where: str) -> None:
+    """An error naming the first non-finite vertex of the file's raw geometry, if it has one."""
+    try:
+        raw = trimesh.load(str(path), force="scene", process=False)
+    except Exception:
+        return
+    for geom in raw.geometry.values():
+        vertices = np.asarray(getattr(geom, "vertices", np.zeros((0, 3))), dtype=np.float64)
+        bad = ~np.isfinite(vertices).all(axis=1) if vertices.ndim == 2 else np.zeros(0, bool)
+        if bad.any():
+            k = int(np.argmax(bad))
+            raise CamloopError(f"{path}: vertices must be finite, got vertex {k} = {format_literal(vertices[k])} "
+                               f"({int(bad.sum())} of {len(vertices)} are not)", file=file, field=where)
 
 
 def _has_own_colour(part: trimesh.Trimesh) -> bool:
@@ -311,15 +358,20 @@ def _mesh_name(entry: MeshSpec, path: Path, names: set[str], file: str, where: s
     return name
 
 
-def _build_mesh(entry: MeshSpec, index: int, path: Path, names: set[str], file: str) -> SceneMesh:
+def _build_mesh(entry: MeshSpec, index: int, path: Path, names: set[str], file: str,
+                allow_missing_textures: bool) -> tuple[SceneMesh, list[Path]]:
+    """The entry's mesh and the files it referred to."""
     where = f"meshes[{index}]"
-    parts = _load_parts(path, file, where + ".path")
+    parts, references = _load_parts(path, file, where + ".path", allow_missing_textures)
     up = entry.up or ("y" if path.suffix.lower() in GLTF_SUFFIXES else "z")
     M = np.eye(4)
     M[:3, :3] = np.diag(np.asarray(entry.scale, dtype=np.float64)) @ (R_ZUP_FROM_YUP if up == "y" else np.eye(3))
     if not np.array_equal(M, np.eye(4)):
         for part in parts:
             part.apply_transform(M)
+        if not all(np.isfinite(part.vertices).all() for part in parts):
+            raise CamloopError(f"makes the vertices of {path} overflow (not finite), got {format_literal(entry.scale)}",
+                               file=file, field=where + ".scale")
     if entry.color is not None:
         rgba = np.round(np.append(entry.color, 1.0)[:4] * 255).astype(np.uint8)
         for part in parts:
@@ -327,10 +379,10 @@ def _build_mesh(entry: MeshSpec, index: int, path: Path, names: set[str], file: 
                 part.visual = trimesh.visual.ColorVisuals(part, vertex_colors=np.tile(rgba, (len(part.vertices), 1)))
     mesh = parts[0] if len(parts) == 1 else _concatenate(parts)
     name = _mesh_name(entry, path, names, file, where)
-    return SceneMesh(name, mesh, entry.T_world_mesh, tuple(parts))
+    return SceneMesh(name, mesh, entry.T_world_mesh, tuple(parts)), references
 
 
-def load_scene(path: str | Path, root: str | Path | None = None) -> Scene:
+def load_scene(path: str | Path, root: str | Path | None = None, *, allow_missing_textures: bool = False) -> Scene:
     """Load and validate a scene file (format: :mod:`pipeline.scene`).
 
     Parameters
@@ -339,6 +391,10 @@ def load_scene(path: str | Path, root: str | Path | None = None) -> Scene:
         The YAML scene file; mesh paths inside are relative to its folder.
     root : str or Path, optional
         Confine mesh files to this directory (symlinks resolved before the check).
+    allow_missing_textures : bool
+        Render the parts whose texture (or other file a mesh refers to) is missing or does not decode
+        with their material colour, instead of refusing the scene. Geometry-only users (ray casting)
+        pass True.
 
     Returns
     -------
@@ -348,7 +404,8 @@ def load_scene(path: str | Path, root: str | Path | None = None) -> Scene:
     ------
     CamloopError
         ``<path as given>: <key path>: what, got X`` (one line) for anything wrong in the file,
-        a mesh that is missing, outside ``root``, remote, or not a mesh.
+        a mesh that is missing, outside ``root``, remote, or not a mesh, a texture that is missing or
+        does not decode.
     """
     path = Path(path)
     file = str(path)
@@ -360,7 +417,12 @@ def load_scene(path: str | Path, root: str | Path | None = None) -> Scene:
         raise CamloopError(f"root is not a directory: {root_dir}", file=file)
     resolved = [_resolve_mesh_path(m, i, scene_dir, root_dir, file) for i, m in enumerate(spec.meshes)]
     names: set[str] = set()
-    meshes = [_build_mesh(m, i, p, names, file) for i, (m, p) in enumerate(zip(spec.meshes, resolved))]
+    meshes, sources = [], [path.resolve()]
+    for i, (entry, mesh_path) in enumerate(zip(spec.meshes, resolved)):
+        mesh, references = _build_mesh(entry, i, mesh_path, names, file, allow_missing_textures)
+        meshes.append(mesh)
+        sources += [mesh_path, *references]
     return Scene(path=path.resolve(), meshes=meshes, camera=spec.camera, trajectory=spec.trajectory,
                  lights=list(spec.lights), background=spec.background, ambient=spec.ambient, raw=raw,
-                 depth_rig=spec.depth_rig, depth_sensor=spec.depth_sensor, noise=spec.noise)
+                 depth_rig=spec.depth_rig, depth_sensor=spec.depth_sensor, noise=spec.noise,
+                 source_files=tuple(dict.fromkeys(sources)))
