@@ -10,6 +10,7 @@ Exit code: 0 the sequence agrees, 1 it does not (report.md says why), 2 bad inpu
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -57,6 +58,8 @@ _FROM_SEQUENCE = {
     "zfar_m": f"manifest.json's renderer record, else {DEFAULT_ZFAR:g}",
 }
 _FLAGS = {attr: flag for flag, attr, _ in _RUN_OPTIONS + _TOLERANCE_OPTIONS}
+# Field names a message may mention (``must be > znear_m (0.2)``), as the options they are.
+_FIELD_WORDS = re.compile(r"\b(" + "|".join(sorted((a for a in _FLAGS if "_" in a), key=len, reverse=True)) + r")\b")
 
 
 def _with_default(text: str, default: Any) -> str:
@@ -98,7 +101,8 @@ def _named_by_option() -> Iterator[None]:
         yield
     except CamloopError as err:
         if err.file is None and err.field in _FLAGS:
-            raise CamloopError(err.message, field=_FLAGS[err.field]) from None
+            message = _FIELD_WORDS.sub(lambda m: _FLAGS[m.group(1)], err.message)
+            raise CamloopError(message, field=_FLAGS[err.field]) from None
         raise
 
 

@@ -25,6 +25,9 @@ def add_render_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--cull-back-faces", action="store_true",
                         help="cull back faces like stock OpenGL, in every camera (faster; exact for closed meshes "
                              "seen from outside); default: two-sided surfaces, as `camloop compare` ray-casts them")
+    parser.add_argument("--allow-missing-textures", action="store_true",
+                        help="render the parts whose texture is missing or does not decode with their material "
+                             "colour instead of refusing the scene (recorded in manifest.json)")
     group = parser.add_mutually_exclusive_group()
     group.add_argument("--overwrite", action="store_true", help="replace an existing sequence folder")
     group.add_argument("--resume", action="store_true", help="finish an interrupted job in the folder")

@@ -33,7 +33,7 @@ from pipeline.compare.causes import find_causes
 from pipeline.compare.figures import FrameMetrics, Planes, SequenceCheck, Settings
 from pipeline.compare.frame import FrameArrays, FrameContext, FramePicture, compare_frame
 from pipeline.compare.metrics import ShiftEstimate, combine_shift_estimates
-from pipeline.compare.options import CompareOptions, resolve_tolerances
+from pipeline.compare.options import CompareOptions, check_memory, resolve_tolerances
 from pipeline.compare.raycast import DepthCaster
 from pipeline.compare.report import CompareReport, write_report
 from pipeline.compare.sensor_check import SensorCheck
@@ -138,6 +138,7 @@ def _open(seq_dir: str | Path, options: CompareOptions) -> _Run:
     seq = read_sequence(seq_dir)
     if len(seq) == 0:
         raise CamloopError("has no frames", file=str(seq.root))
+    check_memory(options, len(seq), seq.intrinsics.width, seq.intrinsics.height)
     scene_path, mesh = _load_scene_mesh(seq, options.scene)
     renderer = (seq.manifest or {}).get("renderer")
     renderer = renderer if isinstance(renderer, dict) else {}
@@ -185,7 +186,7 @@ def _load_scene_mesh(seq: Sequence, scene_path: Path | None) -> tuple[Path, trim
     scene_path = Path(scene_path)
     if not scene_path.is_file():
         raise CamloopError("no such scene file", file=str(scene_path))
-    mesh = load_scene(scene_path).world_mesh()
+    mesh = load_scene(scene_path, allow_missing_textures=True).world_mesh()   # geometry only
     if mesh is None or len(mesh.faces) == 0:
         raise CamloopError("the scene has no triangles to compare against", file=str(scene_path))
     return scene_path, mesh

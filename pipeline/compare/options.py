@@ -17,11 +17,12 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.checks import available_memory_bytes
 from pipeline.compare.raycast import BACKENDS
 from pipeline.errors import CamloopError
 from pipeline.render.renderer import DEFAULT_ZFAR, DEFAULT_ZNEAR
 
-__all__ = ["Tolerances", "CompareOptions", "resolve_tolerances", "PLANES_FROM_MANIFEST"]
+__all__ = ["Tolerances", "CompareOptions", "resolve_tolerances", "check_memory", "PLANES_FROM_MANIFEST"]
 
 PLANES_FROM_MANIFEST = "manifest.json renderer"
 _FROM_SEQUENCE = ("znear_m", "zfar_m", "position_px")
@@ -31,6 +32,15 @@ _FRACTIONS = ("iou_min", "points_recall_min")
 RESAMPLED_POSITION_PX = 0.5
 """Allowance of a camloop render with lens distortion: it resamples a wider pinhole render
 (docs/CONVENTIONS.md)."""
+POINT_BYTES = 200
+"""Memory per surface point (``--points``): its sample, the projection and z-test temporaries of a
+frame (measured: about 180 bytes)."""
+PICTURE_PIXEL_BYTES = 48
+PICTURE_POINT_BYTES = 40
+"""Memory a pictured frame keeps until the report is written: its images (four float64, two masks,
+the colour image) per pixel, and the projected points' arrays per point."""
+MEMORY_SHARE = 0.8
+"""The share of the available memory a comparison's estimate may take."""
 
 
 @dataclass(frozen=True)
@@ -167,6 +177,7 @@ def resolve_tolerances(tolerances: Tolerances, renderer: Mapping[str, Any] | Non
             sources.append(source)
     if tolerances.position_px is None:
         changes["position_px"] = RESAMPLED_POSITION_PX if renderer and distorted else 0.0
+    _check_planes(tolerances, changes, renderer)
     try:
         resolved = dataclasses.replace(tolerances, **changes)
     except CamloopError as err:
@@ -174,6 +185,46 @@ def resolve_tolerances(tolerances: Tolerances, renderer: Mapping[str, Any] | Non
             raise CamloopError(err.message, file=str(manifest_path), field=f"renderer.{err.field[:-2]}") from None
         raise
     return resolved, " + ".join(sources)
+
+
+def _check_planes(tolerances: Tolerances, changes: dict[str, float], renderer: Mapping[str, Any]) -> None:
+    """An error naming the plane given as an option when it is on the wrong side of the other one,
+    which came from the sequence (manifest.json) or the defaults."""
+    given = {name: getattr(tolerances, name) for name in ("znear_m", "zfar_m")}
+    if (given["znear_m"] is None) == (given["zfar_m"] is None):
+        return   # both options (Tolerances checked them) or both from the sequence (named below)
+    znear, zfar = (given[n] if given[n] is not None else changes[n] for n in ("znear_m", "zfar_m"))
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (znear, zfar)) or zfar > znear:
+        return
+    if given["znear_m"] is not None:
+        source = "manifest.json renderer.zfar" if "zfar" in renderer else "the renderer's default"
+        raise CamloopError(f"must be < the far plane {zfar:g} m ({source}), got {znear:g}", field="znear_m")
+    source = "manifest.json renderer.znear" if "znear" in renderer else "the renderer's default"
+    raise CamloopError(f"must be > the near plane {znear:g} m ({source}), got {zfar:g}", field="zfar_m")
+
+
+def check_memory(options: CompareOptions, frames: int, width: int, height: int,
+                 available: int | None = None) -> None:
+    """Refuse a comparison whose estimated memory exceeds MEMORY_SHARE of ``available`` (default: the
+    memory available now), naming the option that asks for it (``points`` or ``pictures``).
+
+    The estimate: ``points`` x POINT_BYTES, plus for each pictured frame (at most ``frames``) its
+    images and its projected points (PICTURE_PIXEL_BYTES, PICTURE_POINT_BYTES).
+    """
+    pictures = min(options.pictures, frames) if options.write else 0
+    per_picture = width * height * PICTURE_PIXEL_BYTES + options.points * PICTURE_POINT_BYTES
+    parts = {"points": float(options.points) * POINT_BYTES, "pictures": float(pictures) * per_picture}
+    total = sum(parts.values())
+    if total < 256e6:
+        return   # well below any machine's memory: do not even look
+    avail = available_memory_bytes() if available is None else int(available)
+    if total <= MEMORY_SHARE * avail:
+        return
+    name = max(parts, key=parts.get)
+    what = (f"{options.points} surface points per frame" if name == "points"
+            else f"{pictures} pictured {width}x{height} frames")
+    raise CamloopError(f"{what} need about {total / 1e9:.3g} GB, more than the {avail / 1e9:.3g} GB of memory "
+                       "available; use fewer", field=name)
 
 
 def _check_count(value: Any, name: str) -> int:

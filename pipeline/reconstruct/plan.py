@@ -198,7 +198,7 @@ def _scene_to_evaluate(seq: Sequence, options: ReconstructOptions) -> tuple[Path
         return None, SKIP_NO_SCENE_FILE if seq.scene_file is None else SKIP_SCENE_FILE_MISSING
     from pipeline.scene import load_scene
 
-    load_scene(scene_path)  # fail now (CamloopError naming the key), not after writing
+    load_scene(scene_path, allow_missing_textures=True)  # fail now (CamloopError naming the key), not after writing
     return scene_path, None
 
 

@@ -108,7 +108,7 @@ def evaluate_products(plan: ReconstructPlan, mesh: trimesh.Trimesh | None, cloud
     """
     from pipeline.scene import load_scene
 
-    source = _source(plan, load_scene(plan.scene_path).world_mesh())
+    source = _source(plan, load_scene(plan.scene_path, allow_missing_textures=True).world_mesh())
     figures: dict[str, object] = {}
     view = None
     if mesh is not None and len(mesh.faces):

@@ -22,10 +22,11 @@ colour camera. A plain scene renders without a sensor, unchanged.
 """
 from __future__ import annotations
 
-import hashlib
 import json
+import math
 import os
 import shutil
+import sys
 from collections.abc import Iterable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
@@ -34,12 +35,14 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.checks import check_image_size
 from pipeline.errors import CamloopError
 from pipeline.formats.io import atomic_write_text
 from pipeline.formats.sequence import SequenceWriter
 from pipeline.geometry.camera import Intrinsics
 from pipeline.geometry.rig import DepthRig
 from pipeline.progress import progress_bar
+from pipeline.render.job_record import job_difference, job_record
 from pipeline.render.options import RenderOptions
 from pipeline.render.renderer import DEFAULT_ZFAR, DEFAULT_ZNEAR, Renderer
 from pipeline.render.rig import ALIGNMENT, SensorModel
@@ -47,7 +50,6 @@ from pipeline.scene import NOISE_MODELS, HoleFilling, NoiseSpec, Scene, Trajecto
 
 JOB_FILE = ".camloop-job.json"
 VIDEO_NAME = "flythrough.mp4"
-MAX_PIXELS = 8192 * 8192
 
 
 @dataclass(frozen=True)
@@ -101,20 +103,16 @@ def plan_render(scene_path: str | os.PathLike, out_dir: str | os.PathLike, optio
 
     ``changes`` are :class:`RenderOptions` fields, applied to ``options`` (default: the defaults).
     """
-    options = _options(options, changes)
+    options, note = _options(options, changes).capped_workers()
+    if note:
+        print(f"camloop: {note}", file=sys.stderr)
     scene_path = Path(scene_path)
-    scene = load_scene(scene_path, root=options.root)
+    scene = _load(scene_path, options)
     intrinsics = _override_resolution(scene.camera, options.width, options.height)
     trajectory = _trajectory(scene, options, scene_path.name)
     _check_lenses(scene, intrinsics, scene_path.name)
     sensor = _sensor(scene, intrinsics, options.seed)
-    job = {
-        **options.recorded(),
-        "scene_sha256": hashlib.sha256(scene_path.read_bytes()).hexdigest(),
-        "frames": len(trajectory),
-        "width": intrinsics.width,
-        "height": intrinsics.height,
-    }
+    job = job_record(scene, options, trajectory, intrinsics)
     out_dir = Path(out_dir)
     _check_out_dir(out_dir, job, overwrite=options.overwrite, resume=options.resume)
     plan = RenderPlan(scene_path.resolve(), out_dir, options, intrinsics, trajectory, job, sensor=sensor,
@@ -175,21 +173,56 @@ def _override_resolution(camera: Intrinsics, width: int | None, height: int | No
         width = round(camera.width * height / camera.height)
     if height is None:
         height = round(camera.height * width / camera.width)
-    if width * height > MAX_PIXELS:
-        raise CamloopError(f"{width}x{height} is more than {MAX_PIXELS} pixels", field="--width/--height")
+    check_image_size(width, height, "--width/--height")
     try:
         return camera.resized(width, height)
     except ValueError as err:
         raise CamloopError(str(err), field="--width/--height") from None
 
 
+def _load(scene_path: Path, options: RenderOptions) -> Scene:
+    return load_scene(scene_path, root=options.root, allow_missing_textures=options.allow_missing_textures)
+
+
 def _trajectory(scene: Scene, options: RenderOptions, file: str) -> Trajectory:
     try:
-        return trajectory_from_spec(scene.trajectory, frames=options.frames, seed=options.seed, fps=options.fps)
+        trajectory = trajectory_from_spec(scene.trajectory, frames=options.frames, seed=options.seed,
+                                          fps=options.fps)
     except CamloopError:
         raise
     except ValueError as err:
         raise CamloopError(str(err), file=file) from None
+    if options.fps is not None:
+        _check_timestamps(trajectory.timestamps, scene.trajectory.t0, options.fps, None, file)
+    else:
+        _check_timestamps(trajectory.timestamps, scene.trajectory.t0, scene.trajectory.fps, file, file)
+    return trajectory
+
+
+def _check_timestamps(t: np.ndarray, t0: float, fps: float, fps_file: str | None, file: str) -> None:
+    """The timestamps ``t0 + i / fps`` (N,) are finite and strictly increasing as the files write them
+    (6 decimals), else an error naming the key to change: the frame rate when the step is too small or
+    too large (``--fps`` when ``fps_file`` is None, else the scene's ``trajectory.fps``), else the
+    scene's ``trajectory.t0``."""
+    fps_key = "--fps" if fps_file is None else "trajectory.fps"
+    finite = np.isfinite(t)
+    if not finite.all():
+        i = int(np.argmin(finite))
+        if not math.isfinite(i / fps):
+            raise CamloopError(f"must give finite timestamps (frame {i} would be at {t[i]} s), got {fps:g}",
+                               file=fps_file, field=fps_key)
+        raise CamloopError(f"is too large: frame {i} would be at {t[i]} s, got {t0:g}", file=file,
+                           field="trajectory.t0")
+    # Microseconds find the candidates; the text the files write decides (it rounds the exact value).
+    us = np.round(t * 1e6)
+    for i in np.flatnonzero(~(np.diff(us) > 1)).tolist():   # inf - inf is nan: a candidate too
+        if f"{t[i]:.6f}" == f"{t[i + 1]:.6f}":
+            both = f"frames {i} and {i + 1} would both be at {t[i]:.9g} s"
+            if 1.0 / fps < 1e-6:
+                raise CamloopError(f"must be at most 1000000 (timestamps have 6 decimals; {both}), got {fps:g}",
+                                   file=fps_file, field=fps_key)
+            raise CamloopError(f"is too large for timestamps with 6 decimals ({both}), got {t0:g}", file=file,
+                               field="trajectory.t0")
 
 
 def _check_lenses(scene: Scene, intrinsics: Intrinsics, file: str) -> None:
@@ -220,10 +253,10 @@ def _check_out_dir(out: Path, job: dict, *, overwrite: bool, resume: bool) -> No
                                    file=str(out))
             raise CamloopError("has no unfinished camloop job to resume", file=str(out))
         previous = json.loads(job_file.read_text())
-        if previous != job:
-            changed = sorted(k for k in set(previous) | set(job) if previous.get(k) != job.get(k))
-            raise CamloopError(f"was started with different settings ({', '.join(changed)}); "
-                               "resume with the same scene and options, or use --overwrite", file=str(out))
+        difference = job_difference(previous, job)
+        if difference is not None:
+            raise CamloopError(f"cannot resume: {difference}; resume with the same scene and options, "
+                               "or use --overwrite", file=str(out))
         return
     if overwrite:
         # Only ever delete what camloop made: a sequence (manifest) or an unfinished job.
@@ -343,7 +376,7 @@ def _worker_init(plan: RenderPlan) -> None:
     # otherwise start one thread per core in every process and they would fight over the cores).
     os.environ.setdefault("LP_NUM_THREADS", "1")
 
-    scene = load_scene(plan.scene_path, root=plan.options.root)
+    scene = _load(plan.scene_path, plan.options)
     _WORKER.update(renderer=_renderer(plan, scene), writer=_writer(plan), plan=plan)
 
 

@@ -16,12 +16,13 @@ from numbers import Integral, Real
 from pathlib import Path
 from typing import Any
 
+from pipeline.checks import MAX_IMAGE_SIDE, available_cores
 from pipeline.errors import CamloopError
 
 __all__ = ["RenderOptions", "MAX_FRAMES", "MAX_SIDE"]
 
 MAX_FRAMES = 100_000
-MAX_SIDE = 16384
+MAX_SIDE = MAX_IMAGE_SIDE
 
 
 def _how(default: Any) -> Any:
@@ -46,14 +47,18 @@ class RenderOptions:
     width, height : int or None
         Image size in [1, 16384]; intrinsics are rescaled exactly (one given: aspect kept).
     seed : int
-        Seeds the random pose samplers and, unless the scene sets its own, the noise.
+        Seeds (>= 0) the random pose samplers and, unless the scene sets its own, the noise.
     video : bool
         Write the flythrough video.
     cull_back_faces : bool
         Cull back faces like stock OpenGL in every camera (faster; exact for closed meshes seen from
         outside) instead of drawing two-sided surfaces as ``camloop compare`` ray-casts them.
+    allow_missing_textures : bool
+        Render the parts whose texture is missing or does not decode with their material colour
+        instead of refusing the scene (recorded: it changes the frames).
     workers : int
-        Render processes (>= 1), one OSMesa context each.
+        Render processes (>= 1), one OSMesa context each; the job uses at most the cores available
+        (:meth:`capped_workers`).
     overwrite, resume : bool
         Replace an existing sequence folder / finish an interrupted job in it (not both).
     root : Path or None
@@ -67,6 +72,7 @@ class RenderOptions:
     seed: int = 0
     video: bool = True
     cull_back_faces: bool = False
+    allow_missing_textures: bool = False
     workers: int = _how(1)
     overwrite: bool = _how(False)
     resume: bool = _how(False)
@@ -85,10 +91,12 @@ class RenderOptions:
                 raise CamloopError(f"must be > 0, got {self.fps}", field="--fps")
             self._set("fps", float(self.fps))
         self._set("seed", _integer("seed", self.seed))
+        if self.seed < 0:
+            raise CamloopError(f"must be >= 0, got {self.seed}", field="--seed")
         self._set("workers", _integer("workers", self.workers))
         if self.workers < 1:
             raise CamloopError(f"must be >= 1, got {self.workers}", field="--workers")
-        for name in ("video", "cull_back_faces", "overwrite", "resume"):
+        for name in ("video", "cull_back_faces", "allow_missing_textures", "overwrite", "resume"):
             if not isinstance(getattr(self, name), bool):
                 raise CamloopError(f"must be true or false, got {getattr(self, name)!r}", field=_flag(name))
         if self.overwrite and self.resume:
@@ -103,6 +111,16 @@ class RenderOptions:
     def from_args(cls, args: argparse.Namespace) -> RenderOptions:
         """The options of a parsed command line (the attributes named like the fields)."""
         return cls(**{f.name: getattr(args, f.name) for f in dataclasses.fields(cls) if hasattr(args, f.name)})
+
+    def capped_workers(self) -> tuple[RenderOptions, str | None]:
+        """These options with ``workers`` at most the cores available, and the line that says so (None
+        when nothing changed): more render processes than cores only share them, each with its own
+        memory."""
+        cores = available_cores()
+        if self.workers <= cores:
+            return self, None
+        return (self.replace(workers=cores),
+                f"--workers {self.workers}: using {cores}, the cores available to this process")
 
     def replace(self, **changes: Any) -> RenderOptions:
         """A copy with some fields changed (validated again)."""

@@ -28,7 +28,7 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
-from pipeline.checks import format_literal
+from pipeline.checks import MAX_IMAGE_SIDE, check_image_size, format_literal
 from pipeline.errors import CamloopError
 from pipeline.geometry.camera import Intrinsics, look_at_degeneracy
 from pipeline.geometry.rig import DepthRig
@@ -74,11 +74,24 @@ MAX_FRAMES = 100_000
 DEFAULT_AMBIENT = (0.3, 0.3, 0.3)
 DEFAULT_BACKGROUND = (0.0, 0.0, 0.0, 1.0)
 
+MAX_COORDINATE = 1e15
+"""Largest magnitude of a position, offset or length (metres): beyond it the camera geometry's squares
+and differences overflow or lose every digit, and a message about the result would blame the wrong key."""
+
+
+def _bounded(value: float) -> float:
+    if not -MAX_COORDINATE <= value <= MAX_COORDINATE:
+        raise ValueError(f"must be within +-{MAX_COORDINATE:g} (larger values overflow the camera geometry)")
+    return value
+
+
 Num = Annotated[float, Strict()]
+Coord = Annotated[float, Strict(), AfterValidator(_bounded)]
 PosNum = Annotated[float, Strict(), Field(gt=0)]
+PosCoord = Annotated[float, Strict(), Field(gt=0), AfterValidator(_bounded)]
 NonNeg = Annotated[float, Strict(), Field(ge=0)]
 Int = Annotated[int, Strict()]
-Side = Annotated[int, Strict(), Field(ge=1, le=16384)]
+Side = Annotated[int, Strict(), Field(ge=1, le=MAX_IMAGE_SIDE)]
 Bool = Annotated[bool, Strict()]
 Str = Annotated[str, Strict()]
 Unit = Annotated[float, Strict(), Field(ge=0, le=1)]
@@ -92,7 +105,7 @@ def _length(*sizes: int, what: str = "numbers") -> AfterValidator:
     return AfterValidator(check)
 
 
-Vec3 = Annotated[list[Num], _length(3)]
+Vec3 = Annotated[list[Coord], _length(3)]
 Vec4 = Annotated[list[Num], _length(4)]
 RGB = Annotated[list[Unit], _length(3, what="numbers in [0, 1]")]
 RGBA = Annotated[list[Unit], _length(3, 4, what="numbers in [0, 1]")]
@@ -224,6 +237,10 @@ def _intrinsics(section: _Camera | _DepthSensor, file: str | None, key: str) -> 
     fold the image. Errors name ``key`` and the sub-key."""
     width, height = section.width, section.height
     try:
+        check_image_size(width, height, key)
+    except CamloopError as err:
+        raise CamloopError(err.message, file=file, field=key) from None
+    try:
         intr = Intrinsics(width, height, section.fx, section.fx if section.fy is None else section.fy,
                           (width - 1) / 2.0 if section.cx is None else section.cx,
                           (height - 1) / 2.0 if section.cy is None else section.cy,
@@ -301,9 +318,9 @@ class _KeyframesTrajectory(_Trajectory):
 
 
 class _OrbitTrajectory(_Trajectory):
-    radius: PosNum
+    radius: PosCoord
     center: Vec3 = [0.0, 0.0, 0.0]
-    height: Num = 0.5
+    height: Coord = 0.5
     turns: Num = 1.0
     start_angle_deg: Num = 0.0
     look_at: Vec3 | None = None
@@ -314,8 +331,8 @@ class _OrbitTrajectory(_Trajectory):
 
 
 class _SphereTrajectory(_Trajectory):
-    radius_min: PosNum
-    radius_max: PosNum
+    radius_min: PosCoord
+    radius_max: PosCoord
     center: Vec3 = [0.0, 0.0, 0.0]
     min_elevation_deg: Annotated[float, Strict(), Field(ge=-90, le=90)] = -90.0
     max_elevation_deg: Annotated[float, Strict(), Field(ge=-90, le=90)] = 90.0
@@ -497,7 +514,7 @@ class _DepthSensor(_Section):
         if sized and not {"fx", "fy", "cx", "cy"} & set(data):
             # Only the resolution changed: the same sensor binned or cropped -> rescale exactly.
             w, h = data.get("width", base["width"]), data.get("height", base["height"])
-            if all(isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 16384 for v in (w, h)):
+            if all(isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= MAX_IMAGE_SIDE for v in (w, h)):
                 resized = Intrinsics(base["width"], base["height"], base["fx"], base["fy"], base["cx"],
                                      base["cy"]).resized(w, h)
                 base.update(fx=resized.fx, fy=resized.fy, cx=resized.cx, cy=resized.cy)

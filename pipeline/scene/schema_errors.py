@@ -47,6 +47,23 @@ def unknown_key_error(key: str, hint: str) -> PydanticCustomError:
     return PydanticCustomError("unknown_key", "unknown key", {"key": key, "hint": hint})
 
 
+def _number_hint(value: Any) -> str:
+    """`` (YAML reads 1e308 as text; write 1.0e+308)`` for a string YAML 1.1 does not take as a float
+    (no dot, or an exponent without a sign) that Python does, else ''."""
+    if not isinstance(value, str) or len(value) > 40:
+        return ""
+    try:
+        float(value)
+    except ValueError:
+        return ""
+    mantissa, _, exponent = value.strip().lower().partition("e")
+    if not exponent or mantissa in ("", "+", "-") or "_" in value:
+        return ""
+    mantissa = mantissa if "." in mantissa else mantissa + ".0"
+    exponent = exponent if exponent[0] in "+-" else "+" + exponent
+    return f" (YAML reads {value} as text; write {mantissa}e{exponent})"
+
+
 def _loc_path(loc: Sequence[Any]) -> str:
     """('meshes', 1, 'path') -> 'meshes[1].path'."""
     out = ""
@@ -71,7 +88,7 @@ def _message(err: dict[str, Any]) -> tuple[tuple[Any, ...], str]:
     if kind == "extra_forbidden":
         return loc, "unknown key"
     if kind in _SIMPLE:
-        text = _SIMPLE[kind]
+        text = _SIMPLE[kind] + (_number_hint(value) if kind in ("float_type", "float_parsing") else "")
     elif kind in _COMPARISONS:
         op, key = _COMPARISONS[kind]
         text = f"must be {op} {format_literal(ctx[key])}"
