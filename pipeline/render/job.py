@@ -214,8 +214,9 @@ def _check_timestamps(t: np.ndarray, t0: float, fps: float, fps_file: str | None
         raise CamloopError(f"is too large: frame {i} would be at {t[i]} s, got {t0:g}", file=file,
                            field="trajectory.t0")
     # Microseconds find the candidates; the text the files write decides (it rounds the exact value).
-    us = np.round(t * 1e6)
-    for i in np.flatnonzero(~(np.diff(us) > 1)).tolist():   # inf - inf is nan: a candidate too
+    with np.errstate(over="ignore", invalid="ignore"):
+        steps = np.diff(np.round(t * 1e6))
+    for i in np.flatnonzero(~(steps > 1)).tolist():   # inf - inf is nan: a candidate too
         if f"{t[i]:.6f}" == f"{t[i + 1]:.6f}":
             both = f"frames {i} and {i + 1} would both be at {t[i]:.9g} s"
             if 1.0 / fps < 1e-6:

@@ -628,7 +628,9 @@ def trajectory_from_spec(
     except ValueError as err:
         # The samplers name their arguments like the section's keys: prefix the section.
         raise ValueError(f"trajectory.{err}") from None
-    return Trajectory(T_world_cam=T, timestamps=spec.t0 + np.arange(n) / rate)
+    with np.errstate(over="ignore"):   # a rate too small for finite timestamps: the render job names it
+        timestamps = spec.t0 + np.arange(n) / rate
+    return Trajectory(T_world_cam=T, timestamps=timestamps)
 
 
 def _poses(spec: TrajectorySpec, n: int, seed: int, up: np.ndarray) -> np.ndarray:
