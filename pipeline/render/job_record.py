@@ -58,22 +58,21 @@ def job_difference(previous: Any, current: dict[str, Any]) -> str | None:
         return None
     if not isinstance(previous, dict):
         return "its job file is not a camloop job record"
-    before, now = previous.get("inputs"), current["inputs"]
-    if before != now:
-        if not isinstance(before, dict):
-            return "its job file records no input files (written by an older camloop)"
-        changed = [p for p in now if p in before and before[p] != now[p]]
-        added = [p for p in now if p not in before]
-        dropped = [p for p in before if p not in now]
-        total = len(changed) + len(added) + len(dropped)
-        more = f" (and {total - 1} more)" if total > 1 else ""
-        if changed:
-            path = changed[0]
-            state = " (missing now)" if now[path] is None else " (it was missing then)" if before[path] is None else ""
-            return f"the input {path} changed since the job started{state}{more}"
-        if added:
-            return f"the input {added[0]} is read now but was not when the job started{more}"
-        return f"the input {dropped[0]} was read when the job started but is not now{more}"
     keys = sorted(k for k in set(previous) | set(current) if k != "inputs" and previous.get(k) != current.get(k))
-    flags = [f"--{k.replace('_', '-')}" if k in RenderOptions.__dataclass_fields__ else k for k in keys]
-    return f"it was started with different settings ({', '.join(flags)})"
+    before, now = previous.get("inputs"), current["inputs"]
+    if keys or not isinstance(before, dict):
+        flags = [f"--{k.replace('_', '-')}" if k in RenderOptions.__dataclass_fields__ else k for k in keys]
+        flags += [] if isinstance(before, dict) else ["inputs"]
+        return f"it was started with different settings ({', '.join(flags)})"
+    changed = [p for p in now if p in before and before[p] != now[p]]
+    added = [p for p in now if p not in before]
+    dropped = [p for p in before if p not in now]
+    total = len(changed) + len(added) + len(dropped)
+    more = f" (and {total - 1} more)" if total > 1 else ""
+    if changed:
+        path = changed[0]
+        state = " (missing now)" if now[path] is None else " (it was missing then)" if before[path] is None else ""
+        return f"the input {path} changed since the job started{state}{more}"
+    if added:
+        return f"the input {added[0]} is read now but was not when the job started{more}"
+    return f"the input {dropped[0]} was read when the job started but is not now{more}"

@@ -30,6 +30,12 @@ def _how(default: Any) -> Any:
     return field(default=default, metadata={"recorded": False})
 
 
+def _when_set(default: Any) -> Any:
+    """A field that shapes the output only when it differs from its default (then it is recorded), so
+    the manifest of a run without it stays what it was before the option existed."""
+    return field(default=default, metadata={"recorded": "when set"})
+
+
 def _flag(name: str) -> str:
     return "--" + name.replace("_", "-")
 
@@ -72,7 +78,7 @@ class RenderOptions:
     seed: int = 0
     video: bool = True
     cull_back_faces: bool = False
-    allow_missing_textures: bool = False
+    allow_missing_textures: bool = _when_set(False)
     workers: int = _how(1)
     overwrite: bool = _how(False)
     resume: bool = _how(False)
@@ -128,7 +134,9 @@ class RenderOptions:
 
     def recorded(self) -> dict[str, Any]:
         """The options that shape the output, as given (JSON-ready): what manifest.json records."""
-        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.metadata.get("recorded", True)}
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
+                if f.metadata.get("recorded", True) is True
+                or (f.metadata.get("recorded") == "when set" and getattr(self, f.name) != f.default)}
 
 
 def _integer(name: str, value: Any) -> int:
