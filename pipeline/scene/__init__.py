@@ -12,6 +12,11 @@ Everything a user can get wrong is checked here, at load, and raised as one
     scene.yaml: camra: unknown key (did you mean 'camera'?)
 
 Unknown keys are errors at every level (a typo never passes silently), and so are duplicate keys.
+The file must be a regular file of at most 8 MiB with at most 500 000 YAML nodes (an alias counts as
+the nodes it repeats) nested at most 32 deep (:mod:`pipeline.scene.yaml_io`). Positions, offsets and
+lengths are within +-1e15 (metres). Every file a mesh refers to must be there and every texture must
+decode, unless the scene is loaded with ``allow_missing_textures`` (``--allow-missing-textures``).
+YAML 1.1 reads ``1e308`` (no dot, unsigned exponent) as text: write ``1.0e+308``.
 
 Keys (``*`` = required)
 -----------------------
@@ -26,7 +31,8 @@ Keys (``*`` = required)
     ``up``       ``y`` or ``z``: the file's up axis (see "Up axis" in :mod:`pipeline.scene.loader`).
     ``color``    ``[r, g, b(, a)]`` in [0, 1] (sRGB, like vertex colours): the colour of the
                  parts of the mesh that have no texture image and no vertex colours.
-``camera`` * : ``width``, ``height`` (1..16384), ``fx`` (> 0), ``fy`` (default fx), ``cx``, ``cy``
+``camera`` * : ``width``, ``height`` (1..16384, at most 8192 x 8192 pixels in all:
+    :data:`pipeline.checks.MAX_PIXELS`), ``fx`` (> 0), ``fy`` (default fx), ``cx``, ``cy``
     (default centred, ``(W - 1) / 2``), ``skew`` (default 0), ``distortion`` (OpenCV
     ``[k1, k2, p1, p2[, k3[, k4, k5, k6]]]``, optional; it must not fold the image: the distortion
     map must be monotonic over it, :func:`pipeline.render.lens.check_distortion_folds`)
