@@ -9,6 +9,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import importlib.util
+import json
 import os
 from pathlib import Path
 
@@ -18,6 +19,7 @@ import trimesh
 import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from PIL import Image
 from scipy.spatial.transform import Rotation
 
 from pipeline.errors import CamloopError
@@ -476,3 +478,96 @@ def test_any_corrupted_value_loads_or_raises_one_camloop_error(tmp_path_factory,
         load_scene(_write(folder, data))
     except CamloopError as err:
         assert str(err).startswith(str(folder / "scene.yaml")) and "\n" not in str(err)
+
+
+# ----------------------------------------------------------------------------- input files and limits
+
+
+def _textured_box() -> trimesh.Trimesh:
+    box = trimesh.creation.box()
+    uv = np.random.default_rng(0).random((len(box.vertices), 2))
+    image = Image.fromarray((np.random.default_rng(1).random((8, 8, 3)) * 255).astype(np.uint8))
+    box.visual = trimesh.visual.TextureVisuals(uv=uv, image=image)
+    return box
+
+
+def test_source_files_list_the_scene_every_mesh_and_every_file_a_mesh_refers_to(folder):
+    for name, data in _textured_box().export(file_type="gltf").items():   # .gltf + its .bin buffers
+        (folder / name).write_bytes(data)
+    scene = load_scene(_write(folder, {**BASE, "meshes": [{"path": "model.gltf"}, {"path": "box.obj"}]}))
+    names = [p.name for p in scene.source_files]
+    assert names[:2] == ["scene.yaml", "model.gltf"] and names[-1] == "box.obj"
+    assert sorted(names[2:-1]) == sorted(n for n in os.listdir(folder) if n.endswith(".bin"))
+    assert all(p.is_absolute() for p in scene.source_files)
+    assert Scene.from_meshes([trimesh.creation.box()], scene.camera).source_files == ()
+
+
+def test_a_corrupt_image_in_a_gltf_buffer_file_is_named(folder):
+    files = _textured_box().export(file_type="gltf")
+    header = json.loads(files["model.gltf"])
+    view = header["bufferViews"][header["images"][0]["bufferView"]]
+    name = header["buffers"][view["buffer"]]["uri"]
+    for key, data in files.items():
+        if key == name:   # the PNG's bytes zeroed inside its buffer file
+            data = bytearray(data)
+            start = view.get("byteOffset", 0)
+            data[start:start + view["byteLength"]] = bytes(view["byteLength"])
+        (folder / key).write_bytes(bytes(data))
+    message = _error(folder, {**BASE, "meshes": [{"path": "model.gltf"}]})
+    assert f"meshes[0].path: {folder / 'model.gltf'}: embedded texture image 0: cannot be decoded" in message
+    material = load_scene(folder / "scene.yaml", allow_missing_textures=True).meshes[0].mesh.visual.material
+    assert material.baseColorTexture is None
+
+
+def test_a_missing_mtl_or_texture_is_named_and_may_be_allowed(folder):
+    _textured_box().export(folder / "tex.obj")
+    (folder / "material.mtl").unlink()
+    message = _error(folder, {**BASE, "meshes": [{"path": "tex.obj"}]})
+    assert message.endswith(f"meshes[0].path: file {folder / 'material.mtl'}: file not found (tex.obj refers to "
+                            "it); render with --allow-missing-textures to go on without it")
+    scene = load_scene(folder / "scene.yaml", allow_missing_textures=True)
+    assert folder / "material.mtl" in scene.source_files   # recorded, so its appearing changes the job
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("c0: &c0 [1, 2]\n" + "\n".join(f"c{i}: &c{i} [*c{i - 1}]" for i in range(1, 40)) + "\n",
+     "YAML nested deeper than 32 levels through an alias at line"),
+    ("a: &a [1, *a]\n", "YAML alias inside the node it refers to at line 1 (a structure without end)"),
+    ("a: " + "9" * 101 + "\n", "an integer of more than 100 digits at line 1"),
+    ("a:\n" + "".join("  " * i + "- \n" for i in range(1, 40)), "YAML nested deeper than 32 levels at line 33"),
+])
+def test_yaml_limits_are_checked_while_composing_one_line_each(folder, text, expected):
+    message = _error(folder, text)
+    assert expected in message
+
+
+def test_aliases_under_the_limits_load_as_plain_yaml_does(folder):
+    text = "meshes: &m [{path: box.obj}]\nextra: [*m, *m]\n"
+    from pipeline.scene.yaml_io import read_yaml_mapping
+
+    path = _write(folder, text)
+    assert read_yaml_mapping(path, "x") == yaml.safe_load(text)
+
+
+@pytest.mark.parametrize("changes, key_path", [
+    ({"trajectory": {"type": "orbit", "radius": 1e300}}, "trajectory.radius"),
+    ({"meshes.1.pose": {"translation": [0, 0, -1e200]}}, "meshes[1].pose.translation[2]"),
+    ({"trajectory.keyframes.0.look_at": [0, 1e16, 0]}, "trajectory.keyframes[0].look_at[1]"),
+])
+def test_positions_and_lengths_beyond_the_coordinate_bound_name_their_key(folder, changes, key_path):
+    message = _error(folder, _with(**changes))
+    assert f"{key_path}: must be within +-1e+15 (larger values overflow the camera geometry), got" in message
+
+
+def test_a_scale_that_overflows_the_vertices_names_the_scale(folder):
+    message = _error(folder, _with(**{"meshes.0.scale": 1.5e308}))   # the 3 m side: 2.25e308 = inf
+    assert (f"meshes[0].scale: makes the vertices of {folder / 'box.obj'} overflow (not finite), "
+            "got [1.5e+308, 1.5e+308, 1.5e+308]") in message
+
+
+def test_both_cameras_share_the_pixel_cap(folder):
+    message = _error(folder, _with(camera={"width": 9000, "height": 9000, "fx": 100}))
+    assert message.endswith("camera: 9000x9000 is 81000000 pixels, more than the 67108864 (8192x8192) an image "
+                            "may have")
+    message = _error(folder, {**BASE, "depth_sensor": {"width": 16384, "height": 8192, "fx": 100}})
+    assert "depth_sensor: 16384x8192 is 134217728 pixels" in message

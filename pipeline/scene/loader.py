@@ -24,6 +24,7 @@ render with their material colour).
 """
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -366,12 +367,13 @@ def _build_mesh(entry: MeshSpec, index: int, path: Path, names: set[str], file: 
     up = entry.up or ("y" if path.suffix.lower() in GLTF_SUFFIXES else "z")
     M = np.eye(4)
     M[:3, :3] = np.diag(np.asarray(entry.scale, dtype=np.float64)) @ (R_ZUP_FROM_YUP if up == "y" else np.eye(3))
+    # Python floats overflow to inf quietly: the largest scaled coordinate says whether numpy would.
+    if float(max(np.abs(p.vertices).max() for p in parts)) * max(entry.scale) == math.inf:
+        raise CamloopError(f"makes the vertices of {path} overflow (not finite), got {format_literal(entry.scale)}",
+                           file=file, field=where + ".scale")
     if not np.array_equal(M, np.eye(4)):
         for part in parts:
             part.apply_transform(M)
-        if not all(np.isfinite(part.vertices).all() for part in parts):
-            raise CamloopError(f"makes the vertices of {path} overflow (not finite), got {format_literal(entry.scale)}",
-                               file=file, field=where + ".scale")
     if entry.color is not None:
         rgba = np.round(np.append(entry.color, 1.0)[:4] * 255).astype(np.uint8)
         for part in parts:

@@ -136,6 +136,7 @@ def _embedded_image_problems(path: Path) -> list[tuple[str, str]]:
         used = {t.get("source") for t in header.get("textures", [])}
         images = header.get("images", [])
         views = header.get("bufferViews", [])
+        buffers = header.get("buffers", [])
     except (ValueError, KeyError, TypeError, AttributeError, struct.error, OSError):
         return []   # not glTF as this reader understands it: trimesh's own load decides
     problems = []
@@ -147,8 +148,8 @@ def _embedded_image_problems(path: Path) -> list[tuple[str, str]]:
             problems.append((what, "is a KTX2 texture, which cannot be read"))
             continue
         try:
-            blob = _embedded_blob(image, views, binary)
-        except (ValueError, KeyError, TypeError, IndexError, binascii.Error):
+            blob = _embedded_blob(image, views, buffers, binary, path.parent)
+        except (ValueError, KeyError, TypeError, IndexError, binascii.Error, OSError):
             problems.append((what, "its data cannot be found in the file"))
             continue
         problem = None if blob is None else _decode_problem(blob)
@@ -173,16 +174,32 @@ def _gltf_parts(data: bytes, is_glb: bool) -> tuple[dict, bytes | None]:
     return header, binary
 
 
-def _embedded_blob(image: dict, views: list, binary: bytes | None) -> bytes | None:
-    """The bytes of an embedded image; None for an external file (the resolver reads those)."""
+def _data_uri(uri: str) -> bytes:
+    return base64.b64decode(uri[uri.index("base64,") + 7:])
+
+
+def _embedded_blob(image: dict, views: list, buffers: list, binary: bytes | None, folder: Path) -> bytes | None:
+    """The bytes of an image stored in a buffer or a ``data:`` URI; None for an image file of its own
+    (the resolver reads and records those)."""
     uri = image.get("uri")
     if isinstance(uri, str):
-        return base64.b64decode(uri[uri.index("base64,") + 7:]) if uri.startswith("data:") else None
+        return _data_uri(uri) if uri.startswith("data:") else None
     view = views[image["bufferView"]]
-    if binary is None or view.get("buffer", 0) != 0:
-        return None   # a buffer in another file: read (and recorded) by the resolver
+    buffer = buffers[view.get("buffer", 0)]
+    buffer_uri = buffer.get("uri")
+    if buffer_uri is None:
+        data = binary                       # a .glb's binary chunk
+    elif buffer_uri.startswith("data:"):
+        data = _data_uri(buffer_uri)
+    else:
+        file = (folder / buffer_uri).resolve()
+        if not file.is_relative_to(folder.resolve()) or not file.is_file():
+            return None                     # trimesh's resolver refuses it (and the load says so)
+        data = file.read_bytes()
+    if data is None:
+        return None
     start = int(view.get("byteOffset", 0))
-    return binary[start:start + int(view["byteLength"])]
+    return data[start:start + int(view["byteLength"])]
 
 
 def drop_broken_images(parts: list[trimesh.Trimesh]) -> None:
