@@ -323,7 +323,7 @@ def test_timestamps_that_collapse_or_overflow_are_refused_before_rendering(tmp_p
     scene = write_scene(tmp_path, trajectory=TRAJECTORY.replace(*trajectory_edit))
     out = tmp_path / "out"
     line = refused(capsys, ["render", str(scene), "--out", str(out), *argv_extra], tmp_path, out)
-    assert line == "camloop: " + expected.format(scene=scene.name)
+    assert line == "camloop: " + expected.format(scene=scene)
 
 
 def test_an_overflowing_position_is_reported_as_such_not_as_look_at_equals_position(tmp_path, capsys):
