@@ -81,9 +81,10 @@ Keys (``*`` = required)
     -> :class:`NoiseSpec` with the preset expanded (``Scene.noise``; ``NoiseSpec()`` without the section).
 ``description`` : free text.
 
-Meshes and their up axis: :mod:`pipeline.scene.loader`. Modules: ``yaml_io`` (reading the YAML),
-``schema`` (the checks and the one defaults table), ``schema_errors`` (their wording), ``specs`` (the
-typed sections), ``presets``, ``loader``, ``trajectory`` (pose samplers).
+Meshes and their up axis: :mod:`pipeline.scene.loader`. Modules: ``yaml_io`` (reading the YAML, its
+limits), ``schema`` (the checks and the one defaults table; its value types in ``schema_types``),
+``schema_errors`` (their wording), ``specs`` (the typed sections), ``presets``, ``loader``,
+``mesh_files`` (the files a mesh refers to, texture checks), ``trajectory`` (pose samplers).
 """
 from pipeline.scene.loader import Scene, SceneMesh, load_scene
 from pipeline.scene.schema import validate_noise, validate_trajectory

@@ -17,7 +17,6 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import (
-    AfterValidator,
     BaseModel,
     ConfigDict,
     Field,
@@ -37,6 +36,23 @@ from pipeline.geometry.transforms import check_rigid_transform, transform_from
 from pipeline.render.lens import check_distortion_folds
 from pipeline.scene.presets import DEPTH_SENSOR_PRESETS, NOISE_PRESETS
 from pipeline.scene.schema_errors import error_from_validation, first_message, key_error, unknown_key_error
+from pipeline.scene.schema_types import (
+    RGB,
+    RGBA,
+    Bool,
+    Coord,
+    NonNeg,
+    Num,
+    PosCoord,
+    PosNum,
+    Side,
+    Str,
+    Unit,
+    Vec3,
+    Vec4,
+    distortion_length,
+    unit_quaternion,
+)
 from pipeline.scene.specs import (
     NOISE_MODELS,
     TRAJECTORY_TYPES,
@@ -74,43 +90,6 @@ MAX_FRAMES = 100_000
 DEFAULT_AMBIENT = (0.3, 0.3, 0.3)
 DEFAULT_BACKGROUND = (0.0, 0.0, 0.0, 1.0)
 
-MAX_COORDINATE = 1e15
-"""Largest magnitude of a position, offset or length (metres): beyond it the camera geometry's squares
-and differences overflow or lose every digit, and a message about the result would blame the wrong key."""
-
-
-def _bounded(value: float) -> float:
-    if not -MAX_COORDINATE <= value <= MAX_COORDINATE:
-        raise ValueError(f"must be within +-{MAX_COORDINATE:g} (larger values overflow the camera geometry)")
-    return value
-
-
-Num = Annotated[float, Strict()]
-Coord = Annotated[float, Strict(), AfterValidator(_bounded)]
-PosNum = Annotated[float, Strict(), Field(gt=0)]
-PosCoord = Annotated[float, Strict(), Field(gt=0), AfterValidator(_bounded)]
-NonNeg = Annotated[float, Strict(), Field(ge=0)]
-Int = Annotated[int, Strict()]
-Side = Annotated[int, Strict(), Field(ge=1, le=MAX_IMAGE_SIDE)]
-Bool = Annotated[bool, Strict()]
-Str = Annotated[str, Strict()]
-Unit = Annotated[float, Strict(), Field(ge=0, le=1)]
-
-
-def _length(*sizes: int, what: str = "numbers") -> AfterValidator:
-    def check(value: list) -> list:
-        if len(value) not in sizes:
-            raise ValueError(f"must be a list of {' or '.join(map(str, sizes))} {what}")
-        return value
-    return AfterValidator(check)
-
-
-Vec3 = Annotated[list[Coord], _length(3)]
-Vec4 = Annotated[list[Num], _length(4)]
-RGB = Annotated[list[Unit], _length(3, what="numbers in [0, 1]")]
-RGBA = Annotated[list[Unit], _length(3, 4, what="numbers in [0, 1]")]
-
-
 def _tuple(value: Sequence[float] | None) -> tuple[float, ...] | None:
     return None if value is None else tuple(value)
 
@@ -131,19 +110,6 @@ class _Section(BaseModel):
                     hint = f" (did you mean {close[0]!r}?)" if close else f" (allowed: {', '.join(allowed)})"
                     raise unknown_key_error(str(key), hint)
         return data
-
-
-def _check_unit_quaternion(q: list[float]) -> list[float]:
-    norm = math.sqrt(sum(c * c for c in q))
-    if abs(norm - 1.0) > 1e-6:
-        raise ValueError(f"must be a unit quaternion [w, x, y, z] (| |q| - 1 | <= 1e-6), norm {norm:.9g}")
-    return q
-
-
-def _check_distortion(value: list[float] | None) -> list[float] | None:
-    if value is not None and len(value) not in (0, 4, 5, 8):
-        raise ValueError("must have 4, 5 or 8 coefficients [k1, k2, p1, p2[, k3[, k4, k5, k6]]]")
-    return value
 
 
 def _norm(v: Sequence[float]) -> float:
@@ -174,7 +140,7 @@ class _Pose(_Section):
     @field_validator("rotation_wxyz")
     @classmethod
     def _unit(cls, value: list[float]) -> list[float]:
-        return _check_unit_quaternion(value)
+        return unit_quaternion(value)
 
     def matrix(self) -> np.ndarray:
         """(4, 4) float64 ``T_a_b`` of the pose (the quaternion normalised exactly)."""
@@ -229,7 +195,7 @@ class _Camera(_Section):
     @field_validator("distortion")
     @classmethod
     def _distortion(cls, value: list[float] | None) -> list[float] | None:
-        return _check_distortion(value)
+        return distortion_length(value)
 
 
 def _intrinsics(section: _Camera | _DepthSensor, file: str | None, key: str) -> Intrinsics:
@@ -264,7 +230,7 @@ class _Keyframe(_Section):
     @field_validator("rotation_wxyz")
     @classmethod
     def _unit(cls, value: list[float] | None) -> list[float] | None:
-        return value if value is None else _check_unit_quaternion(value)
+        return value if value is None else unit_quaternion(value)
 
     @model_validator(mode="after")
     def _one_orientation(self) -> _Keyframe:
@@ -523,7 +489,7 @@ class _DepthSensor(_Section):
     @field_validator("distortion")
     @classmethod
     def _distortion(cls, value: list[float] | None) -> list[float] | None:
-        return _check_distortion(value)
+        return distortion_length(value)
 
     @model_validator(mode="after")
     def _complete(self) -> _DepthSensor:
