@@ -38,7 +38,7 @@ from pipeline.checks import format_literal
 from pipeline.errors import CamloopError
 from pipeline.geometry.camera import Intrinsics
 from pipeline.geometry.rig import DepthRig
-from pipeline.scene.mesh_files import RecordingResolver, drop_broken_images, reference_problems
+from pipeline.scene.mesh_files import RecordingResolver, held_image_problems, reference_problems
 from pipeline.scene.schema import DEFAULT_AMBIENT, DEFAULT_BACKGROUND, validate_scene_file, validate_trajectory
 from pipeline.scene.specs import (
     TRAJECTORY_TYPES,
@@ -272,12 +272,17 @@ def _load_parts(path: Path, file: str, where: str, allow_missing_textures: bool
     try:
         loaded = trimesh.load(str(path), force="scene", resolver=resolver)
     except Exception as err:
-        _check_references(path, resolver, file, where, allow_missing=False, hint="")   # a missing .bin says more
+        problems = reference_problems(path, resolver.references)
+        if problems:   # a missing .bin says more than trimesh's error
+            _refuse(problems, file, where, hint="")
         detail = " ".join(str(err).split())[:200]
         raise CamloopError(f"cannot load {path} as a mesh ({type(err).__name__}: {detail})",
                            file=file, field=where) from None
-    if _check_references(path, resolver, file, where, allow_missing=allow_missing_textures):
-        drop_broken_images(list(loaded.geometry.values()))   # before the copies below decode them
+    # Before the copies below: they decode the images (and fail on one that does not decode).
+    problems = reference_problems(path, resolver.references) + held_image_problems(
+        path, list(loaded.geometry.values()), resolver.references, drop=allow_missing_textures)
+    if problems and not allow_missing_textures:
+        _refuse(problems, file, where)
     parts = []
     for node in loaded.graph.nodes_geometry:
         T_file_geom, geom_name = loaded.graph[node]
@@ -299,15 +304,10 @@ def _load_parts(path: Path, file: str, where: str, allow_missing_textures: bool
 _ALLOW_HINT = "; render with --allow-missing-textures to go on without it"
 
 
-def _check_references(path: Path, resolver: RecordingResolver, file: str, where: str, allow_missing: bool,
-                      hint: str = _ALLOW_HINT) -> bool:
-    """True when a file the mesh refers to is missing or a texture does not decode; an error naming it
-    unless ``allow_missing``."""
-    problems = reference_problems(path, resolver.references)
-    if problems and not allow_missing:
-        more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
-        raise CamloopError(f"{problems[0]}{more}{hint}", file=file, field=where)
-    return bool(problems)
+def _refuse(problems: list[str], file: str, where: str, hint: str = _ALLOW_HINT) -> None:
+    """The first problem with a file a mesh refers to, as the one-line error."""
+    more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+    raise CamloopError(f"{problems[0]}{more}{hint}", file=file, field=where)
 
 
 def _check_finite_vertices(path: Path, file: str, where: str) -> None:

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import trimesh
 
-__all__ = ["Reference", "RecordingResolver", "reference_problems", "drop_broken_images", "TEXTURE_ATTRIBUTES"]
+__all__ = ["Reference", "RecordingResolver", "reference_problems", "held_image_problems", "TEXTURE_ATTRIBUTES"]
 
 TEXTURE_ATTRIBUTES = ("image", "baseColorTexture", "metallicRoughnessTexture", "normalTexture",
                       "occlusionTexture", "emissiveTexture")
@@ -96,31 +96,38 @@ def _image_suffixes() -> frozenset[str]:
     return frozenset(Image.registered_extensions())
 
 
-def _decode_problem(data: bytes) -> str | None:
-    """None when ``data`` is an image Pillow decodes completely (what trimesh uses), else why not."""
+def _why(err: Exception) -> str:
+    from PIL import Image
+
+    if isinstance(err, Image.UnidentifiedImageError):
+        return "cannot be decoded (not an image format Pillow reads)"
+    detail = " ".join(str(err).split())[:120]
+    return f"cannot be decoded ({detail or type(err).__name__})"
+
+
+def _open_problem(data: bytes) -> str | None:
+    """None when Pillow opens ``data`` as an image (its header: what trimesh needs to keep it), else why
+    not. The pixels are decoded by :func:`held_image_problems`, once, on the images trimesh keeps."""
     from PIL import Image
 
     try:
-        with Image.open(io.BytesIO(data)) as image:
-            image.load()
-    except Image.UnidentifiedImageError:
-        return "cannot be decoded (not an image format Pillow reads)"
+        with Image.open(io.BytesIO(data)):
+            pass
     except Exception as err:   # Pillow raises many kinds (OSError, SyntaxError, ValueError, ...)
-        detail = " ".join(str(err).split())[:120]
-        return f"cannot be decoded ({detail or type(err).__name__})"
+        return _why(err)
     return None
 
 
 def reference_problems(mesh_path: Path, references: list[Reference]) -> list[str]:
     """One line for each referenced file that is missing or unreadable, each referenced image (by
-    suffix) that does not decode, and each texture image embedded in a glTF file that does not, e.g.
-    ``texture /abs/wood.png: file not found (box.obj refers to it)``."""
+    suffix) that is not an image, and each texture image embedded in a glTF file that is not, e.g.
+    ``texture /abs/wood.png: file not found (box.obj refers to it)`` (trimesh drops those silently)."""
     suffixes = _image_suffixes()
     problems = []
     for ref in references:
         is_image = Path(ref.name).suffix.lower() in suffixes
         what = f"{'texture' if is_image else 'file'} {ref.path if ref.path is not None else repr(ref.name)}"
-        problem = ref.problem if ref.problem is not None or not is_image else _decode_problem(ref.data)
+        problem = ref.problem if ref.problem is not None or not is_image else _open_problem(ref.data)
         if problem is not None:
             problems.append(f"{what}: {problem} ({mesh_path.name} refers to it)")
     if mesh_path.suffix.lower() in (".glb", ".gltf"):
@@ -130,7 +137,7 @@ def reference_problems(mesh_path: Path, references: list[Reference]) -> list[str
 
 def _embedded_image_problems(path: Path) -> list[tuple[str, str]]:
     """``(which image, problem)`` for each texture image stored inside a glTF file (binary chunk,
-    ``data:`` URIs) that does not decode."""
+    ``data:`` URIs) that Pillow cannot open."""
     try:
         header, binary = _gltf_parts(path.read_bytes(), path.suffix.lower() == ".glb")
         used = {t.get("source") for t in header.get("textures", [])}
@@ -152,7 +159,7 @@ def _embedded_image_problems(path: Path) -> list[tuple[str, str]]:
         except (ValueError, KeyError, TypeError, IndexError, binascii.Error, OSError):
             problems.append((what, "its data cannot be found in the file"))
             continue
-        problem = None if blob is None else _decode_problem(blob)
+        problem = None if blob is None else _open_problem(blob)
         if problem is not None:
             problems.append((what, problem))
     return problems
@@ -202,16 +209,26 @@ def _embedded_blob(image: dict, views: list, buffers: list, binary: bytes | None
     return data[start:start + int(view["byteLength"])]
 
 
-def drop_broken_images(parts: list[trimesh.Trimesh]) -> None:
-    """Remove the texture images that do not decode from the parts' materials (they then render with
-    their material colour), for a scene loaded with missing textures allowed."""
-    for part in parts:
-        material = getattr(part.visual, "material", None)
+def held_image_problems(mesh_path: Path, geometries: list, references: list[Reference], drop: bool) -> list[str]:
+    """One line for each texture image trimesh kept that does not decode (a truncated file); with
+    ``drop`` such images are removed from their materials, which then render with their colour.
+
+    Decoding here costs nothing extra: copying a mesh (and rendering it) decodes its images anyway.
+    """
+    paths = {ref.name: ref.path for ref in references}
+    problems = []
+    for geometry in geometries:
+        material = getattr(getattr(geometry, "visual", None), "material", None)
         for attr in TEXTURE_ATTRIBUTES:
             image = getattr(material, attr, None)
             if image is None or not hasattr(image, "load"):
                 continue
             try:
                 image.load()
-            except Exception:   # Pillow raises many kinds; the image is dropped either way
-                setattr(material, attr, None)
+            except Exception as err:   # Pillow raises many kinds
+                name = image.info.get("file_path")   # as the .mtl wrote it; glTF images have none
+                problems.append(f"texture {paths.get(name) or name}: {_why(err)} ({mesh_path.name} refers to it)"
+                                if name else f"{mesh_path}: a texture image: {_why(err)}")
+                if drop:
+                    setattr(material, attr, None)
+    return problems
