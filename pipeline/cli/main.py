@@ -15,7 +15,7 @@ from pipeline import __version__
 from pipeline.errors import CamloopError
 
 # Order is the order of `camloop --help`.
-COMMANDS = ("render", "demo", "compare", "reconstruct")
+COMMANDS = ("render", "demo", "compare", "reconstruct", "export")
 
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):

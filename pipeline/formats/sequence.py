@@ -8,7 +8,8 @@ Layout (one folder)::
     groundtruth.txt       TUM "t tx ty tz qx qy qz qw", T_world_cam of the colour camera
     associations.txt      "t rgb/000000.png t depth/000000.png"
     camera.json           intrinsics, distortion, width, height, depth_scale, conventions
-    transforms.json       nerfstudio (OpenGL axes, corner-origin principal point)
+    transforms.json       nerfstudio / instant-ngp (OpenGL axes, corner-origin principal point)
+    scene_points.ply      coloured points sampled from the scene's meshes (splatfacto's start; render job)
     scene.yaml            copy of the scene file
     manifest.json         seed, scene_file, package versions, sha256 of every other file (written last)
 
@@ -52,7 +53,8 @@ from pipeline.formats.io import (
     sha256_file,
     write_png,
 )
-from pipeline.formats.nerfstudio import transforms_dict
+from pipeline.formats.nerfstudio import POINT_CLOUD_FILE, ngp_aabb_scale, transforms_dict
+from pipeline.formats.ply import write_ply
 from pipeline.formats.tum import (
     MAX_DIFFERENCE,
     check_poses,
@@ -303,6 +305,7 @@ class SequenceWriter:
         scene_text: str | None = None,
         seed: int | None = 0,
         extra: dict[str, Any] | None = None,
+        point_cloud: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> Path:
         """Write the metadata of a sequence whose N frames are all on disk; manifest.json last.
 
@@ -320,6 +323,9 @@ class SequenceWriter:
             Recorded in manifest.json.
         extra : dict or None
             More top-level manifest keys (must not shadow the standard ones).
+        point_cloud : ((M, 3) float, (M, 3) uint8) or None
+            World points and sRGB colours of the scene -> scene_points.ply, named by transforms.json
+            (``ply_file_path``) with instant-ngp's ``aabb_scale`` holding them and the cameras.
 
         Returns
         -------
@@ -354,7 +360,12 @@ class SequenceWriter:
         write_associations(self.root / "associations.txt", t, rgb_files, t, depth_files)
         atomic_write_text(self.root / "camera.json",
                           dumps_json(camera_dict(self.intrinsics, self.depth_scale, self.camera_extra)))
-        transforms = transforms_dict(self.intrinsics, T, rgb_files, depth_files, self.depth_scale)
+        ply_file = aabb_scale = None
+        if point_cloud is not None:
+            ply_file = write_ply(self.root / POINT_CLOUD_FILE, point_cloud[0], point_cloud[1]).name
+            aabb_scale = ngp_aabb_scale(np.concatenate([point_cloud[0], T[:, :3, 3]]))
+        transforms = transforms_dict(self.intrinsics, T, rgb_files, depth_files, self.depth_scale,
+                                     ply_file=ply_file, aabb_scale=aabb_scale)
         atomic_write_text(self.root / "transforms.json", dumps_json(transforms))
         if scene_text is None and scene_file is not None and Path(scene_file).is_file():
             scene_text = Path(scene_file).read_text(encoding="utf-8")

@@ -36,6 +36,7 @@ import numpy as np
 
 from pipeline.errors import CamloopError
 from pipeline.formats.io import atomic_write_text
+from pipeline.formats.nerfstudio import sample_surface_points
 from pipeline.formats.sequence import SequenceWriter
 from pipeline.geometry.camera import Intrinsics
 from pipeline.geometry.rig import DepthRig
@@ -149,8 +150,10 @@ def render_sequence(scene_path: str | os.PathLike, out_dir: str | os.PathLike, o
     bar.close()
     if plan.options.video:
         _write_video(out, writer, n, plan.trajectory)
+    cloud = sample_surface_points([(p, m.T_world_mesh) for m in scene.meshes for p in m.parts], seed=plan.options.seed)
     writer.finish(plan.trajectory.timestamps, plan.trajectory.T_world_cam, scene_file=plan.scene_path,
-                  scene_text=plan.scene_path.read_text(), seed=plan.options.seed, extra=_manifest_extra(plan))
+                  scene_text=plan.scene_path.read_text(), seed=plan.options.seed, extra=_manifest_extra(plan),
+                  point_cloud=cloud)
     (out / JOB_FILE).unlink()
     return out
 
