@@ -377,8 +377,9 @@ def test_transforms_dict_has_the_conventions_keys_and_corner_origin_principal_po
     assert (data["cx"], data["cy"]) == (320.0, 240.0)  # pixel centres at integers -> corner origin
     assert (data["fl_x"], data["fl_y"], data["w"], data["h"]) == (525.0, 526.0, 640, 480)
     assert (data["k1"], data["k2"], data["p1"], data["p2"]) == (0.0, 0.0, 0.0, 0.0)
-    assert data["depth_unit_scale_factor"] == 1.0 / 5000
-    assert set(data["frames"][0]) == {"file_path", "transform_matrix", "depth_file_path"}
+    # The depth scale, 1 / 5000, as the key instant-ngp reads; nerfstudio takes it on its command line only.
+    assert data["integer_depth_scale"] == 1.0 / 5000 and "depth_unit_scale_factor" not in data
+    assert set(data["frames"][0]) == {"file_path", "transform_matrix", "depth_file_path", "depth_path"}
     json.dumps(data, allow_nan=False)  # plain Python types only
 
 

@@ -43,7 +43,6 @@ FORMAT_NAME = "camloop-replica-export"
 FORMAT_VERSION = 1
 BOUND_MARGIN = 0.1
 """Metres added on every side of the observed points for NICE-SLAM's ``mapping.bound``."""
-_BOUND_STRIDE = 4   # every 4th pixel of every 4th row is enough to bound the observed surfaces
 
 
 def frame_name(i: int) -> str:
@@ -122,11 +121,11 @@ def observed_bound(seq: Sequence, margin: float = BOUND_MARGIN) -> NDArray[np.fl
         (NICE-SLAM's ``mapping.bound``).
     """
     intr = seq.intrinsics
-    v, u = np.mgrid[0:intr.height:_BOUND_STRIDE, 0:intr.width:_BOUND_STRIDE]
+    v, u = np.mgrid[0:intr.height, 0:intr.width]
     rays = np.stack([(u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy, np.ones(u.shape)], axis=-1)
     lo, hi = seq.T_world_cam[:, :3, 3].min(axis=0), seq.T_world_cam[:, :3, 3].max(axis=0)
     for i in range(len(seq)):
-        z = seq.load_depth(i)[::_BOUND_STRIDE, ::_BOUND_STRIDE].astype(np.float64)
+        z = seq.load_depth(i).astype(np.float64)
         points_cam = rays[z > 0] * z[z > 0][:, None]
         if points_cam.size:
             T = seq.T_world_cam[i]
@@ -151,7 +150,7 @@ def nice_slam_config(intr: Intrinsics, bound: NDArray, input_folder: str, name: 
         "inherit_from": "configs/Replica/replica.yaml",
         "dataset": "replica",
         "cam": _cam_block(intr),
-        "mapping": {"bound": box, "marching_cubes_bound": box},
+        "mapping": {"bound": box, "marching_cubes_bound": [list(row) for row in box]},   # copies: no YAML alias
         "data": {"input_folder": input_folder, "output": f"output/camloop/{name}"},
     }
 
