@@ -1,8 +1,9 @@
-"""The edges of the pipeline: files other tools read (TUM RGB-D, nerfstudio, PNG, video).
+"""The edges of the pipeline: files other tools read (TUM RGB-D, nerfstudio, instant-ngp, Replica, PNG, video).
 
     io          atomic writes, deterministic PNG, 16-bit depth PNG (depth_scale 5000), sha256
     tum         groundtruth.txt, rgb.txt / depth.txt, associations.txt, associate.py matching
-    nerfstudio  transforms.json (OpenGL camera axes, corner-origin principal point)
+    nerfstudio  transforms.json (OpenGL camera axes, corner-origin principal point), splatfacto's point cloud
+    replica     the Replica-style export of a sequence (NICE-SLAM, SplaTAM)
     sequence    the RGB-D sequence folder of docs/CONVENTIONS.md: SequenceWriter, read_sequence
     ply         point clouds and meshes as PLY
     video       fly-through mp4 / GIF: colour beside colour-mapped depth

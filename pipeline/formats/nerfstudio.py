@@ -8,8 +8,8 @@ poses are OpenCV-axed ``T_world_cam`` with pixel centres at integers, so (docs/C
     transform_matrix = T_world_cam_cv @ diag(1, -1, -1, 1)        (the same matrix converts back)
     cx_ns = cx + 0.5,  cy_ns = cy + 0.5
 
-The file carries only keys a reader uses (docs/CONVENTIONS.md "transforms.json (nerfstudio,
-instant-ngp)" names the reader of each). Depth: nerfstudio takes its scale from the command line
+The file carries only keys a reader uses; CONVENTIONS.md "transforms.json (nerfstudio, instant-ngp)"
+names the reader of each. Depth: nerfstudio takes its scale from the command line
 only (``--depth-unit-scale-factor``, default 1e-3, which would read camloop's 1/5000 m units 5x too
 far); instant-ngp reads ``integer_depth_scale`` (metres per raw unit) and a per-frame ``depth_path``.
 ``orientation_override: "none"`` stops nerfstudio from re-orienting the +Z-up world by the mean
