@@ -234,7 +234,7 @@ def test_splatfacto_points_land_where_the_cameras_see_them(tmp_path):
         p_cam_ns = (parsed["points3D_xyz"] - pose[:, 3]) @ pose[:, :3] / parsed["scale"]
         T = seq.T_world_cam[i]
         p_cam = (points - T[:3, 3]) @ T[:3, :3]
-        np.testing.assert_allclose(p_cam_ns * [1, -1, -1], p_cam, atol=5e-6 * 10)
+        np.testing.assert_allclose(p_cam_ns * [1, -1, -1], p_cam, atol=5e-5)   # nerfstudio poses are float32
 
 
 # ======================================================================== instant-ngp, mirrored
