@@ -27,7 +27,7 @@ from pipeline.errors import (
 )
 
 # Order is the order of `camloop --help`.
-COMMANDS = ("render", "demo", "compare", "reconstruct", "verify", "textbook")
+COMMANDS = ("render", "demo", "compare", "reconstruct", "verify", "export", "textbook")
 # How each command is run again after an environment failure left its output folder part-written.
 _AGAIN_WITH = {"render": "--resume", "demo": "--resume", "reconstruct": "--overwrite"}
 
