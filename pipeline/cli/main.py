@@ -13,6 +13,7 @@ import sys
 
 from pipeline import __version__
 from pipeline.errors import CamloopError
+from pipeline.jobs.interrupts import interrupts_raise
 
 # Order is the order of `camloop --help`.
 COMMANDS = ("render", "demo", "compare", "reconstruct")
@@ -66,7 +67,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return 2
     try:
-        return int(args.func(args) or 0)
+        with interrupts_raise():   # SIGTERM ends a command as Ctrl-C does
+            return int(args.func(args) or 0)
     except CamloopError as err:
         print(f"camloop: {err}", file=sys.stderr)
         return 2

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
 import struct
 from pathlib import Path
 
@@ -41,6 +42,19 @@ def temp_path_for(path: str | os.PathLike) -> Path:
     """Hidden temporary name beside ``path``: ``dir/.name.tmp-<pid>`` (same file system)."""
     path = Path(path)
     return path.with_name(f".{path.name}.tmp-{os.getpid()}")
+
+
+_TEMP_NAME = re.compile(r"\.(?P<target>.+)\.tmp-\d+(?:\.\w+)?")
+
+
+def temp_target(name: str) -> str | None:
+    """The file name a temporary name of :func:`temp_path_for` stands for (``.000012.png.tmp-4711`` ->
+    ``000012.png``; a video's ``.flythrough.mp4.tmp-4711.mp4`` -> ``flythrough.mp4``), else None.
+
+    An interrupted write (kill -9) leaves such a file; whoever owns the target may remove it.
+    """
+    match = _TEMP_NAME.fullmatch(name)
+    return match["target"] if match else None
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:

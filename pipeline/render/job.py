@@ -5,7 +5,11 @@ scene file, trajectory, resolution, output folder) is checked *before* the outpu
 bad input leaves nothing behind.
 
 Reproducibility and resume:
+- the folder's record ``.camloop-owned`` lists every file the job writes before any is written
+  (:mod:`pipeline.jobs.ownership`): ``--overwrite`` deletes exactly those; the job holds the folder's
+  lock (:mod:`pipeline.jobs.lock`) from start to end, so a second process is refused;
 - every file is written atomically (temporary name, then rename), so a file that exists is complete;
+  ``--resume`` removes the temporary files an interrupted write left;
 - a job file ``.camloop-job.json`` records what is being rendered (scene bytes, the recorded options,
   resolved); ``--resume`` refuses to continue a different job, skips the frames whose PNGs exist and
   renders the rest;
@@ -25,9 +29,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import shutil
 from collections.abc import Iterable
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -36,9 +38,12 @@ import numpy as np
 
 from pipeline.errors import CamloopError
 from pipeline.formats.io import atomic_write_text
-from pipeline.formats.sequence import SequenceWriter
+from pipeline.formats.sequence import DEPTH_DIR, DEPTH_GT_DIR, DEPTH_RAW_DIR, MANIFEST, RGB_DIR, SequenceWriter
 from pipeline.geometry.camera import Intrinsics
 from pipeline.geometry.rig import DepthRig
+from pipeline.jobs import ownership
+from pipeline.jobs.lock import check_unlocked
+from pipeline.jobs.workers import WorkerPool
 from pipeline.progress import progress_bar
 from pipeline.render.options import RenderOptions
 from pipeline.render.renderer import DEFAULT_ZFAR, DEFAULT_ZNEAR, Renderer
@@ -47,6 +52,8 @@ from pipeline.scene import NOISE_MODELS, HoleFilling, NoiseSpec, Scene, Trajecto
 
 JOB_FILE = ".camloop-job.json"
 VIDEO_NAME = "flythrough.mp4"
+METADATA_FILES = ("rgb.txt", "depth.txt", "groundtruth.txt", "associations.txt", "camera.json", "transforms.json",
+                  "scene.yaml", MANIFEST)
 MAX_PIXELS = 8192 * 8192
 
 
@@ -115,8 +122,9 @@ def plan_render(scene_path: str | os.PathLike, out_dir: str | os.PathLike, optio
         "width": intrinsics.width,
         "height": intrinsics.height,
     }
-    out_dir = Path(out_dir)
-    _check_out_dir(out_dir, job, overwrite=options.overwrite, resume=options.resume)
+    out_dir = ownership.output_folder(out_dir)
+    check_unlocked(out_dir)
+    _check_out_dir(out_dir, job, options, _input_files(scene_path, scene))
     plan = RenderPlan(scene_path.resolve(), out_dir, options, intrinsics, trajectory, job, sensor=sensor,
                       camera_extra=_camera_extra(scene, sensor))
     return plan, scene
@@ -136,22 +144,24 @@ def render_sequence(scene_path: str | os.PathLike, out_dir: str | os.PathLike, o
     **changes : RenderOptions fields applied to ``options``, e.g. ``frames=3, video=False``.
     """
     plan, scene = plan_render(scene_path, out_dir, options, **changes)
-    out = _start_job(plan)
-    writer = _writer(plan)
-    n = len(plan.trajectory)
-    todo = [i for i in range(n) if not writer.frame_done(i)]
-    bar = progress_bar(n, "render", progress, initial=n - len(todo))
-    if todo:
-        if plan.options.workers == 1:
-            _render_in_process(plan, scene, writer, todo, bar)
-        else:
-            _render_in_workers(plan, todo, bar)
-    bar.close()
-    if plan.options.video:
-        _write_video(out, writer, n, plan.trajectory)
-    writer.finish(plan.trajectory.timestamps, plan.trajectory.T_world_cam, scene_file=plan.scene_path,
-                  scene_text=plan.scene_path.read_text(), seed=plan.options.seed, extra=_manifest_extra(plan))
-    (out / JOB_FILE).unlink()
+    with ownership.locked_output(plan.out_dir) as out:
+        # Checked again under the lock: the folder may have changed since planning.
+        _start_job(plan, _check_out_dir(out, plan.job, plan.options, _input_files(plan.scene_path, scene)))
+        writer = _writer(plan)
+        n = len(plan.trajectory)
+        todo = [i for i in range(n) if not writer.frame_done(i)]
+        bar = progress_bar(n, "render", progress, initial=n - len(todo))
+        if todo:
+            if plan.options.workers == 1:
+                _render_in_process(plan, scene, writer, todo, bar)
+            else:
+                _render_in_workers(plan, todo, bar)
+        bar.close()
+        if plan.options.video:
+            _write_video(out, writer, n, plan.trajectory)
+        writer.finish(plan.trajectory.timestamps, plan.trajectory.T_world_cam, scene_file=plan.scene_path,
+                      scene_text=plan.scene_path.read_text(), seed=plan.options.seed, extra=_manifest_extra(plan))
+        (out / JOB_FILE).unlink()
     return out
 
 
@@ -207,32 +217,50 @@ def _check_lenses(scene: Scene, intrinsics: Intrinsics, file: str) -> None:
                 raise CamloopError(str(err), file=file, field=key) from None
 
 
-def _check_out_dir(out: Path, job: dict, *, overwrite: bool, resume: bool) -> None:
-    if out.exists() and not out.is_dir():
-        raise CamloopError("exists and is not a folder", file=str(out))
-    if not out.exists() or not any(out.iterdir()):
-        return
+def _input_files(scene_path: Path, scene: Scene) -> list[Path]:
+    """The files the job reads (never deleted by --overwrite): the scene file and those it references."""
+    return [Path(scene_path), *getattr(scene, "source_files", ())]
+
+
+def _check_out_dir(out: Path, job: dict, options: RenderOptions, inputs: list[Path]) -> ownership.Record | None:
+    """What the folder holds that the job may touch: None when it is missing or vacant, else its record
+    (None for an unfinished job of a camloop without records). CamloopError when the job may not start."""
+    if ownership.is_vacant(out):
+        return None
     job_file = out / JOB_FILE
-    if resume:
+    if options.resume:
+        record = ownership.read_record(out)
+        if record is not None and record.kind != "sequence":
+            raise CamloopError(f"is a {ownership.KINDS[record.kind]}, not a camloop sequence; nothing to resume",
+                               file=str(out))
         if not job_file.exists():
-            if (out / "manifest.json").exists():
+            if (out / MANIFEST).exists():
                 raise CamloopError("is a finished sequence; nothing to resume (use --overwrite to redo it)",
                                    file=str(out))
+            if record is not None:
+                return record    # stopped before its job file: nothing but the record was written
             raise CamloopError("has no unfinished camloop job to resume", file=str(out))
-        previous = json.loads(job_file.read_text())
+        previous = _read_job_file(job_file)
         if previous != job:
             changed = sorted(k for k in set(previous) | set(job) if previous.get(k) != job.get(k))
             raise CamloopError(f"was started with different settings ({', '.join(changed)}); "
                                "resume with the same scene and options, or use --overwrite", file=str(out))
-        return
-    if overwrite:
-        # Only ever delete what camloop made: a sequence (manifest) or an unfinished job.
-        if not (job_file.exists() or (out / "manifest.json").exists()):
-            raise CamloopError("is not empty and is not a camloop sequence; refusing to overwrite it",
-                               file=str(out))
-        return
+        return record
+    if options.overwrite:
+        return ownership.check_replaceable(out, "sequence", inputs)
     raise CamloopError("is not empty; use --resume to finish an interrupted job or --overwrite to replace it",
                        file=str(out))
+
+
+def _read_job_file(path: Path) -> dict:
+    try:
+        job = json.loads(path.read_text(encoding="utf-8"))
+    except (ValueError, UnicodeDecodeError):
+        job = None
+    if not isinstance(job, dict):
+        raise CamloopError("is not a camloop job file (corrupt); use --overwrite to start the job again",
+                           file=str(path))
+    return job
 
 
 # --------------------------------------------------------------------------------------------- sensor
@@ -291,14 +319,27 @@ def _noise_block(noise: NoiseSpec, seed: int) -> dict:
 
 # -------------------------------------------------------------------------------------------- rendering
 
-def _start_job(plan: RenderPlan) -> Path:
-    """Create (or clear, with --overwrite) the folder and write the job file; returns the folder."""
-    out = plan.out_dir
-    if plan.options.overwrite and out.exists():
-        shutil.rmtree(out)
-    out.mkdir(parents=True, exist_ok=True)
+def _job_files(plan: RenderPlan) -> set[str]:
+    """Every file the job writes, relative to the sequence folder."""
+    folders = [RGB_DIR, DEPTH_DIR]
+    if plan.sensor is not None and plan.sensor.measures_extra_depth:
+        folders.append(DEPTH_GT_DIR)
+    if plan.sensor is not None and plan.sensor.rig is not None:
+        folders.append(DEPTH_RAW_DIR)
+    files = {f"{folder}/{i:06d}.png" for folder in folders for i in range(len(plan.trajectory))}
+    return files | set(METADATA_FILES) | {JOB_FILE} | ({VIDEO_NAME} if plan.options.video else set())
+
+
+def _start_job(plan: RenderPlan, record: ownership.Record | None) -> None:
+    """Clear the folder (--overwrite) or the temporary files of interrupted writes (--resume), then write
+    the record and the job file (the folder exists and is locked)."""
+    out, files = plan.out_dir, _job_files(plan)
+    if plan.options.overwrite and record is not None:
+        ownership.clear(out, record)
+    elif plan.options.resume:
+        ownership.remove_temp_files(out, ownership.Record("sequence", files | (record.files if record else set())))
+    ownership.write_record(out, "sequence", files)
     atomic_write_text(out / JOB_FILE, json.dumps(plan.job, indent=2, sort_keys=True) + "\n")
-    return out
 
 
 def _writer(plan: RenderPlan) -> SequenceWriter:
@@ -354,13 +395,8 @@ def _worker_render(i: int) -> int:
 
 
 def _render_in_workers(plan: RenderPlan, todo: list[int], bar) -> None:
-    import multiprocessing
-
-    # spawn, not fork: a forked GL context is undefined behaviour.
-    ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=plan.options.workers, mp_context=ctx, initializer=_worker_init,
-                             initargs=(plan,)) as pool:
-        for _ in pool.map(_worker_render, todo, chunksize=1):
+    with WorkerPool(min(plan.options.workers, len(todo)), _worker_init, (plan,), _worker_render) as pool:
+        for _ in pool.run(todo):
             bar.update(1)
 
 
