@@ -72,6 +72,10 @@ def test_render_writes_the_conventions_folder_layout(tmp_path):
     # Every file but the manifest is checksummed, and the checksums are right.
     digest = tree_digest(out)
     digest.pop("manifest.json")
+    # The hidden ownership record (issue 10) is not checksummed; it lists every file the job wrote.
+    record = (out / ".camloop-owned").read_text().splitlines()
+    digest.pop(".camloop-owned")
+    assert record[0] == "camloop-owned 1 sequence" and set(record[1:]) >= set(digest) | {"manifest.json"}
     files = manifest["files"]
     assert {k: v for k, v in files.items()} == digest
 

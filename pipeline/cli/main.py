@@ -13,7 +13,7 @@ import sys
 
 from pipeline import __version__
 from pipeline.errors import CamloopError
-from pipeline.jobs.interrupts import interrupts_raise
+from pipeline.jobs.interrupts import INTERRUPTED, interrupted, interrupts_raise
 
 # Order is the order of `camloop --help`.
 COMMANDS = ("render", "demo", "compare", "reconstruct")
@@ -61,17 +61,27 @@ def main(argv: list[str] | None = None) -> int:
     """Run `camloop` with ``argv`` (default: sys.argv[1:]); returns the exit code (0, 1, 2 or 130)."""
     # OpenGL picks its platform at import time: OSMesa (CPU, no display) unless the user chose.
     os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if not getattr(args, "func", None):
-        parser.print_help(sys.stderr)
-        return 2
-    try:
-        with interrupts_raise():   # SIGTERM ends a command as Ctrl-C does
+    with interrupts_raise():   # Ctrl-C and SIGTERM: KeyboardInterrupt, from the first import on
+        try:
+            parser = build_parser()
+            args = parser.parse_args(argv)
+            if not getattr(args, "func", None):
+                parser.print_help(sys.stderr)
+                return 2
             return int(args.func(args) or 0)
-    except CamloopError as err:
-        print(f"camloop: {err}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("camloop: interrupted; run again with --resume to finish", file=sys.stderr)
-        return 130
+        except KeyboardInterrupt:
+            return _interrupted()
+        except CamloopError as err:
+            if interrupted():
+                return _interrupted()
+            print(f"camloop: {err}", file=sys.stderr)
+            return 2
+        except Exception:
+            if interrupted():   # a library swallowed the interrupt and failed on what it left
+                return _interrupted()
+            raise
+
+
+def _interrupted() -> int:
+    print(f"camloop: {INTERRUPTED}", file=sys.stderr)
+    return 130

@@ -35,7 +35,7 @@ from pipeline.compare.frame import FrameArrays, FrameContext, FramePicture, comp
 from pipeline.compare.metrics import ShiftEstimate, combine_shift_estimates
 from pipeline.compare.options import CompareOptions, resolve_tolerances
 from pipeline.compare.raycast import DepthCaster
-from pipeline.compare.report import CompareReport, write_report
+from pipeline.compare.report import CompareReport, check_report_folder, write_report
 from pipeline.compare.sensor_check import SensorCheck
 from pipeline.compare.summary import kind_summaries, summarize
 from pipeline.compare.verdict import CHECKS, SENSOR_CHECKS, Verdict, frame_checks, sequence_checks
@@ -149,8 +149,8 @@ def _open(seq_dir: str | Path, options: CompareOptions) -> _Run:
     except ValueError as err:
         raise CamloopError(str(err), field="--backend") from None
     out = options.out_dir if options.out_dir is not None else seq.root / COMPARE_DIR
-    if out.exists() and not out.is_dir():
-        raise CamloopError("exists and is not a folder", file=str(out))
+    if options.write:
+        check_report_folder(out, [seq.root, scene_path])
     make_pictures = options.write and options.pictures > 0
     intr = seq.intrinsics
     dense = (_sample_surface(mesh, min(_DENSE_POINTS_MAX, _DENSE_POINTS_PER_PIXEL * intr.width * intr.height),

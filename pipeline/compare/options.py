@@ -224,6 +224,8 @@ class CompareOptions:
             if value is not None:
                 if not isinstance(value, (str, Path)):
                     raise CamloopError(f"must be a path, got {value!r}", field=name)
+                if not str(value).strip():   # Path("") is the current folder
+                    raise CamloopError('must name a file or folder, got ""', field=name)
                 object.__setattr__(self, name, Path(value))
         for name in ("pictures", "points", "seed"):
             object.__setattr__(self, name, _check_count(getattr(self, name), name))

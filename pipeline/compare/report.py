@@ -7,14 +7,17 @@ Files (all atomic writes)::
     compare/sequence.png       per-frame figures over the sequence
     compare/frame_000012.png   one per pictured frame
 
-Pictures of an earlier run (``frame_*.png`` not written this time) are removed, so the folder
-always describes one run.
+The folder is camloop's (:mod:`pipeline.jobs.ownership`, kind ``compare``): its record lists the files
+of the last run, and only those are ever replaced or removed -- the pictures of an earlier run that were
+not written this time go, so the folder always describes one run; a file camloop did not write is never
+touched, and a folder that is not empty and not a compare report is refused.
 """
 from __future__ import annotations
 
 import dataclasses
 import json
 import math
+import os
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -26,9 +29,12 @@ import numpy as np
 from pipeline.compare.figures import Cause, FrameMetrics, SequenceCheck, Settings, Summary, figure_text
 from pipeline.compare.frame import FramePicture
 from pipeline.compare.options import CompareOptions, Tolerances
+from pipeline.errors import CamloopError
 from pipeline.formats.io import atomic_write_bytes, atomic_write_text
+from pipeline.jobs import ownership
+from pipeline.jobs.lock import check_unlocked
 
-__all__ = ["CompareReport", "to_json", "report_json", "write_report", "markdown"]
+__all__ = ["CompareReport", "to_json", "report_json", "write_report", "check_report_folder", "markdown"]
 
 NOTES = {"back_faces_culled": "rendered with back faces culled: pixels whose analytic hit is a back face may "
                               "legitimately show another surface or none; they are left out (back_face_pixels)"}
@@ -113,6 +119,21 @@ def frame_picture_name(i: int) -> str:
     return f"frame_{i:06d}.png"
 
 
+def check_report_folder(out_dir: str | Path, inputs: list[Path] = ()) -> ownership.Record | None:
+    """The record of the report folder (None: missing or empty); CamloopError (one line) when a report
+    may not be written there: another process writes it, or it is not empty and not a compare report
+    (or it is an input of the comparison, or a symlink)."""
+    out = ownership.output_folder(out_dir)
+    check_unlocked(out)
+    return _report_record(out, inputs)
+
+
+def _report_record(out: Path, inputs: list[Path] = ()) -> ownership.Record | None:
+    if ownership.is_vacant(out):
+        return None
+    return ownership.check_replaceable(out, "compare", inputs)
+
+
 def write_report(report: CompareReport, out_dir: str | Path) -> Path:
     """Write report.json, report.md, sequence.png and the frame pictures into ``out_dir``.
 
@@ -120,7 +141,8 @@ def write_report(report: CompareReport, out_dir: str | Path) -> Path:
     ----------
     report : CompareReport
     out_dir : str or Path
-        Created if missing.
+        Created if missing; refused (CamloopError, nothing written) when it is not empty and not a
+        compare report, or holds a file of the same name camloop did not write.
 
     Returns
     -------
@@ -131,22 +153,29 @@ def write_report(report: CompareReport, out_dir: str | Path) -> Path:
 
     t0 = time.perf_counter()
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     tol = report.tolerances
-    files: dict[str, Any] = {"sequence": "sequence.png", "frames": {}}
-    atomic_write_bytes(out / "sequence.png", sequence_figure(report.frames, tol, report.summary.displacement_px))
-    for pic in report.pictures:
-        name = frame_picture_name(pic.index)
-        atomic_write_bytes(out / name, frame_figure(pic, tol))
-        files["frames"][str(pic.index)] = name
-    for stale in out.glob("frame_*.png"):
-        if stale.name not in files["frames"].values():
-            stale.unlink()
-    report.picture_files = files
-    report.timings_s["pictures"] = time.perf_counter() - t0
-    atomic_write_text(out / "report.json", json.dumps(report_json(report), indent=2, sort_keys=True,
-                                                      allow_nan=False) + "\n")
-    return atomic_write_text(out / "report.md", markdown(report))
+    names = {pic.index: frame_picture_name(pic.index) for pic in report.pictures}
+    files = {"sequence.png", "report.json", "report.md", *names.values()}
+    with ownership.locked_output(out):
+        record = _report_record(out)   # again under the lock: the folder may have changed meanwhile
+        earlier = record.files if record is not None else frozenset()
+        taken = sorted(name for name in files - earlier if os.path.lexists(out / name))
+        if taken:
+            raise CamloopError("exists and was not written by camloop compare; refusing to replace it",
+                               file=str(out / taken[0]))
+        ownership.write_record(out, "compare", files | earlier)   # covers both runs until the old files go
+        atomic_write_bytes(out / "sequence.png", sequence_figure(report.frames, tol, report.summary.displacement_px))
+        for pic in report.pictures:
+            atomic_write_bytes(out / names[pic.index], frame_figure(pic, tol))
+        report.picture_files = {"sequence": "sequence.png", "frames": {str(i): n for i, n in names.items()}}
+        report.timings_s["pictures"] = time.perf_counter() - t0
+        atomic_write_text(out / "report.json", json.dumps(report_json(report), indent=2, sort_keys=True,
+                                                          allow_nan=False) + "\n")
+        written = atomic_write_text(out / "report.md", markdown(report))
+        if earlier - files:
+            ownership.clear(out, ownership.Record("compare", earlier - files))
+        ownership.write_record(out, "compare", files)
+    return written
 
 
 def _num(x: Any, unit: str = "") -> str:

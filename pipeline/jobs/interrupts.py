@@ -17,31 +17,54 @@ import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 
-__all__ = ["INTERRUPTED", "interrupts_raise", "signals_blocked", "worker_signals"]
+__all__ = ["INTERRUPTED", "interrupts_raise", "interrupted", "check_interrupt", "signals_blocked", "worker_signals"]
 
 INTERRUPTED = "interrupted; run again with --resume to finish"
 _SIGNALS = {signal.SIGINT, signal.SIGTERM}
 _PR_SET_PDEATHSIG = 1
+_STATE = {"pending": False}
 
 
 def _raise_interrupt(signum: int, frame: object) -> None:
+    _STATE["pending"] = True
     raise KeyboardInterrupt
+
+
+def interrupted() -> bool:
+    """True once SIGINT or SIGTERM arrived while :func:`interrupts_raise` was open.
+
+    Some libraries swallow KeyboardInterrupt (trimesh wraps any exception of an optional import), so an
+    interrupt can vanish or resurface as another error; the CLI asks this to answer 130 all the same.
+    """
+    return _STATE["pending"]
+
+
+def check_interrupt() -> None:
+    """Raise KeyboardInterrupt when an interrupt arrived and was swallowed (call before a job writes)."""
+    if _STATE["pending"]:
+        raise KeyboardInterrupt
 
 
 @contextmanager
 def interrupts_raise() -> Iterator[None]:
-    """SIGTERM raises KeyboardInterrupt (as SIGINT does) in the main thread while the context is open.
+    """SIGINT and SIGTERM raise KeyboardInterrupt in the main thread while the context is open (and
+    mark :func:`interrupted`). A signal the process was started ignoring stays ignored (``nohup``).
 
     Outside the main thread (where Python cannot set handlers) it does nothing.
     """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    _STATE["pending"] = False
+    previous = {}
+    for signum in _SIGNALS:
+        if signal.getsignal(signum) is not signal.SIG_IGN:
+            previous[signum] = signal.signal(signum, _raise_interrupt)
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
 
 
 @contextmanager

@@ -25,6 +25,7 @@ from pathlib import Path
 
 from pipeline.errors import CamloopError
 from pipeline.formats.io import atomic_write_text, sha256_file, temp_target
+from pipeline.jobs.interrupts import check_interrupt
 from pipeline.jobs.lock import LOCK_FILE, FolderLock
 
 __all__ = ["RECORD", "KINDS", "Record", "output_folder", "read_record", "legacy_record", "folder_record",
@@ -332,6 +333,7 @@ def locked_output(folder: str | os.PathLike) -> Iterator[Path]:
     """Create ``folder`` if missing and hold its lock while the body writes. When the body fails and
     the folder, created by this call, holds nothing but the record and camloop's debris, it is removed
     again: bad input leaves nothing behind."""
+    check_interrupt()
     folder = Path(folder)
     created = not os.path.lexists(folder)
     folder.mkdir(parents=True, exist_ok=True)

@@ -16,7 +16,6 @@ output folder is created; :func:`run_plan` then fuses the frames, writes the pro
 from __future__ import annotations
 
 import os
-import shutil
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -26,12 +25,14 @@ import trimesh
 
 from pipeline.formats.io import atomic_write_bytes, atomic_write_text
 from pipeline.formats.ply import write_ply
+from pipeline.jobs import ownership
+from pipeline.jobs.interrupts import check_interrupt
 from pipeline.progress import progress_bar
 
 from .backproject import backproject_frames
 from .metrics import GB, ReconstructionMetrics, Settings, Sizes, Timings, write_metrics
 from .options import ReconstructOptions
-from .plan import ReconstructPlan, plan_reconstruction
+from .plan import ReconstructPlan, check_output_folder, input_paths, plan_reconstruction
 from .tsdf import TSDFVolume
 from .voxels import (
     PointAccumulator,
@@ -123,13 +124,34 @@ def reconstruct_sequence(seq_dir: str | os.PathLike, options: ReconstructOptions
 
 
 def run_plan(plan: ReconstructPlan, progress: bool = False) -> Reconstruction:
-    """Execute a plan from :func:`~.plan.plan_reconstruction` (creates the output folder)."""
-    out = plan.out_dir
-    if plan.overwrite and out.exists():
-        shutil.rmtree(out)
-    out.mkdir(parents=True, exist_ok=True)
-    files: dict[str, str] = {}
+    """Execute a plan from :func:`~.plan.plan_reconstruction`: fuse the frames (every frame is read, so a
+    bad one fails here), then lock, clear (``--overwrite``: what camloop wrote there, nothing else) or
+    create the output folder and write the products."""
+    check_interrupt()
     fusion = fuse_frames(plan, progress)
+    with ownership.locked_output(plan.out_dir) as out:
+        record = check_output_folder(out, plan.overwrite, input_paths(plan.seq, plan.options))   # again, locked
+        if record is not None:
+            ownership.clear(out, record)
+        ownership.write_record(out, "reconstruction", product_files(plan))
+        return _write_products(plan, fusion, out, progress)
+
+
+def product_files(plan: ReconstructPlan) -> set[str]:
+    """The files a plan writes (the folder's record)."""
+    opts = plan.options
+    files = {"cloud.ply", "metrics.json"}
+    if opts.method in ("tsdf", "voxels"):
+        files |= {"voxels.npz", "voxel_centres.ply"} | ({"voxel_cubes.ply"} if opts.cubes else set())
+    if opts.method == "tsdf":
+        files |= {"mesh.ply"} | ({"mesh.obj"} if opts.obj else set())
+    if plan.scene_path is not None:
+        files.add("error.png")
+    return files
+
+
+def _write_products(plan: ReconstructPlan, fusion: Fusion, out: Path, progress: bool) -> Reconstruction:
+    files: dict[str, str] = {}
     normals_s = _write_cloud(plan, fusion.cloud, out, files)
     grid, free_space_s = _write_voxels(plan, fusion.cloud, out, files, progress)
     mesh, marching_cubes_s = _write_mesh(plan, fusion.volume, out, files)

@@ -18,6 +18,8 @@ import numpy as np
 from pipeline.errors import CamloopError
 from pipeline.formats.sequence import FORMAT_NAME, Sequence, read_sequence
 from pipeline.geometry.camera import Intrinsics
+from pipeline.jobs import ownership
+from pipeline.jobs.lock import check_unlocked
 from pipeline.progress import progress_bar
 
 from .backproject import backproject_frames
@@ -26,7 +28,8 @@ from .options import ReconstructOptions
 from .tsdf import DEFAULT_BLOCK_SIZE, blocks_near_points, tsdf_bytes_per_voxel
 from .voxels import grid_bytes, pack_keys, unpack_keys
 
-__all__ = ["OUT_NAME", "DepthExtent", "ReconstructPlan", "plan_reconstruction", "available_memory_bytes"]
+__all__ = ["OUT_NAME", "DepthExtent", "ReconstructPlan", "plan_reconstruction", "available_memory_bytes",
+           "check_output_folder", "input_paths"]
 
 OUT_NAME = "reconstruction"
 _DENSE_BUDGET = 2 << 30  # a dense TSDF up to 2 GiB (and a quarter of the free memory); sparse blocks above
@@ -137,7 +140,7 @@ def plan_reconstruction(seq_dir: str | os.PathLike, options: ReconstructOptions,
     """
     seq = _read_input(seq_dir, options.intrinsics)
     frames = np.arange(0, len(seq), options.stride)
-    out = _output_folder(seq, out_dir, overwrite)
+    out = _output_folder(seq, out_dir, options, overwrite)
     empty_is_free = options.empty_is_free
     if empty_is_free is None:
         # camloop renders write 0 where nothing was hit (a free ray); other sources write 0 for "no reading".
@@ -186,13 +189,27 @@ def _read_intrinsics(path: Path) -> Intrinsics:
         raise CamloopError(err.message, file=str(path), field=err.field) from None
 
 
-def _output_folder(seq: Sequence, out_dir: Any, overwrite: bool) -> Path:
-    out = Path(out_dir) if out_dir is not None else seq.root / OUT_NAME
-    if out.exists() and not out.is_dir():
-        raise CamloopError("exists and is not a folder", file=str(out))
-    if out.is_dir() and any(out.iterdir()) and not overwrite:
-        raise CamloopError("output folder is not empty; pass --overwrite to replace it", file=str(out))
+def _output_folder(seq: Sequence, out_dir: Any, options: ReconstructOptions, overwrite: bool) -> Path:
+    out = ownership.output_folder(out_dir) if out_dir is not None else seq.root / OUT_NAME
+    check_unlocked(out)
+    check_output_folder(out, overwrite, input_paths(seq, options))
     return out
+
+
+def input_paths(seq: Sequence, options: ReconstructOptions) -> list[Path]:
+    """The files and folders a reconstruction reads (``--overwrite`` never deletes them)."""
+    return [seq.root] + [Path(p) for p in (options.scene, options.intrinsics) if isinstance(p, (str, Path))]
+
+
+def check_output_folder(out: Path, overwrite: bool, inputs: list[Path]) -> ownership.Record | None:
+    """The record ``--overwrite`` clears (None: the folder is missing or empty); CamloopError when the
+    folder may not be written: not empty without ``--overwrite``, or not a camloop reconstruction, or
+    an input of the command (:func:`pipeline.jobs.ownership.check_replaceable`)."""
+    if ownership.is_vacant(out):
+        return None
+    if not overwrite:
+        raise CamloopError("output folder is not empty; pass --overwrite to replace it", file=str(out))
+    return ownership.check_replaceable(out, "reconstruction", inputs)
 
 
 def _scene_to_evaluate(seq: Sequence, options: ReconstructOptions) -> tuple[Path | None, str | None]:

@@ -42,6 +42,7 @@ from pipeline.formats.sequence import DEPTH_DIR, DEPTH_GT_DIR, DEPTH_RAW_DIR, MA
 from pipeline.geometry.camera import Intrinsics
 from pipeline.geometry.rig import DepthRig
 from pipeline.jobs import ownership
+from pipeline.jobs.interrupts import check_interrupt
 from pipeline.jobs.lock import check_unlocked
 from pipeline.jobs.workers import WorkerPool
 from pipeline.progress import progress_bar
@@ -364,6 +365,7 @@ def _render_in_process(plan: RenderPlan, scene: Scene, writer: SequenceWriter, t
     pending = []
     with _renderer(plan, scene) as renderer, ThreadPoolExecutor(max_workers=1) as io_pool:
         for i in todo:
+            check_interrupt()
             args, kwargs = _render_frame(renderer, plan, i)
             pending.append(io_pool.submit(writer.write_frame, *args, **kwargs))
             if len(pending) > 1:
@@ -397,6 +399,7 @@ def _worker_render(i: int) -> int:
 def _render_in_workers(plan: RenderPlan, todo: list[int], bar) -> None:
     with WorkerPool(min(plan.options.workers, len(todo)), _worker_init, (plan,), _worker_render) as pool:
         for _ in pool.run(todo):
+            check_interrupt()
             bar.update(1)
 
 
