@@ -17,9 +17,8 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import os
 import time
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -29,7 +28,6 @@ import numpy as np
 from pipeline.compare.figures import Cause, FrameMetrics, SequenceCheck, Settings, Summary, figure_text
 from pipeline.compare.frame import FramePicture
 from pipeline.compare.options import CompareOptions, Tolerances
-from pipeline.errors import CamloopError
 from pipeline.formats.io import atomic_write_bytes, atomic_write_text
 from pipeline.jobs import ownership
 from pipeline.jobs.lock import check_unlocked
@@ -119,7 +117,7 @@ def frame_picture_name(i: int) -> str:
     return f"frame_{i:06d}.png"
 
 
-def check_report_folder(out_dir: str | Path, inputs: list[Path] = ()) -> ownership.Record | None:
+def check_report_folder(out_dir: str | Path, inputs: Iterable[Path] = ()) -> ownership.Record | None:
     """The record of the report folder (None: missing or empty); CamloopError (one line) when a report
     may not be written there: another process writes it, or it is not empty and not a compare report
     (or it is an input of the comparison, or a symlink)."""
@@ -128,10 +126,10 @@ def check_report_folder(out_dir: str | Path, inputs: list[Path] = ()) -> ownersh
     return _report_record(out, inputs)
 
 
-def _report_record(out: Path, inputs: list[Path] = ()) -> ownership.Record | None:
+def _report_record(out: Path, inputs: Iterable[Path] = (), writes: Iterable[str] = ()) -> ownership.Record | None:
     if ownership.is_vacant(out):
         return None
-    return ownership.check_replaceable(out, "compare", inputs)
+    return ownership.check_replaceable(out, "compare", inputs, writes)
 
 
 def write_report(report: CompareReport, out_dir: str | Path) -> Path:
@@ -157,12 +155,8 @@ def write_report(report: CompareReport, out_dir: str | Path) -> Path:
     names = {pic.index: frame_picture_name(pic.index) for pic in report.pictures}
     files = {"sequence.png", "report.json", "report.md", *names.values()}
     with ownership.locked_output(out):
-        record = _report_record(out)   # again under the lock: the folder may have changed meanwhile
+        record = _report_record(out, writes=files)   # again under the lock: the folder may have changed
         earlier = record.files if record is not None else frozenset()
-        taken = sorted(name for name in files - earlier if os.path.lexists(out / name))
-        if taken:
-            raise CamloopError("exists and was not written by camloop compare; refusing to replace it",
-                               file=str(out / taken[0]))
         ownership.write_record(out, "compare", files | earlier)   # covers both runs until the old files go
         atomic_write_bytes(out / "sequence.png", sequence_figure(report.frames, tol, report.summary.displacement_px))
         for pic in report.pictures:

@@ -230,9 +230,11 @@ def check_not_input(folder: Path, inputs: Iterable[str | os.PathLike]) -> None:
             raise CamloopError(f"holds {path}, an input of this command; refusing to overwrite it", file=str(folder))
 
 
-def check_replaceable(folder: str | os.PathLike, kind: str, inputs: Iterable[str | os.PathLike] = ()) -> Record:
+def check_replaceable(folder: str | os.PathLike, kind: str, inputs: Iterable[str | os.PathLike] = (),
+                      writes: Iterable[str] = ()) -> Record:
     """The record of a non-empty ``folder`` that ``--overwrite`` may clear; CamloopError (one line) when it
-    may not: a symlink, the input of the command (or a folder holding it), no valid record, another kind."""
+    may not: a symlink, the input of the command (or a folder holding it), no valid record, another kind,
+    or a file the command ``writes`` (relative paths) is there and camloop did not write it."""
     folder = Path(folder)
     if folder.is_symlink():
         raise CamloopError("is a symlink; camloop only overwrites the folder itself (pass the folder it points to)",
@@ -244,7 +246,25 @@ def check_replaceable(folder: str | os.PathLike, kind: str, inputs: Iterable[str
     if record.kind != kind:
         raise CamloopError(f"is a {KINDS[record.kind]}, not a {KINDS[kind]}; refusing to overwrite it",
                            file=str(folder))
+    _check_writes(folder, record, writes)
     return record
+
+
+def _check_writes(folder: Path, record: Record, writes: Iterable[str]) -> None:
+    """CamloopError when a file about to be written would replace one camloop did not write, or would be
+    written through a symlink (or below a file)."""
+    writes = set(writes)
+    for rel_dir in sorted(_by_folder(writes)):
+        current = folder
+        for part in rel_dir.split("/") if rel_dir else ():
+            current = current / part
+            if os.path.lexists(current) and (current.is_symlink() or not current.is_dir()):
+                what = "a symlink camloop did not make" if current.is_symlink() else "not a folder"
+                raise CamloopError(f"is {what}; refusing to write through it", file=str(current))
+    foreign = next((rel for rel in sorted(writes - record.files) if os.path.lexists(folder / rel)), None)
+    if foreign is not None:
+        raise CamloopError("exists and was not written by camloop (or was changed since); refusing to replace it",
+                           file=str(folder / foreign))
 
 
 # --------------------------------------------------------------------------------------------- deleting

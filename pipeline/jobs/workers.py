@@ -2,9 +2,8 @@
 
 :class:`WorkerPool` spawns ``workers`` processes (``spawn``, never ``fork``: a forked GL context is
 undefined), sets each up once with ``init(*init_args)`` and hands out items one at a time over a pipe
-per worker. Leaving the ``with`` block for any reason (an error, Ctrl-C, SIGTERM) terminates the
-workers and joins them within :data:`STOP_SECONDS` (then kills what is left), so nothing outlives
-the command. A worker's CamloopError is raised in the main process as it was; another error as a
+per worker. Leaving the ``with`` block for any reason (an error, Ctrl-C, SIGTERM) kills the workers
+and joins them, so nothing outlives the command. A worker's CamloopError is raised in the main process as it was; another error as a
 RuntimeError carrying the worker's traceback; a worker that dies is an error naming its exit code.
 """
 from __future__ import annotations
@@ -142,12 +141,13 @@ class WorkerPool:
                             f"while working on {item!r}")
 
     def stop(self, graceful: bool = False) -> None:
-        """End every worker: let them finish on their own when ``graceful``, else terminate them; join
-        within :data:`STOP_SECONDS`, kill what is left."""
+        """End every worker: let them finish on their own when ``graceful``, else kill them at once (their
+        writes are atomic: a killed write leaves only a temporary file, which --resume removes; and SIGKILL
+        also ends a worker still starting with its signals blocked); join within :data:`STOP_SECONDS`."""
         if not graceful:
             for proc in self._procs:
                 if proc.exitcode is None:
-                    proc.terminate()
+                    proc.kill()
         deadline = time.monotonic() + STOP_SECONDS
         for proc in self._procs:
             proc.join(max(0.0, deadline - time.monotonic()))

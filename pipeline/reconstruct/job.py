@@ -130,10 +130,11 @@ def run_plan(plan: ReconstructPlan, progress: bool = False) -> Reconstruction:
     check_interrupt()
     fusion = fuse_frames(plan, progress)
     with ownership.locked_output(plan.out_dir) as out:
-        record = check_output_folder(out, plan.overwrite, input_paths(plan.seq, plan.options))   # again, locked
+        files = product_files(plan)
+        record = check_output_folder(out, plan.overwrite, input_paths(plan.seq, plan.options), files)  # locked
         if record is not None:
             ownership.clear(out, record)
-        ownership.write_record(out, "reconstruction", product_files(plan))
+        ownership.write_record(out, "reconstruction", files)
         return _write_products(plan, fusion, out, progress)
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Iterable
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -201,7 +202,8 @@ def input_paths(seq: Sequence, options: ReconstructOptions) -> list[Path]:
     return [seq.root] + [Path(p) for p in (options.scene, options.intrinsics) if isinstance(p, (str, Path))]
 
 
-def check_output_folder(out: Path, overwrite: bool, inputs: list[Path]) -> ownership.Record | None:
+def check_output_folder(out: Path, overwrite: bool, inputs: list[Path],
+                        writes: Iterable[str] = ()) -> ownership.Record | None:
     """The record ``--overwrite`` clears (None: the folder is missing or empty); CamloopError when the
     folder may not be written: not empty without ``--overwrite``, or not a camloop reconstruction, or
     an input of the command (:func:`pipeline.jobs.ownership.check_replaceable`)."""
@@ -209,7 +211,7 @@ def check_output_folder(out: Path, overwrite: bool, inputs: list[Path]) -> owner
         return None
     if not overwrite:
         raise CamloopError("output folder is not empty; pass --overwrite to replace it", file=str(out))
-    return ownership.check_replaceable(out, "reconstruction", inputs)
+    return ownership.check_replaceable(out, "reconstruction", inputs, writes)
 
 
 def _scene_to_evaluate(seq: Sequence, options: ReconstructOptions) -> tuple[Path | None, str | None]:

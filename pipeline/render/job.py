@@ -125,9 +125,9 @@ def plan_render(scene_path: str | os.PathLike, out_dir: str | os.PathLike, optio
     }
     out_dir = ownership.output_folder(out_dir)
     check_unlocked(out_dir)
-    _check_out_dir(out_dir, job, options, _input_files(scene_path, scene))
     plan = RenderPlan(scene_path.resolve(), out_dir, options, intrinsics, trajectory, job, sensor=sensor,
                       camera_extra=_camera_extra(scene, sensor))
+    _check_out_dir(plan, scene)
     return plan, scene
 
 
@@ -146,8 +146,7 @@ def render_sequence(scene_path: str | os.PathLike, out_dir: str | os.PathLike, o
     """
     plan, scene = plan_render(scene_path, out_dir, options, **changes)
     with ownership.locked_output(plan.out_dir) as out:
-        # Checked again under the lock: the folder may have changed since planning.
-        _start_job(plan, _check_out_dir(out, plan.job, plan.options, _input_files(plan.scene_path, scene)))
+        _start_job(plan, _check_out_dir(plan, scene))   # checked again under the lock: it may have changed
         writer = _writer(plan)
         n = len(plan.trajectory)
         todo = [i for i in range(n) if not writer.frame_done(i)]
@@ -218,14 +217,15 @@ def _check_lenses(scene: Scene, intrinsics: Intrinsics, file: str) -> None:
                 raise CamloopError(str(err), file=file, field=key) from None
 
 
-def _input_files(scene_path: Path, scene: Scene) -> list[Path]:
+def _input_files(plan: RenderPlan, scene: Scene) -> list[Path]:
     """The files the job reads (never deleted by --overwrite): the scene file and those it references."""
-    return [Path(scene_path), *getattr(scene, "source_files", ())]
+    return [plan.scene_path, *getattr(scene, "source_files", ())]
 
 
-def _check_out_dir(out: Path, job: dict, options: RenderOptions, inputs: list[Path]) -> ownership.Record | None:
+def _check_out_dir(plan: RenderPlan, scene: Scene) -> ownership.Record | None:
     """What the folder holds that the job may touch: None when it is missing or vacant, else its record
     (None for an unfinished job of a camloop without records). CamloopError when the job may not start."""
+    out, options = plan.out_dir, plan.options
     if ownership.is_vacant(out):
         return None
     job_file = out / JOB_FILE
@@ -242,13 +242,13 @@ def _check_out_dir(out: Path, job: dict, options: RenderOptions, inputs: list[Pa
                 return record    # stopped before its job file: nothing but the record was written
             raise CamloopError("has no unfinished camloop job to resume", file=str(out))
         previous = _read_job_file(job_file)
-        if previous != job:
-            changed = sorted(k for k in set(previous) | set(job) if previous.get(k) != job.get(k))
+        if previous != plan.job:
+            changed = sorted(k for k in set(previous) | set(plan.job) if previous.get(k) != plan.job.get(k))
             raise CamloopError(f"was started with different settings ({', '.join(changed)}); "
                                "resume with the same scene and options, or use --overwrite", file=str(out))
         return record
     if options.overwrite:
-        return ownership.check_replaceable(out, "sequence", inputs)
+        return ownership.check_replaceable(out, "sequence", _input_files(plan, scene), _job_files(plan))
     raise CamloopError("is not empty; use --resume to finish an interrupted job or --overwrite to replace it",
                        file=str(out))
 
