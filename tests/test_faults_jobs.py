@@ -299,6 +299,24 @@ def test_clear_deletes_recorded_regular_files_and_their_temp_files_only(tmp_path
     assert (outside / "000000.png").read_bytes() == b"precious"
 
 
+def test_folders_of_an_older_camloop_are_adopted_by_their_own_listing(tmp_path, old_sequence):
+    manifest = json.loads((old_sequence / "manifest.json").read_text())
+    assert ownership.legacy_record(old_sequence, "sequence").files == set(manifest["files"]) | {"manifest.json"}
+    (old_sequence / "rgb.txt").write_text("edited by the user\n")
+    assert "rgb.txt" not in ownership.legacy_record(old_sequence, "sequence").files
+    report = tmp_path / "report"
+    report.mkdir()
+    (report / "report.json").write_text(json.dumps({"verdict": "agrees", "pictures": {
+        "sequence": "sequence.png", "frames": {"0": "frame_000000.png", "1": "../escape.png"}}}))
+    assert ownership.legacy_record(report, "compare").files == {"report.json", "report.md", "sequence.png",
+                                                                "frame_000000.png"}
+    recon = tmp_path / "recon"
+    recon.mkdir()
+    (recon / "metrics.json").write_text(json.dumps({"sizes": {}, "files": {"cloud": "cloud.ply", "x": "/etc/x"}}))
+    assert ownership.legacy_record(recon, "reconstruction").files == {"metrics.json", "cloud.ply"}
+    assert ownership.legacy_record(recon, "sequence") is None and ownership.legacy_record(report, "sequence") is None
+
+
 @pytest.mark.parametrize("text", ["camloop-owned 1 sequence\n../etc/passwd\n", "camloop-owned 1 sequence\n/abs\n",
                                   "camloop-owned 2 sequence\n", "something else\n", "camloop-owned 1 sequence\n.\n"])
 def test_an_invalid_record_is_refused_naming_it(tmp_path, text):

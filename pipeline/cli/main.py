@@ -13,7 +13,7 @@ import sys
 
 from pipeline import __version__
 from pipeline.errors import CamloopError
-from pipeline.jobs.interrupts import INTERRUPTED, interrupted, interrupts_raise
+from pipeline.jobs.interrupts import check_interrupt, interrupted, interrupts_raise, report_interrupt
 
 # Order is the order of `camloop --help`.
 COMMANDS = ("render", "demo", "compare", "reconstruct")
@@ -64,24 +64,21 @@ def main(argv: list[str] | None = None) -> int:
     with interrupts_raise():   # Ctrl-C and SIGTERM: KeyboardInterrupt, from the first import on
         try:
             parser = build_parser()
+            check_interrupt()   # trimesh's import swallows a KeyboardInterrupt
             args = parser.parse_args(argv)
             if not getattr(args, "func", None):
                 parser.print_help(sys.stderr)
                 return 2
             return int(args.func(args) or 0)
         except KeyboardInterrupt:
-            return _interrupted()
+            return report_interrupt()
         except CamloopError as err:
             if interrupted():
-                return _interrupted()
+                return report_interrupt()
             print(f"camloop: {err}", file=sys.stderr)
             return 2
         except Exception:
             if interrupted():   # a library swallowed the interrupt and failed on what it left
-                return _interrupted()
+                return report_interrupt()
             raise
 
-
-def _interrupted() -> int:
-    print(f"camloop: {INTERRUPTED}", file=sys.stderr)
-    return 130

@@ -2,10 +2,16 @@
 
 In the main process both raise KeyboardInterrupt (:func:`interrupts_raise`); the command's job stops its
 worker processes (:mod:`pipeline.jobs.workers`) and the CLI prints one line and exits 130. A worker
-process never reacts to Ctrl-C itself (the terminal sends it to the whole process group): it starts
-with both signals blocked (:func:`signals_blocked` around the start, inherited), then ignores SIGINT
-and dies on SIGTERM -- which is how the main process stops it -- and with the main process
-(:func:`worker_signals`).
+process never reacts to Ctrl-C itself (the terminal sends it to the whole process group, and a worker
+interrupted half-way through its start-up is what hung ``concurrent.futures``): it starts with both
+signals blocked (:func:`signals_blocked` around the start, inherited), then ignores SIGINT, dies on
+SIGTERM and, on Linux, with the main process (:func:`worker_signals`); the main process stops it with
+SIGKILL.
+
+A KeyboardInterrupt can be swallowed by a library (trimesh catches any exception of an optional
+import) or wait behind a long call, so the first signal also starts a watchdog: if the command has not
+ended :data:`WATCHDOG_SECONDS` later, the line is printed and the process exits 130 at once (its
+workers die with it; every write is atomic, so the folder stays resumable).
 """
 from __future__ import annotations
 
@@ -17,16 +23,39 @@ import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 
-__all__ = ["INTERRUPTED", "interrupts_raise", "interrupted", "check_interrupt", "signals_blocked", "worker_signals"]
+__all__ = ["INTERRUPTED", "EXIT_INTERRUPTED", "WATCHDOG_SECONDS", "interrupts_raise", "interrupted",
+           "check_interrupt", "report_interrupt", "signals_blocked", "worker_signals"]
 
 INTERRUPTED = "interrupted; run again with --resume to finish"
+EXIT_INTERRUPTED = 130
+WATCHDOG_SECONDS = 3.5
 _SIGNALS = {signal.SIGINT, signal.SIGTERM}
 _PR_SET_PDEATHSIG = 1
-_STATE = {"pending": False}
+_STATE: dict = {"pending": False, "reported": False, "watchdog": None}
+_REPORT = threading.Lock()
+
+
+def report_interrupt() -> int:
+    """Print ``camloop: interrupted; ...`` on stderr (once per command); returns the exit code 130."""
+    with _REPORT:
+        if not _STATE["reported"]:
+            _STATE["reported"] = True
+            print(f"camloop: {INTERRUPTED}", file=sys.stderr, flush=True)
+    return EXIT_INTERRUPTED
+
+
+def _hard_exit() -> None:
+    report_interrupt()
+    os._exit(EXIT_INTERRUPTED)
 
 
 def _raise_interrupt(signum: int, frame: object) -> None:
-    _STATE["pending"] = True
+    if not _STATE["pending"]:
+        _STATE["pending"] = True
+        watchdog = threading.Timer(WATCHDOG_SECONDS, _hard_exit)
+        watchdog.daemon = True
+        watchdog.start()
+        _STATE["watchdog"] = watchdog
     raise KeyboardInterrupt
 
 
@@ -55,7 +84,7 @@ def interrupts_raise() -> Iterator[None]:
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    _STATE["pending"] = False
+    _STATE.update(pending=False, reported=False, watchdog=None)
     previous = {}
     for signum in _SIGNALS:
         if signal.getsignal(signum) is not signal.SIG_IGN:
@@ -65,6 +94,8 @@ def interrupts_raise() -> Iterator[None]:
     finally:
         for signum, handler in previous.items():
             signal.signal(signum, handler)
+        if _STATE["watchdog"] is not None:
+            _STATE["watchdog"].cancel()
 
 
 @contextmanager

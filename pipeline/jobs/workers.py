@@ -3,8 +3,9 @@
 :class:`WorkerPool` spawns ``workers`` processes (``spawn``, never ``fork``: a forked GL context is
 undefined), sets each up once with ``init(*init_args)`` and hands out items one at a time over a pipe
 per worker. Leaving the ``with`` block for any reason (an error, Ctrl-C, SIGTERM) kills the workers
-and joins them, so nothing outlives the command. A worker's CamloopError is raised in the main process as it was; another error as a
-RuntimeError carrying the worker's traceback; a worker that dies is an error naming its exit code.
+and joins them, so nothing outlives the command. A worker's CamloopError is raised in the main
+process as it was; another error as a RuntimeError carrying the worker's traceback; a worker that
+dies is an error naming its exit code.
 """
 from __future__ import annotations
 
