@@ -230,6 +230,8 @@ def test_reconstruct_validates_every_frame_before_it_deletes_or_creates_anything
     args = ["--no-eval", "--voxel", "0.05", "--method", "points"]
     first = camloop("reconstruct", str(old_sequence), *args)
     assert first.returncode == 0, first.stderr
+    recon = old_sequence / "reconstruction"
+    assert set(os.listdir(recon)) == ownership.read_record(recon).files | {".camloop-owned"}
     rgb = old_sequence / "rgb" / "000001.png"
     rgb.write_bytes(rgb.read_bytes()[:60])       # truncated after the header
     before = snapshot(tmp_path)

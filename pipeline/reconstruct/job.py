@@ -11,7 +11,10 @@ Outputs (all written atomically)::
     error.png           source beside reconstruction, coloured by error (when evaluated)
 
 Everything that can be wrong with the input is found by :func:`~.plan.plan_reconstruction` before the
-output folder is created; :func:`run_plan` then fuses the frames, writes the products and measures them.
+output folder is created; :func:`run_plan` then fuses the frames (a frame that cannot be read fails
+here, before anything is deleted or created), takes the folder (its lock; ``--overwrite`` deletes
+only what its ``.camloop-owned`` record lists, :mod:`pipeline.jobs.ownership`), writes the products and
+measures them.
 """
 from __future__ import annotations
 
