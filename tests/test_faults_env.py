@@ -223,7 +223,7 @@ def test_compare_on_a_full_disk_is_one_line(rendered, tmp_path, capsys):
         code, line = run(capsys, tmp_path, ["compare", seq, "--out", disk / "report", "--pictures", "1"],
                          "disk/report")
         assert code == 2
-        assert line.startswith(f"camloop: {disk / 'report'}/")
+        assert line.startswith(f"camloop: {disk / 'report'}")  # the report folder or a file in it
         assert line.endswith("No space left on device while writing; free space, then run again")
 
 
@@ -236,7 +236,7 @@ def test_reconstruct_on_a_full_disk_is_one_line(rendered, tmp_path, capsys):
         code, line = run(capsys, tmp_path, ["reconstruct", seq, "--out", disk / "recon", "--voxel", "0.05",
                                             "--no-eval"], "disk/recon")
         assert code == 2
-        assert line.startswith(f"camloop: {disk / 'recon'}/")
+        assert line.startswith(f"camloop: {disk / 'recon'}")  # the folder or a file in it
         assert line.endswith("No space left on device while writing; free space, then run again with --overwrite")
 
 

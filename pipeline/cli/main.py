@@ -18,13 +18,13 @@ import traceback
 from pipeline import __version__
 from pipeline.errors import (
     EXIT_INTERNAL,
-    EXIT_INTERRUPTED,
     EXIT_REFUSED,
     INTERNAL_ERROR_LINE,
     CamloopError,
     environment_error,
     os_error_hint,
 )
+from pipeline.jobs.interrupts import check_interrupt, interrupted, interrupts_raise, report_interrupt
 
 # Order is the order of `camloop --help`.
 COMMANDS = ("render", "demo", "compare", "reconstruct", "verify", "export", "textbook")
@@ -74,27 +74,31 @@ def main(argv: list[str] | None = None) -> int:
     """Run `camloop` with ``argv`` (default: sys.argv[1:]); returns the exit code (0, 1, 2, 70 or 130)."""
     # OpenGL picks its platform at import time: OSMesa (CPU, no display) unless the user chose.
     os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if not getattr(args, "func", None):
-        parser.print_help(sys.stderr)
-        return EXIT_REFUSED
-    try:
-        return int(args.func(args) or 0)
-    except CamloopError as err:
-        return _fault(str(err))
-    except KeyboardInterrupt:
-        print("camloop: interrupted; run again with --resume to finish", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    except OSError as err:
-        return _fault(str(_os_fault(err, args)))
-    except MemoryError:
-        return _fault("out of memory; use smaller settings (fewer points, a coarser voxel, a smaller "
-                      "resolution) or free memory, then run again")
-    except Exception:  # the last resort: a bug, said as one
-        traceback.print_exc()
-        print(INTERNAL_ERROR_LINE, file=sys.stderr)
-        return EXIT_INTERNAL
+    args = None
+    with interrupts_raise():   # Ctrl-C and SIGTERM: KeyboardInterrupt, from the first import on
+        try:
+            parser = build_parser()
+            check_interrupt()   # trimesh's import swallows a KeyboardInterrupt
+            args = parser.parse_args(argv)
+            if not getattr(args, "func", None):
+                parser.print_help(sys.stderr)
+                return EXIT_REFUSED
+            return int(args.func(args) or 0)
+        except KeyboardInterrupt:
+            return report_interrupt()
+        except CamloopError as err:
+            return report_interrupt() if interrupted() else _fault(str(err))
+        except OSError as err:
+            return report_interrupt() if interrupted() else _fault(str(_os_fault(err, args)))
+        except MemoryError:
+            return _fault("out of memory; use smaller settings (fewer points, a coarser voxel, a smaller "
+                          "resolution) or free memory, then run again")
+        except Exception:  # the last resort: a bug, said as one
+            if interrupted():   # a library swallowed the interrupt and failed on what it left
+                return report_interrupt()
+            traceback.print_exc()
+            print(INTERNAL_ERROR_LINE, file=sys.stderr)
+            return EXIT_INTERNAL
 
 
 def _fault(line: str) -> int:
@@ -102,12 +106,12 @@ def _fault(line: str) -> int:
     return EXIT_REFUSED
 
 
-def _os_fault(err: OSError, args: argparse.Namespace) -> CamloopError:
+def _os_fault(err: OSError, args: argparse.Namespace | None) -> CamloopError:
     """The one line of an OSError that escaped a command: the path (the error's, else the command's
     output), the OS's reason, and how to continue (render: "... then run again with --resume")."""
     path = err.filename if err.filename is not None else err.filename2
-    if path is None:
+    if path is None and args is not None:
         path = next((getattr(args, k) for k in ("out", "out_dir", "seq_dir", "sequence", "scene")
                      if getattr(args, k, None)), None)
-    hint = os_error_hint(err, again_with=_AGAIN_WITH.get(args.command))
+    hint = os_error_hint(err, again_with=_AGAIN_WITH.get(getattr(args, "command", None)))
     return environment_error(err, path, hint=hint)
