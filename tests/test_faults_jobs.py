@@ -403,6 +403,35 @@ def start_render(scene: Path, out: Path, *extra: str) -> subprocess.Popen:
                             start_new_session=True)
 
 
+POOL_SCRIPT = """
+import sys
+sys.path.insert(0, sys.argv[1])
+import slow_import_worker as w
+from pipeline.jobs.interrupts import interrupts_raise, report_interrupt
+from pipeline.jobs.workers import WorkerPool
+with interrupts_raise():
+    try:
+        with WorkerPool(2, w.init, (), w.task) as pool:
+            print("started", flush=True)
+            for _ in pool.run(range(8)):
+                pass
+    except KeyboardInterrupt:
+        sys.exit(report_interrupt())
+"""
+
+
+def test_ctrl_c_while_workers_are_still_importing_prints_one_line_and_no_worker_traceback():
+    # The first spawned process starts multiprocessing's resource tracker, which unblocks SIGINT/SIGTERM in
+    # the starting thread: workers started after it saw Ctrl-C mid-import and printed a traceback.
+    proc = subprocess.Popen([sys.executable, "-c", POOL_SCRIPT, str(Path(__file__).parent)], env=env(),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    assert proc.stdout.readline().strip() == "started"
+    time.sleep(0.3)   # the workers now sleep inside the import of their task's module
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=10)
+    assert (proc.returncode, err.strip()) == (130, INTERRUPTED)
+
+
 @pytest.mark.render
 @pytest.mark.slow
 def test_ctrl_c_or_sigterm_with_two_workers_exits_130_within_5_s_and_leaves_no_process(tmp_path):

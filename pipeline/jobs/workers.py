@@ -15,6 +15,7 @@ import sys
 import time
 import traceback
 from collections.abc import Callable, Iterable, Iterator
+from multiprocessing import resource_tracker
 from multiprocessing.connection import Connection, wait
 from types import TracebackType
 from typing import Any
@@ -82,6 +83,10 @@ class WorkerPool:
     def __enter__(self) -> WorkerPool:
         workers, init, init_args, task = self._spec
         ctx = multiprocessing.get_context("spawn")
+        # Start the resource tracker first: starting it unblocks SIGINT and SIGTERM in this thread
+        # (multiprocessing.resource_tracker.ensure_running), which would let a Ctrl-C reach a worker that is
+        # still importing (a traceback on stderr).
+        resource_tracker.ensure_running()
         try:
             with signals_blocked():   # inherited: a Ctrl-C cannot reach a worker while it starts up
                 for _ in range(workers):
