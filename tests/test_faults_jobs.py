@@ -397,6 +397,13 @@ def live_group(pgid: int) -> list[int]:
     return pids
 
 
+def lock_holder(folder: Path) -> int | None:
+    try:
+        return int((folder / LOCK_FILE).read_text())
+    except (OSError, ValueError):
+        return None
+
+
 def start_render(scene: Path, out: Path, *extra: str) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "pipeline", "render", str(scene), "--out", str(out), *extra],
                             env=env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
@@ -413,7 +420,7 @@ def test_ctrl_c_or_sigterm_with_two_workers_exits_130_within_5_s_and_leaves_no_p
                                                  (signal.SIGTERM, False), (signal.SIGINT, True)]):
         proc = start_render(scene, out, "--workers", "2", *(["--resume"] if out.exists() else []))
         if trial == 1:   # a second render into the same folder while the first holds it
-            while proc.poll() is None and not (out / LOCK_FILE).exists():
+            while proc.poll() is None and lock_holder(out) != proc.pid:
                 time.sleep(0.01)
             second = camloop("render", str(scene), "--out", str(out), "--resume", "--workers", "2")
             assert one_line(second).endswith(f"(PID {proc.pid}); wait for it or stop it")
