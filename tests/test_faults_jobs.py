@@ -413,18 +413,19 @@ def start_render(scene: Path, out: Path, *extra: str) -> subprocess.Popen:
 @pytest.mark.render
 @pytest.mark.slow
 def test_ctrl_c_or_sigterm_with_two_workers_exits_130_within_5_s_and_leaves_no_process(tmp_path):
-    scene = make_scene(tmp_path / "scene", frames=40, w=160, h=120)
+    scene = make_scene(tmp_path / "scene", frames=80, w=160, h=120)
     rng = random.Random(10)
     out = tmp_path / "seq"
     for trial, (signum, to_group) in enumerate([(signal.SIGINT, True), (signal.SIGINT, True),
                                                  (signal.SIGTERM, False), (signal.SIGINT, True)]):
         proc = start_render(scene, out, "--workers", "2", *(["--resume"] if out.exists() else []))
-        if trial == 1:   # a second render into the same folder while the first holds it
+        if trial == 1:   # a second render into the same folder while the first holds it; then Ctrl-C at once
             while proc.poll() is None and lock_holder(out) != proc.pid:
                 time.sleep(0.01)
             second = camloop("render", str(scene), "--out", str(out), "--resume", "--workers", "2")
             assert one_line(second).endswith(f"(PID {proc.pid}); wait for it or stop it")
-        time.sleep(rng.uniform(0.5, 4.0))
+        else:
+            time.sleep(rng.uniform(0.5, 3.0))
         assert proc.poll() is None, "the render ended before it was interrupted"
         sent = time.monotonic()
         (os.killpg if to_group else os.kill)(proc.pid, signum)    # Ctrl-C reaches the whole group

@@ -36,11 +36,18 @@ _REPORT = threading.Lock()
 
 
 def report_interrupt() -> int:
-    """Print ``camloop: interrupted; ...`` on stderr (once per command); returns the exit code 130."""
+    """Print ``camloop: interrupted; ...`` on stderr (once per command); returns the exit code 130.
+
+    An interrupt that landed inside a string ``exec``/``eval`` (dataclasses and namedtuple build their
+    methods that way) leaves CPython's "unhandled KeyboardInterrupt" flag set even though it was
+    handled, and under ``python -m`` the interpreter would then kill itself with SIGINT on exit instead
+    of returning 130; every string eval clears the flag first, so one that completes clears it for good.
+    """
     with _REPORT:
         if not _STATE["reported"]:
             _STATE["reported"] = True
             print(f"camloop: {INTERRUPTED}", file=sys.stderr, flush=True)
+    exec("pass", {})   # clears the flag (see above)
     return EXIT_INTERRUPTED
 
 

@@ -82,6 +82,12 @@ class WorkerPool:
     def __enter__(self) -> WorkerPool:
         workers, init, init_args, task = self._spec
         ctx = multiprocessing.get_context("spawn")
+        if os.name == "posix":
+            # Started lazily by the first Process.start(), the resource tracker unblocks SIGINT and SIGTERM
+            # in this thread when it is launched, which would expose the workers started after it.
+            from multiprocessing import resource_tracker
+
+            resource_tracker.ensure_running()
         try:
             with signals_blocked():   # inherited: a Ctrl-C cannot reach a worker while it starts up
                 for _ in range(workers):
