@@ -5,24 +5,37 @@ coordinates: the row of :func:`pipeline.geometry.conventions.pixel_rays` (lens d
 as ``pipeline.geometry.camera`` does it), rotated to the world by ``T_world_cam``: ``d_world = R d_cam``,
 from the camera centre ``o = t``.
 
-Which triangle a ray hits first comes from embree (``embreex``, float32, the fast path) or from
-trimesh's pure-numpy ``ray_triangle`` intersector (the fallback). The depth itself is then computed in
-float64 on that triangle's plane (ray-plane intersection):
+Which triangle a ray hits first comes from one of two paths:
+
+whole frames of a pinhole camera
+    :class:`~pipeline.compare.scan.FrameScan`: every pixel ray leaves one centre through a regular
+    grid, so the exact float64 ray-triangle test (three edge functions per pixel) is scan-converted
+    triangle by triangle, nearest hit per pixel kept; no traversal, no float32.
+any other rays (lens distortion, sub-pixel positions, another camera's rays)
+    embree (``embreex``, float32, the fast path; the rays split into one block per thread, embreex
+    releases the GIL while it casts) or trimesh's pure-numpy ``ray_triangle`` intersector (the
+    fallback).
+
+The depth itself is then computed in float64 on that triangle's plane (ray-plane intersection):
 
     s = n . (a - o) / (n . d_world),     z = s * d_cam_z = s
 
 because ``d_cam`` has unit z: the ray parameter *is* the depth along the optical axis
-(docs/CONVENTIONS.md "Depth"), not the distance along the ray (that would be ``s * |d_cam|``). float32
-only decides which triangle is hit, which matters only for rays that graze an edge to within ~1e-7 of
-the scene size.
+(docs/CONVENTIONS.md "Depth"), not the distance along the ray (that would be ``s * |d_cam|``). Both paths
+evaluate it with the same operations (:meth:`DepthCaster.plane_depth`): the same triangle gives the
+same z to the bit. On the ray path float32 only decides which triangle is hit, which matters only for
+rays that graze an edge to within ~1e-7 of the scene size.
 """
 from __future__ import annotations
 
 from typing import Any
 
+import numba
 import numpy as np
 import trimesh
 
+from pipeline.compare.scan import FrameScan, scan_layout
+from pipeline.compare.threads import thread_count, thread_pool
 from pipeline.geometry.camera import Intrinsics, unproject
 from pipeline.geometry.conventions import pixel_rays
 
@@ -52,14 +65,41 @@ def _castable(rays: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _rotate_rows(v: np.ndarray, R: np.ndarray) -> np.ndarray:
-    """``v @ R.T`` for (N, 3) rows, elementwise: a (N, 3) x (3, 3) product gains nothing from BLAS
-    threads, and this is the hot path of every frame."""
+    """``v @ R.T`` for (N, 3) rows, elementwise (the sums in the order :func:`_world_dirs_f32` uses)."""
     out = np.empty((len(v), 3))
     for k in range(3):
         np.multiply(v[:, 0], R[k, 0], out=out[:, k])
         out[:, k] += v[:, 1] * R[k, 1]
         out[:, k] += v[:, 2] * R[k, 2]
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _world_dirs_f32(dirs_cam: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """(N, 3) float32 ``R d`` of (N, 3) float64 rows, summed in float64 and rounded once."""
+    out = np.empty(dirs_cam.shape, dtype=np.float32)
+    for i in range(dirs_cam.shape[0]):
+        x, y, z = dirs_cam[i, 0], dirs_cam[i, 1], dirs_cam[i, 2]
+        for k in range(3):
+            out[i, k] = np.float32(x * R[k, 0] + y * R[k, 1] + z * R[k, 2])
+    return out
+
+
+_RAYS_PER_THREAD = 1 << 14       # fewer rays than this per thread: one call costs less than the hand-off
+
+
+def _ray_blocks(n: int) -> list[slice]:
+    """Contiguous blocks of ``n`` rays, one per thread."""
+    threads = thread_count(n, _RAYS_PER_THREAD)
+    edges = np.linspace(0, n, threads + 1).astype(int)
+    return [slice(a, b) for a, b in zip(edges[:-1], edges[1:])]
+
+
+def _check_pose(T_world_cam: Any) -> np.ndarray:
+    T = np.asarray(T_world_cam, dtype=np.float64)
+    if T.shape != (4, 4) or not np.isfinite(T).all():
+        raise ValueError(f"T_world_cam: must be a finite (4, 4) matrix, got shape {T.shape}")
+    return T
 
 
 class DepthCaster:
@@ -89,9 +129,11 @@ class DepthCaster:
     Triangles are two-sided (a ray hits a triangle from either side), like pyrender with
     back-face culling off. Degenerate (zero-area) triangles are never hit.
 
-    The ``trimesh`` back end is slow where rays cross large boxes (inside a room it tests every ray
-    against nearly every triangle: ~60 rays/s on 45k triangles); it exists for machines without
-    embreex and for small images. ``embree`` casts a VGA frame in ~40 ms.
+    Whole frames of a pinhole camera (:meth:`cast`, :meth:`cast_with_faces`) are scan-converted
+    (:mod:`pipeline.compare.scan`) whatever the back end; the back end casts every other ray
+    (:meth:`cast_dirs`, :meth:`cast_uv`, frames of a camera with lens distortion). The ``trimesh``
+    back end is slow where rays cross large boxes (inside a room it tests every ray against nearly
+    every triangle: ~60 rays/s on 45k triangles); it exists for machines without embreex.
     """
 
     def __init__(self, mesh: trimesh.Trimesh, intrinsics: Intrinsics, backend: str = "auto"):
@@ -120,6 +162,10 @@ class DepthCaster:
         self._dirs_cam, self._dirs_valid = _castable(pixel_rays(intrinsics))
         self._dirs_cam.setflags(write=False)
         self._dirs_valid.setflags(write=False)
+        self._scan = None
+        if scan_layout(self._dirs_cam, intrinsics.width, intrinsics.height) is not None:
+            self._scan = FrameScan(mesh.vertices, mesh.faces, self._normals, self._offsets, self._dirs_cam,
+                                   intrinsics.width, intrinsics.height)
 
         if backend == "embree":
             from embreex import rtcore_scene
@@ -131,6 +177,8 @@ class DepthCaster:
             TriangleMesh(scene=self._embree,
                          vertices=(np.asarray(mesh.vertices, dtype=np.float64) - self._origin).astype(np.float32),
                          indices=np.asarray(mesh.faces, dtype=np.int32))
+            # The first cast commits the scene; done here so that threads never race to commit it.
+            self._embree.run(np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32))
         else:
             from trimesh.ray.ray_triangle import RayMeshIntersector
 
@@ -149,11 +197,24 @@ class DepthCaster:
         return self._normals
 
     # ------------------------------------------------------------------------------------------ casting
-    def _first_triangle(self, origin_world: np.ndarray, dirs_world: np.ndarray) -> np.ndarray:
-        """(N,) int64 index of the first triangle each ray hits, -1 for a miss."""
+    def _first_triangle(self, origin_world: np.ndarray, R: np.ndarray, dirs_cam: np.ndarray) -> np.ndarray:
+        """(N,) int64 index of the first triangle each ray ``o + s R d`` hits, -1 for a miss."""
         if self.backend == "embree":
-            origins = np.broadcast_to((origin_world - self._origin).astype(np.float32), dirs_world.shape)
-            return self._embree.run(np.ascontiguousarray(origins), dirs_world.astype(np.float32)).astype(np.int64)
+            dirs = _world_dirs_f32(dirs_cam, R)
+            origins = np.empty_like(dirs)
+            origins[:] = (origin_world - self._origin).astype(np.float32)
+            blocks = _ray_blocks(len(dirs))
+            if len(blocks) == 1:
+                return self._embree.run(origins, dirs).astype(np.int64)
+            out = np.empty(len(dirs), dtype=np.int64)
+
+            def run(block: slice) -> None:
+                out[block] = self._embree.run(origins[block], dirs[block])
+
+            for _ in thread_pool().map(run, blocks):
+                pass
+            return out
+        dirs_world = _rotate_rows(dirs_cam, R)
         # trimesh's pure intersector pairs every ray with every triangle whose box meets the ray's
         # box: inside a room that is all of them, ~140 bytes each. Chunks keep that under ~300 MB.
         chunk = max(1, int(2e6 // self.n_triangles))
@@ -180,14 +241,12 @@ class DepthCaster:
         face : (N,) int64
             Index of the triangle hit (into ``mesh.faces``), -1 for a miss.
         """
-        T = np.asarray(T_world_cam, dtype=np.float64)
-        if T.shape != (4, 4) or not np.isfinite(T).all():
-            raise ValueError(f"T_world_cam: must be a finite (4, 4) matrix, got shape {T.shape}")
+        T = _check_pose(T_world_cam)
         dirs_cam = np.asarray(dirs_cam, dtype=np.float64)
         if dirs_cam.ndim != 2 or dirs_cam.shape[1] != 3:
             raise ValueError(f"dirs_cam: must have shape (N, 3), got shape {dirs_cam.shape}")
         R, origin = T[:3, :3], T[:3, 3]
-        face = self._first_triangle(origin, _rotate_rows(dirs_cam, R))
+        face = self._first_triangle(origin, np.ascontiguousarray(R), np.ascontiguousarray(dirs_cam))
         z = np.zeros(len(dirs_cam))
         hit = np.flatnonzero(face >= 0)
         if hit.size:
@@ -247,9 +306,13 @@ class DepthCaster:
     def cast_with_faces(self, T_world_cam: Any) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`cast` plus the triangle seen at each pixel: ``(depth (H, W) float64, face (H, W) int64)``,
         face -1 where nothing is hit."""
-        z, face = self.cast_dirs(T_world_cam, self._dirs_cam)
-        z[~self._dirs_valid] = 0.0
-        face[~self._dirs_valid] = -1
+        if self._scan is not None:
+            T = _check_pose(T_world_cam)
+            z, face = self._scan.cast(T[:3, :3], T[:3, 3])
+        else:
+            z, face = self.cast_dirs(T_world_cam, self._dirs_cam)
+            z[~self._dirs_valid] = 0.0
+            face[~self._dirs_valid] = -1
         shape = (self.intrinsics.height, self.intrinsics.width)
         return z.reshape(shape), face.reshape(shape)
 
