@@ -165,8 +165,8 @@ def _row_range(ax, ay, az, bx, by, bz, cx, cy, cz, y0, inv_dy, h, x_lo, x_hi):
     if max(xa, xb, xc) < x_lo or min(xa, xb, xc) > x_hi:
         return 0, -1
     ya, yb, yc = ay * wa, by * wb, cy * wc
-    lo = math.ceil((min(ya, yb, yc) - y0) * inv_dy - _SPAN_MARGIN_PX)
-    hi = math.floor((max(ya, yb, yc) - y0) * inv_dy + _SPAN_MARGIN_PX)
+    lo = np.ceil((min(ya, yb, yc) - y0) * inv_dy - _SPAN_MARGIN_PX)
+    hi = np.floor((max(ya, yb, yc) - y0) * inv_dy + _SPAN_MARGIN_PX)
     lo, hi = max(lo, 0.0), min(hi, h - 1.0)
     if not (lo <= hi):                             # also NaN; both finite after this test
         return 0, -1
@@ -225,8 +225,8 @@ def _scan_part(faces, p, n_cam, offset_cam, x_rows, y_row, x_first, inv_dx, part
                 if not xl <= xr:
                     continue
                 x0, k = x_first[v], inv_dx[v]
-                ul = max(0.0, math.ceil((xl - x0) * k - _SPAN_MARGIN_PX))
-                ur = min(width - 1.0, math.floor((xr - x0) * k + _SPAN_MARGIN_PX))
+                ul = max(0.0, np.ceil((xl - x0) * k - _SPAN_MARGIN_PX))
+                ur = min(width - 1.0, np.floor((xr - x0) * k + _SPAN_MARGIN_PX))
                 if not ul <= ur:                   # both finite after this test
                     continue
                 ny_y = ny * y
