@@ -459,6 +459,15 @@ def test_embree_and_trimesh_backends_agree_with_trimesh_hit_locations():
     both = (z_e.ravel() > 0) & (z_ref > 0)
     assert np.allclose(z_e.ravel()[both], z_ref[both], atol=1e-9)
     assert np.array_equal(z_e > 0, z_t > 0) or ((z_e > 0) != (z_t > 0)).sum() <= 2
+    # Whole frames are scan-converted whatever the back end: the back ends' own rays, checked the same way.
+    rays = pixel_rays(SMALL)
+    z_e_rays = DepthCaster(mesh, SMALL, "embree").cast_dirs(T, rays)[0]
+    z_t_rays = DepthCaster(mesh, SMALL, "trimesh").cast_dirs(T, rays)[0]
+    for z_rays in (z_e_rays, z_t_rays):
+        assert ((z_rays > 0) == (z_ref > 0)).mean() > 0.998
+        both = (z_rays > 0) & (z_ref > 0)
+        assert np.allclose(z_rays[both], z_ref[both], atol=1e-9)
+    assert ((z_e_rays > 0) != (z_t_rays > 0)).sum() <= 2
 
 
 def test_distorted_rays_reproject_onto_their_pixel_centres_with_opencv():
