@@ -36,6 +36,7 @@ from pipeline.compare.metrics import ShiftEstimate, combine_shift_estimates
 from pipeline.compare.options import CompareOptions, resolve_tolerances
 from pipeline.compare.raycast import DepthCaster
 from pipeline.compare.report import CompareReport, write_report
+from pipeline.compare.sampling import sample_surface
 from pipeline.compare.sensor_check import SensorCheck
 from pipeline.compare.summary import kind_summaries, summarize
 from pipeline.compare.verdict import CHECKS, SENSOR_CHECKS, Verdict, frame_checks, sequence_checks
@@ -169,7 +170,7 @@ def _sample_surface(mesh: trimesh.Trimesh, count: int, seed: int) -> np.ndarray:
     """(count, 3) float64 area-weighted surface samples (seeded)."""
     if count <= 0:
         return np.zeros((0, 3))
-    return trimesh.sample.sample_surface(mesh, int(count), seed=seed)[0]
+    return sample_surface(mesh, int(count), seed)       # trimesh.sample.sample_surface's points, faster
 
 
 def _load_scene_mesh(seq: Sequence, scene_path: Path | None) -> tuple[Path, trimesh.Trimesh]:

@@ -24,6 +24,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from pipeline.compare.figures import DepthStats, ErrorStats, PointsFigures, ShiftFigures, SilhouetteStats
+from pipeline.compare.kernels import shift_samples, splat_min
+from pipeline.compare.quantiles import median, percentile
 from pipeline.geometry.camera import Intrinsics, project
 from pipeline.geometry.transforms import invert_transform
 from pipeline.render.noise import depth_edges
@@ -61,7 +63,7 @@ def _stats_mm(values_m: np.ndarray) -> ErrorStats:
     """median / p99 / max of |values| in mm (None when empty) and the count."""
     if values_m.size == 0:
         return ErrorStats(count=0, median_mm=None, p99_mm=None, max_mm=None)
-    med, p99, mx = np.percentile(np.abs(values_m), [50, 99, 100]) * MM
+    med, p99, mx = percentile(np.abs(values_m), [50, 99, 100]) * MM
     return ErrorStats(count=int(values_m.size), median_mm=float(med), p99_mm=float(p99), max_mm=float(mx))
 
 
@@ -248,14 +250,14 @@ def depth_statistics(z_analytic: Any, z_rendered: Any, exclude: Any | None = Non
         b = np.broadcast_to(np.asarray(budget, dtype=np.float64), za.shape)[keep]
         excess = np.maximum(np.abs(dz) - b, 0.0)
         empty = excess.size == 0
-        med, p99 = (None, None) if empty else np.percentile(excess, [50, 99]) * MM
+        med, p99 = (None, None) if empty else percentile(excess, [50, 99]) * MM
         excess_figures = {"excess_median_mm": None if empty else float(med),
                           "excess_p99_mm": None if empty else float(p99),
                           "over_budget": int(np.count_nonzero(excess > 0)),
-                          "budget_p99_mm": None if empty else float(np.percentile(b, 99) * MM)}
+                          "budget_p99_mm": None if empty else float(percentile(b, [99])[0] * MM)}
     return DepthStats(count=stats.count, median_mm=stats.median_mm, p99_mm=stats.p99_mm, max_mm=stats.max_mm,
                       max_all_mm=float(np.abs(zr[both] - za[both]).max() * MM) if both.any() else None,
-                      ratio_median=float(np.median(zr[keep] / za[keep])) if keep.any() else None,
+                      ratio_median=median(zr[keep] / za[keep]) if keep.any() else None,
                       **excess_figures)
 
 
@@ -395,35 +397,13 @@ def estimate_image_shift(z_analytic: Any, z_rendered: Any, exclude: Any | None =
     if h < 3 or w < 3:
         return _solve_shift(np.zeros((2, 2)), np.zeros(2), 0.0, 0, max_stderr_px)
 
-    def inv(z: np.ndarray) -> np.ndarray:
-        out = np.full(z.shape, np.nan)
-        np.divide(1.0, z, out=out, where=z > 0)
-        return out
-
-    # Centres on a `stride` grid (every pixel's neighbours still at +-1): fewer pixels, same model.
-    rows, cols = slice(1, h - 1, stride), slice(1, w - 1, stride)
-    rows_m, rows_p = slice(0, h - 2, stride), slice(2, h, stride)
-    cols_m, cols_p = slice(0, w - 2, stride), slice(2, w, stride)
-    wa = inv(za)
-    c = wa[rows, cols]
-    left, right, up, down = wa[rows, cols_m], wa[rows, cols_p], wa[rows_m, cols], wa[rows_p, cols]
-    gx = 0.5 * (right - left)
-    gy = 0.5 * (down - up)
-    tol = smooth_rel * c
-    with np.errstate(invalid="ignore"):
-        smooth = (np.abs(right - c) <= tol) & (np.abs(c - left) <= tol) \
-            & (np.abs(down - c) <= tol) & (np.abs(c - up) <= tol)
-        # Second differences small next to first ones: not across a crease.
-        smooth &= np.abs(right - 2 * c + left) <= 0.5 * np.abs(gx) + 1e-3 * tol
-        smooth &= np.abs(down - 2 * c + up) <= 0.5 * np.abs(gy) + 1e-3 * tol
-        r = inv(zr[rows, cols]) - c
-        use = smooth & np.isfinite(r)
-        if exclude is not None:
-            use &= ~np.asarray(exclude, dtype=bool)[rows, cols]
-        # Pixels whose two images show different surfaces are not explained by a shift of <= ~2 px:
-        # |r| above 2 |grad w| (+ 0.1 % of w for the PNG rounding) marks them before the fit.
-        use &= np.abs(r) <= 2.0 * (np.abs(gx) + np.abs(gy)) + 1e-3 * c
-    ju, jv, res = gx[use], gy[use], r[use]
+    # One pass (pipeline.compare.kernels.shift_samples): on a `stride` grid of centres (every
+    # pixel's neighbours still at +-1), where both images and the analytic neighbours see a smooth
+    # surface (second differences small next to first ones: not across a crease), and where the two
+    # images do not show different surfaces (|r| above 2 |grad w| + 0.1 % of w, the PNG rounding, is
+    # not explained by a shift of <= ~2 px).
+    excl = np.zeros(za.shape, dtype=bool) if exclude is None else np.asarray(exclude, dtype=bool)
+    ju, jv, res = shift_samples(za, zr, excl, stride, float(smooth_rel))
 
     def fit(k: np.ndarray | slice) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         # Normal equations of the 2-parameter least squares (J^T J s = J^T r), summed directly.
@@ -442,7 +422,7 @@ def estimate_image_shift(z_analytic: Any, z_rendered: Any, exclude: Any | None =
         s, _, _ = fit(keep)
         e = np.abs(res - ju * s[0] - jv * s[1])
         # Robust sigma about zero (the model has no offset); the floor only matters for noise-free images.
-        sigma = 1.4826 * np.median(e[keep])
+        sigma = 1.4826 * median(e[keep])
         keep = e <= 4.0 * max(sigma, 1e-12)
     n = int(res[keep].size)
     if n >= 3:
@@ -629,7 +609,7 @@ def points_check(points_world: Any, T_world_cam: Any, intrinsics: Intrinsics, z_
     excess = None
     if budget is not None and visible.any():
         ex = np.maximum(np.abs(diff[visible]) - b[visible], 0.0)
-        excess = float(np.percentile(ex, 99) * MM)
+        excess = float(percentile(ex, [99])[0] * MM)
     figures = PointsFigures(
         in_image=int(len(z)), seen_count=n_seen, n_visible=int(visible.sum()), n_occluded=int(occluded.sum()),
         n_in_front=int(in_front.sum()), recall=float(visible.sum() / n_seen) if n_seen else None,
@@ -658,11 +638,5 @@ def splat_depth(uv: Any, z: Any, width: int, height: int) -> np.ndarray:
     z = np.asarray(z, dtype=np.float64)
     if uv.ndim != 2 or uv.shape[1] != 2 or z.shape != (len(uv),):
         raise ValueError(f"uv, z: must be (N, 2) and (N,), got {uv.shape} and {z.shape}")
-    img = np.full(height * width, np.inf)
-    with np.errstate(invalid="ignore"):
-        j = np.rint(uv[:, 0])
-        i = np.rint(uv[:, 1])
-        ok = np.isfinite(z) & (z > 0) & (j >= 0) & (j < width) & (i >= 0) & (i < height)
-    np.minimum.at(img, i[ok].astype(np.int64) * width + j[ok].astype(np.int64), z[ok])
-    img[~np.isfinite(img)] = 0.0
+    img = splat_min(np.ascontiguousarray(uv[:, 0]), np.ascontiguousarray(uv[:, 1]), z, int(width), int(height))
     return img.reshape(height, width)

@@ -42,6 +42,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from pipeline.compare.figures import MeasuredDepthStats
+from pipeline.compare.quantiles import median, percentile
 from pipeline.geometry.camera import Intrinsics, project_points_cam
 from pipeline.geometry.transforms import invert_transform
 from pipeline.render.noise import depth_edges
@@ -279,16 +280,16 @@ def measured_depth_statistics(z_measured: Any, z_analytic: Any, budget: np.ndarr
     dz = zm[use] - za[use]
     values: dict[str, float] = {}
     if dz.size:
-        values["median_mm"], values["p99_mm"] = (float(x) for x in np.percentile(np.abs(dz), [50, 99]) * MM)
+        values["median_mm"], values["p99_mm"] = (float(x) for x in percentile(np.abs(dz), [50, 99]) * MM)
         if sigma is None:
             excess = np.maximum(np.abs(dz) - budget[use], 0.0)
             values["excess_median_mm"], values["excess_p99_mm"] = (
-                float(x) for x in np.percentile(excess, [50, 99]) * MM)
+                float(x) for x in percentile(excess, [50, 99]) * MM)
         else:
             r = dz / np.sqrt(sigma[use] ** 2 + budget[use] ** 2)
-            values["z_median"] = float(np.median(r))
-            values["z_p99"] = float(np.percentile(np.abs(r), 99))
-            values["sigma_median_mm"] = float(np.median(sigma[use]) * MM)
+            values["z_median"] = median(r)
+            values["z_p99"] = float(percentile(np.abs(r), [99])[0])
+            values["sigma_median_mm"] = float(median(sigma[use]) * MM)
     return MeasuredDepthStats(
         surface_pixels=n_a, holes=int(holes.sum()), holes_disoccluded=int(disoccluded.sum()),
         holes_band=int(in_band.sum()), holes_dropout=int(by_dropout.sum()), holes_splat=int(by_crack.sum()),
