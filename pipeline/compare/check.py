@@ -21,11 +21,14 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
+import numba
 import numpy as np
 import trimesh
 
@@ -39,6 +42,7 @@ from pipeline.compare.report import CompareReport, write_report
 from pipeline.compare.sampling import sample_surface
 from pipeline.compare.sensor_check import SensorCheck
 from pipeline.compare.summary import kind_summaries, summarize
+from pipeline.compare.threads import thread_count
 from pipeline.compare.verdict import CHECKS, SENSOR_CHECKS, Verdict, frame_checks, sequence_checks
 from pipeline.errors import CamloopError
 from pipeline.formats.sequence import Sequence
@@ -211,8 +215,7 @@ def _compare_frames(run: _Run, progress: bool) -> tuple[list[FrameMetrics], list
     raw_shifts: list[ShiftEstimate] = []
     kept: dict[int, FrameArrays] = {}
     bar = progress_bar(len(run.seq), "compare", progress)
-    for i in range(len(run.seq)):
-        metrics, shift, raw_shift, arrays = _compare_one(run, i)
+    for i, (metrics, shift, raw_shift, arrays) in enumerate(_each_frame(run)):
         frames.append(metrics)
         shifts.append(shift)
         if raw_shift is not None:
@@ -222,6 +225,22 @@ def _compare_frames(run: _Run, progress: bool) -> tuple[list[FrameMetrics], list
         bar.update(1)
     bar.close()
     return frames, shifts, raw_shifts, kept
+
+
+def _each_frame(run: _Run) -> Iterator[tuple[FrameMetrics, ShiftEstimate, ShiftEstimate | None, FrameArrays | None]]:
+    """:func:`_compare_one` of every frame, in order. Frames are independent: one per worker thread
+    (``numba.get_num_threads()`` of them), each casting single-threaded (numba's thread count is
+    per thread); the kernels and numpy release the GIL."""
+    workers = thread_count(len(run.seq), 2)
+    if workers == 1:
+        yield from (_compare_one(run, i) for i in range(len(run.seq)))
+        return
+    pool = ThreadPoolExecutor(workers, thread_name_prefix="camloop-frame", initializer=numba.set_num_threads,
+                              initargs=(1,))
+    try:
+        yield from pool.map(partial(_compare_one, run), range(len(run.seq)))
+    finally:                                  # a bad frame stops the rest
+        pool.shutdown(cancel_futures=True)
 
 
 def _compare_one(run: _Run, i: int) -> tuple[FrameMetrics, ShiftEstimate, ShiftEstimate | None,

@@ -1,15 +1,15 @@
 """Compiled single passes behind the per-frame figures of :mod:`pipeline.compare.metrics`.
 
 Each kernel does what a chain of whole-image numpy expressions did, in one pass over the pixels and
-with the same float64 operations in the same order (so the figures do not change): the samples of
-the displacement fit, the z-buffered splat.
+with the same float64 operations in the same order (so the figures do not change): the pixels both
+images see, the samples of the displacement fit, the z-buffered splat.
 """
 from __future__ import annotations
 
 import numba
 import numpy as np
 
-__all__ = ["shift_samples", "splat_min"]
+__all__ = ["depth_pairs", "shift_samples", "splat_min"]
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -81,3 +81,40 @@ def splat_min(u, v, z, width, height):
         if not np.isfinite(img[q]):
             img[q] = 0.0
     return img
+
+
+@numba.njit(cache=True, nogil=True)
+def depth_pairs(za, zr, exclude, budget):
+    """The pixels of :func:`pipeline.compare.metrics.depth_statistics`, row-major.
+
+    Parameters
+    ----------
+    za, zr : (H, W) float64
+        Analytic and rendered depth, 0 = no surface.
+    exclude : (H, W) bool
+    budget : (H, W) float64
+
+    Returns
+    -------
+    dz, b, ratio : (K,) float64
+        ``zr - za``, the budget and ``zr / za`` where both see a surface and the pixel is not excluded.
+    max_all : float
+        Largest ``|zr - za|`` where both see a surface (excluded or not); -1 when there is none.
+    """
+    h, w = za.shape
+    n = 0
+    for i in range(h):
+        for j in range(w):
+            n += np.int64(za[i, j] > 0) * np.int64(zr[i, j] > 0) * np.int64(not exclude[i, j])
+    dz, b, ratio = np.empty(n), np.empty(n), np.empty(n)
+    k = 0
+    max_all = -1.0
+    for i in range(h):
+        for j in range(w):
+            a, r = za[i, j], zr[i, j]
+            if a > 0 and r > 0:
+                max_all = max(max_all, abs(r - a))
+                if not exclude[i, j]:
+                    dz[k], b[k], ratio[k] = r - a, budget[i, j], r / a
+                    k += 1
+    return dz, b, ratio, max_all

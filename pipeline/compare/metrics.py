@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from pipeline.compare.figures import DepthStats, ErrorStats, PointsFigures, ShiftFigures, SilhouetteStats
-from pipeline.compare.kernels import shift_samples, splat_min
+from pipeline.compare.kernels import depth_pairs, shift_samples, splat_min
 from pipeline.compare.quantiles import median, percentile
 from pipeline.geometry.camera import Intrinsics, project
 from pipeline.geometry.transforms import invert_transform
@@ -241,13 +241,12 @@ def depth_statistics(z_analytic: Any, z_rendered: Any, exclude: Any | None = Non
         (pixels beyond it) and ``budget_p99_mm`` (None without a budget).
     """
     za, zr = _check_pair(z_analytic, z_rendered)
-    both = (za > 0) & (zr > 0)
-    keep = both if exclude is None else both & ~np.asarray(exclude, dtype=bool)
-    dz = zr[keep] - za[keep]
+    excl = np.zeros(za.shape, dtype=bool) if exclude is None else np.asarray(exclude, dtype=bool)
+    b_all = np.broadcast_to(np.asarray(0.0 if budget is None else budget, dtype=np.float64), za.shape)
+    dz, b, ratio, max_all = depth_pairs(za, zr, excl, b_all)          # one pass over the pixels
     stats = _stats_mm(dz)
     excess_figures: dict[str, Any] = {}
     if budget is not None:
-        b = np.broadcast_to(np.asarray(budget, dtype=np.float64), za.shape)[keep]
         excess = np.maximum(np.abs(dz) - b, 0.0)
         empty = excess.size == 0
         med, p99 = (None, None) if empty else percentile(excess, [50, 99]) * MM
@@ -256,8 +255,8 @@ def depth_statistics(z_analytic: Any, z_rendered: Any, exclude: Any | None = Non
                           "over_budget": int(np.count_nonzero(excess > 0)),
                           "budget_p99_mm": None if empty else float(percentile(b, [99])[0] * MM)}
     return DepthStats(count=stats.count, median_mm=stats.median_mm, p99_mm=stats.p99_mm, max_mm=stats.max_mm,
-                      max_all_mm=float(np.abs(zr[both] - za[both]).max() * MM) if both.any() else None,
-                      ratio_median=median(zr[keep] / za[keep]) if keep.any() else None,
+                      max_all_mm=float(max_all * MM) if max_all >= 0 else None,
+                      ratio_median=median(ratio) if ratio.size else None,
                       **excess_figures)
 
 

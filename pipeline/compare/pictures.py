@@ -43,9 +43,13 @@ def _figure(width_in: float, height_in: float):
 
 
 def _png_bytes(fig) -> bytes:
+    """The figure as PNG: the bytes ``fig.savefig(buf, format="png")`` writes, from one draw (savefig runs
+    the constrained layout in a draw of its own first); no metadata, so the same figures give the same bytes."""
+    from matplotlib.image import imsave
+
+    fig.canvas.draw()
     buf = io.BytesIO()
-    # No metadata: the same figures give the same bytes.
-    fig.savefig(buf, format="png", metadata={"Software": None})
+    imsave(buf, fig.canvas.buffer_rgba(), format="png", origin="upper", dpi=fig.dpi, metadata={"Software": None})
     return buf.getvalue()
 
 

@@ -81,9 +81,13 @@ def _unique_ranks(a: np.ndarray, ranks: np.ndarray) -> tuple[np.ndarray, np.ndar
     out = np.empty(ks.size)
     i = 0
     while i < ks.size:
+        if ks[i] in (0, n - 1):                  # the extremes need no bracket
+            out[i] = a.min() if ks[i] == 0 else a.max()
+            i += 1
+            continue
         # Ranks close together share one band (e.g. the two neighbours of a virtual index).
         j = i
-        while j + 1 < ks.size and ks[j + 1] - ks[i] <= n // m + 1:
+        while j + 1 < ks.size and ks[j + 1] - ks[i] <= n // m + 1 and ks[j + 1] != n - 1:
             j += 1
         p = (ks[i] + ks[j]) / 2 / (n - 1)
         spread = _BRACKET * math.sqrt(m * p * (1 - p)) + 2.0 + (ks[j] - ks[i]) / (n - 1) * (m - 1)
@@ -93,8 +97,10 @@ def _unique_ranks(a: np.ndarray, ranks: np.ndarray) -> tuple[np.ndarray, np.ndar
         below, count = _bracket_counts(a, lo, hi)
         if not (below <= ks[i] and ks[j] < below + count):
             band, below = a, 0                   # the sample missed: select in everything (exact, slower)
-        elif lo == hi:
-            band = np.full(count, lo)
+        elif lo == hi:                           # every value of the band is lo (ties, e.g. zeros)
+            out[i:j + 1] = lo
+            i = j + 1
+            continue
         else:
             band = _bracket_values(a, lo, hi, count)
         # numpy's partition (numba's is several times slower) for the ranks within the band.
