@@ -89,10 +89,21 @@ class FrameScan:
         if layout is None:
             raise ValueError("dirs_cam: not a pinhole camera's pixel table (see scan_layout)")
         self._y_row, self._x_first, self._inv_dx = layout
-        self._vertices = np.ascontiguousarray(vertices, dtype=np.float64)
-        self._faces = np.ascontiguousarray(faces, dtype=np.int64)
-        self._normals = np.ascontiguousarray(normals, dtype=np.float64)
-        self._offsets = np.ascontiguousarray(offsets, dtype=np.float64)
+        vertices = np.asarray(vertices, dtype=np.float64)
+        faces = np.asarray(faces, dtype=np.int64)
+        # Triangles in a space-filling-curve order, their vertices numbered in the order they first
+        # appear: consecutive triangles read neighbouring vertices and land near each other on the
+        # image, so the vertex table and the depth buffer stay in cache. The buffers keep the mesh's own
+        # face indices (ties go to the lower one), so the order changes nothing but the speed.
+        self._order = _spatial_order(vertices[faces].mean(axis=1))
+        used, first = np.unique(faces[self._order].ravel(), return_index=True)
+        renumber = np.empty(len(vertices), dtype=np.int64)
+        renumber[used[np.argsort(first, kind="stable")]] = np.arange(len(used))
+        self._vertices = np.ascontiguousarray(vertices[used[np.argsort(first, kind="stable")]])
+        self._faces = np.ascontiguousarray(renumber[faces[self._order]])
+        self._normals = np.ascontiguousarray(np.asarray(normals, dtype=np.float64)[self._order])
+        self._offsets = np.ascontiguousarray(np.asarray(offsets, dtype=np.float64)[self._order])
+        self._spare: list[tuple[np.ndarray, np.ndarray]] = []      # (z, face) buffers of the other threads
         x = np.asarray(dirs_cam, dtype=np.float64)[:, 0].reshape(height, width)
         self._x_rows = np.ascontiguousarray(x[:1] if (x == x[:1]).all() else x)
         self.width, self.height = int(width), int(height)
@@ -112,19 +123,39 @@ class FrameScan:
         n_cam, offset_cam = _plane_coefficients(self._normals, self._offsets, R, origin)
         p_cam = _vertices_cam(self._vertices, R, origin)
         parts = max(1, min(numba.get_num_threads(), len(self._faces) // _FACES_PER_THREAD))
-        z_buf = np.full((parts, self.height * self.width), np.inf)
-        face_buf = np.full((parts, self.height * self.width), -1, dtype=np.int64)
+        n = self.height * self.width
+        # Part 0 scans into the arrays returned; the others into spare buffers kept between calls
+        # (fresh multi-megabyte arrays cost a page fault per 4 kB on every frame).
+        z, face = np.empty(n), np.empty(n, dtype=np.int64)
+        spares = [self._spare.pop() if self._spare else (np.empty(n), np.empty(n, dtype=np.int64))
+                  for _ in range(parts - 1)]
+        buffers = [(z, face)] + spares
 
         def part(k: int) -> None:
-            _scan_part(self._faces, p_cam, n_cam, offset_cam, self._x_rows, self._y_row, self._x_first,
-                       self._inv_dx, k, parts, z_buf[k], face_buf[k])
+            _scan_part(self._faces, self._order, p_cam, n_cam, offset_cam, self._x_rows, self._y_row,
+                       self._x_first, self._inv_dx, k, parts, buffers[k][0], buffers[k][1])
 
         if parts == 1:
             part(0)
         else:            # threads that wait without spinning: the kernel releases the GIL
             for _ in thread_pool().map(part, range(parts)):
                 pass
-        return _merge(z_buf, face_buf)
+        for z_k, face_k in spares:
+            _merge_into(z, face, z_k, face_k)
+            self._spare.append((z_k, face_k))
+        _misses_to_zero(z)
+        return z, face
+
+
+def _spatial_order(centroids: np.ndarray) -> np.ndarray:
+    """(F,) int64 order of (F, 3) points along a Morton (Z-order) curve over their bounding box."""
+    lo, hi = centroids.min(axis=0), centroids.max(axis=0)
+    cells = np.clip(((centroids - lo) / np.maximum(hi - lo, 1e-300) * 1023).astype(np.int64), 0, 1023)
+    code = np.zeros(len(centroids), dtype=np.int64)
+    for bit in range(10):
+        for axis in range(3):
+            code |= ((cells[:, axis] >> bit) & 1) << (3 * bit + axis)
+    return np.argsort(code, kind="stable")
 
 
 @numba.njit(cache=True, nogil=True)
@@ -154,32 +185,59 @@ def _vertices_cam(vertices, R, origin):
 
 
 @numba.njit(cache=True, nogil=True, inline="always", error_model="numpy")
-def _row_range(ax, ay, az, bx, by, bz, cx, cy, cz, y0, inv_dy, h, x_lo, x_hi):
-    """Rows ``[lo, hi]`` whose ``y`` may meet the triangle: those of the projected bounding box when all
-    three vertices are in front of the camera (none when it misses ``x_lo <= x <= x_hi``), every row
-    when the triangle crosses the camera plane. Row ``v`` has ``y = y0 + v / inv_dy`` (a pinhole camera)."""
+def _box(ax, ay, az, bx, by, bz, cx, cy, cz, y0, inv_dy, h, x_lo, x_hi, x0, inv_dx, w):
+    """Rows ``[lo, hi]`` and columns ``[cl, cr]`` that may meet the triangle: those of the projected
+    bounding box when all three vertices are in front of the camera (none when it misses
+    ``x_lo <= x <= x_hi``), every row and column when it crosses the camera plane. Row ``v`` has
+    ``y = y0 + v / inv_dy`` (a pinhole camera); column ``u`` has ``x = x0 + u / inv_dx`` in every row,
+    or ``inv_dx = 0`` when the columns differ between rows (skew): then every column."""
     if not (az > 0 and bz > 0 and cz > 0):
-        return 0, h - 1
+        return 0, h - 1, 0, w - 1
     wa, wb, wc = 1.0 / az, 1.0 / bz, 1.0 / cz      # the margins cover the rounding of w x for x / z
     xa, xb, xc = ax * wa, bx * wb, cx * wc
     if max(xa, xb, xc) < x_lo or min(xa, xb, xc) > x_hi:
-        return 0, -1
+        return 0, -1, 0, -1
+    cl, cr = 0.0, w - 1.0
+    if inv_dx > 0:                                 # a sliver between two columns holds no pixel centre
+        cl = max(np.ceil((min(xa, xb, xc) - x0) * inv_dx - _SPAN_MARGIN_PX), 0.0)
+        cr = min(np.floor((max(xa, xb, xc) - x0) * inv_dx + _SPAN_MARGIN_PX), w - 1.0)
+        if not cl <= cr:
+            return 0, -1, 0, -1
     ya, yb, yc = ay * wa, by * wb, cy * wc
     lo = np.ceil((min(ya, yb, yc) - y0) * inv_dy - _SPAN_MARGIN_PX)
     hi = np.floor((max(ya, yb, yc) - y0) * inv_dy + _SPAN_MARGIN_PX)
     lo, hi = max(lo, 0.0), min(hi, h - 1.0)
     if not (lo <= hi):                             # also NaN; both finite after this test
-        return 0, -1
-    return int(lo), int(hi)
+        return 0, -1, 0, -1
+    return int(lo), int(hi), int(cl), int(cr)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _scan_pixels(v, ul, ur, a0, a1, a2, r0, r1, r2, nx, ny_y, nz, off, fid, x_rows, x_stride, width, zb, fb):
+    """Pixels ``ul..ur`` of row ``v``: the exact edge test (``a_i x + r_i >= 0``), then the depth
+    (DepthCaster.plane_depth's operations: ``(nx x + ny y) + nz z`` with ``z = 1``) into the buffer."""
+    xrow = v * x_stride
+    base = v * width
+    for u in range(ul, ur + 1):
+        x = x_rows[xrow, u]
+        if a0 * x + r0 < 0 or a1 * x + r1 < 0 or a2 * x + r2 < 0:
+            continue
+        z = off / (nx * x + ny_y + nz * 1.0)
+        q = base + u
+        if z > 0 and z < math.inf and (z < zb[q] or (z == zb[q] and fid < fb[q])):
+            zb[q] = z
+            fb[q] = fid
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _scan_part(faces, p, n_cam, offset_cam, x_rows, y_row, x_first, inv_dx, part, parts, zb, fb):
-    """Blocks ``part, part + parts, ...`` of the triangles into one buffer (``zb`` (N,) float64 inf and
-    ``fb`` (N,) int64 where nothing is hit yet): the nearest hit per pixel, ties to the lower face.
+def _scan_part(faces, face_ids, p, n_cam, offset_cam, x_rows, y_row, x_first, inv_dx, part, parts, zb, fb):
+    """Blocks ``part, part + parts, ...`` of the triangles into one buffer, ``zb`` (N,) float64 and
+    ``fb`` (N,) int64 (filled here with inf and -1 first): the nearest hit per pixel, ties to the
+    lower face id.
 
-    ``p`` (V, 3) vertices in the camera frame; ``n_cam, offset_cam`` the planes
-    (:func:`_plane_coefficients`); ``x_rows`` is (H, W) or, when every row has the same ``x``, (1, W)."""
+    ``faces[k]`` is the triangle with id ``face_ids[k]``, its plane ``n_cam[k], offset_cam[k]``
+    (:func:`_plane_coefficients`); ``p`` (V, 3) the vertices in the camera frame; ``x_rows`` is (H, W)
+    or, when every row has the same ``x``, (1, W)."""
     h, width = y_row.shape[0], x_rows.shape[1]
     x_stride = 1 if x_rows.shape[0] > 1 else 0
     margin = _SPAN_MARGIN_PX / inv_dx.min()
@@ -187,6 +245,9 @@ def _scan_part(faces, p, n_cam, offset_cam, x_rows, y_row, x_first, inv_dx, part
     x_hi = (x_first + (width - 1) / inv_dx + margin).max()
     y0 = y_row[0]
     inv_dy = (h - 1) / (y_row[h - 1] - y0) if h > 1 else 0.0
+    col_k = inv_dx[0] if x_stride == 0 else 0.0   # one column grid for every row: boxes have columns
+    zb[:] = math.inf
+    fb[:] = -1
     n_faces = faces.shape[0]
     n_blocks = (n_faces + _FACE_BLOCK - 1) // _FACE_BLOCK
     for block in range(part, n_blocks, parts):
@@ -197,7 +258,8 @@ def _scan_part(faces, p, n_cam, offset_cam, x_rows, y_row, x_first, inv_dx, part
             cx, cy, cz = p[ic, 0], p[ic, 1], p[ic, 2]
             if az <= 0 and bz <= 0 and cz <= 0:
                 continue                       # wholly behind the camera
-            lo, hi = _row_range(ax, ay, az, bx, by, bz, cx, cy, cz, y0, inv_dy, h, x_lo, x_hi)
+            lo, hi, cl, cr = _box(ax, ay, az, bx, by, bz, cx, cy, cz, y0, inv_dy, h, x_lo, x_hi, x_first[0], col_k,
+                                  width)
             if lo > hi:
                 continue
             # Edge functions (P_a x P_b) . d etc., signed so that inside is >= 0.
@@ -210,6 +272,7 @@ def _scan_part(faces, p, n_cam, offset_cam, x_rows, y_row, x_first, inv_dx, part
             if vol < 0:
                 a0, b0, c0, a1, b1, c1, a2, b2, c2 = -a0, -b0, -c0, -a1, -b1, -c1, -a2, -b2, -c2
             nx, ny, nz, off = n_cam[f, 0], n_cam[f, 1], n_cam[f, 2], offset_cam[f]
+            fid = face_ids[f]
             # Per row, edge i bounds x from the left where a_i > 0 and from the right where a_i < 0,
             # at x = -r_i / a_i; an edge with a_i = 0 excludes the row where r_i < 0.
             i0, i1, i2 = 1.0 / a0, 1.0 / a1, 1.0 / a2
@@ -225,38 +288,26 @@ def _scan_part(faces, p, n_cam, offset_cam, x_rows, y_row, x_first, inv_dx, part
                 if not xl <= xr:
                     continue
                 x0, k = x_first[v], inv_dx[v]
-                ul = max(0.0, np.ceil((xl - x0) * k - _SPAN_MARGIN_PX))
-                ur = min(width - 1.0, np.floor((xr - x0) * k + _SPAN_MARGIN_PX))
-                if not ul <= ur:                   # both finite after this test
-                    continue
-                ny_y = ny * y
-                xs = x_rows[v * x_stride]
-                base = v * width
-                for u in range(int(ul), int(ur) + 1):
-                    x = xs[u]
-                    if a0 * x + r0 < 0 or a1 * x + r1 < 0 or a2 * x + r2 < 0:
-                        continue
-                    # DepthCaster.plane_depth's operations: (nx x + ny y) + nz z with z = 1.
-                    z = off / (nx * x + ny_y + nz * 1.0)
-                    q = base + u
-                    if z > 0 and z < math.inf and (z < zb[q] or (z == zb[q] and f < fb[q])):
-                        zb[q] = z
-                        fb[q] = f
+                ul = max(cl, np.ceil((xl - x0) * k - _SPAN_MARGIN_PX))
+                ur = min(cr, np.floor((xr - x0) * k + _SPAN_MARGIN_PX))
+                if ul <= ur:                       # both finite after this test
+                    _scan_pixels(v, int(ul), int(ur), a0, a1, a2, r0, r1, r2, nx, ny * y, nz, off, fid, x_rows,
+                                 x_stride, width, zb, fb)
 
 
 @numba.njit(cache=True, nogil=True)
-def _merge(z_buf, face_buf):
-    """The nearest hit over the buffers (ties: lower face); (N,) z with 0 and (N,) face with -1 for misses."""
-    n = z_buf.shape[1]
-    z = np.zeros(n)
-    face = np.full(n, -1, dtype=np.int64)
-    for p in range(n):
-        best, best_face = math.inf, -1
-        for t in range(z_buf.shape[0]):
-            zt, ft = z_buf[t, p], face_buf[t, p]
-            if zt < best or (zt == best and ft >= 0 and ft < best_face):
-                best, best_face = zt, ft
-        if best_face >= 0:
-            z[p] = best
-            face[p] = best_face
-    return z, face
+def _merge_into(z, face, z_other, face_other):
+    """The nearer hit of two buffers into the first (ties: the lower face id)."""
+    for p in range(z.shape[0]):
+        zo, fo = z_other[p], face_other[p]
+        if zo < z[p] or (zo == z[p] and fo >= 0 and fo < face[p]):
+            z[p] = zo
+            face[p] = fo
+
+
+@numba.njit(cache=True, nogil=True)
+def _misses_to_zero(z):
+    """Depth 0 where nothing was hit (the buffer's inf); the face there is already -1."""
+    for p in range(z.shape[0]):
+        if z[p] == math.inf:
+            z[p] = 0.0
