@@ -28,6 +28,7 @@ rays that graze an edge to within ~1e-7 of the scene size.
 """
 from __future__ import annotations
 
+import threading
 from typing import Any
 
 import numba
@@ -183,6 +184,7 @@ class DepthCaster:
             from trimesh.ray.ray_triangle import RayMeshIntersector
 
             self._intersector = RayMeshIntersector(trimesh.Trimesh(mesh.vertices, mesh.faces, process=False))
+            self._intersector_lock = threading.Lock()
 
     @property
     def dirs_cam(self) -> np.ndarray:
@@ -219,9 +221,11 @@ class DepthCaster:
         # box: inside a room that is all of them, ~140 bytes each. Chunks keep that under ~300 MB.
         chunk = max(1, int(2e6 // self.n_triangles))
         out = np.empty(len(dirs_world), dtype=np.int64)
-        for start in range(0, len(dirs_world), chunk):
-            d = dirs_world[start:start + chunk]
-            out[start:start + chunk] = self._intersector.intersects_first(np.broadcast_to(origin_world, d.shape), d)
+        with self._intersector_lock:         # its R-tree (libspatialindex) is not thread-safe
+            for start in range(0, len(dirs_world), chunk):
+                d = dirs_world[start:start + chunk]
+                out[start:start + chunk] = self._intersector.intersects_first(np.broadcast_to(origin_world, d.shape),
+                                                                              d)
         return out
 
     def cast_dirs(self, T_world_cam: Any, dirs_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
