@@ -5,9 +5,10 @@ default options) unless --sequence names one. Each round runs `python -m pipelin
 in a fresh process (imports, set-up, 60 frames, 3 frame pictures and the sequence picture, report
 files) and records its wall time, its CPU time (user + system, all threads) and the phases from
 report.json's timings_s. The best round is reported, with the load average, which says how much
-of the machine the run had.
+of the machine the run had. With --against OTHER_CHECKOUT the same command of that checkout (e.g.
+the code before a change) runs in alternate rounds, so both see the same machine.
 
-    benchmarks/run bench_compare.py [--rounds 3] [--sequence SEQ_DIR]
+    benchmarks/run bench_compare.py [--rounds 3] [--sequence SEQ_DIR] [--against OTHER_CHECKOUT]
 
 Target (issue 14): <= 5 s wall.
 """
@@ -26,8 +27,8 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 
 
-def _env() -> dict[str, str]:
-    return {**os.environ, "PYTHONPATH": str(REPO), "PYOPENGL_PLATFORM": "osmesa"}
+def _env(repo: Path = REPO) -> dict[str, str]:
+    return {**os.environ, "PYTHONPATH": str(repo), "PYOPENGL_PLATFORM": "osmesa"}
 
 
 def _render(out: Path) -> Path:
@@ -37,12 +38,13 @@ def _render(out: Path) -> Path:
     return seq
 
 
-def _compare_once(seq: Path, out: Path) -> dict[str, float]:
-    """One `camloop compare` in a child process: wall, CPU (user + sys of the child) and its phases."""
+def _compare_once(seq: Path, out: Path, repo: Path = REPO) -> dict[str, float]:
+    """One `camloop compare` of ``repo``'s code in a child process: wall, CPU (user + sys of the child)
+    and its phases."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-m", "pipeline", "compare", str(seq), "--out", str(out)],
-                          env=_env(), capture_output=True, text=True)
+                          env=_env(repo), capture_output=True, text=True, cwd=repo)
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode != 0:
@@ -56,19 +58,25 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--rounds", type=int, default=3, help="runs of the command (best of)")
     parser.add_argument("--sequence", type=Path, help="a rendered default sequence (else rendered here)")
+    parser.add_argument("--against", type=Path, help="another checkout of camloop, run in alternate rounds")
     args = parser.parse_args()
+    repos = {"this checkout": REPO} | ({f"against {args.against}": args.against.resolve()} if args.against else {})
+    runs: dict[str, list[dict[str, float]]] = {name: [] for name in repos}
     with tempfile.TemporaryDirectory(prefix="camloop-bench-compare-") as tmp:
         seq = args.sequence or _render(Path(tmp))
-        _compare_once(seq, Path(tmp) / "warm")            # numba's on-disk cache, the OS file cache
-        runs = []
+        for repo in repos.values():
+            _compare_once(seq, Path(tmp) / "warm", repo)     # numba's on-disk cache, the OS file cache
         for k in range(args.rounds):
-            runs.append(_compare_once(seq, Path(tmp) / f"out{k}"))
-            print(f"  round {k + 1}: {runs[-1]['wall']:.2f} s wall, {runs[-1]['cpu']:.2f} s CPU, "
-                  f"load average {os.getloadavg()[0]:.2f}")
-    best = min(runs, key=lambda r: r["wall"])
-    phases = ", ".join(f"{k} {best[k]:.2f}" for k in ("setup", "frames", "pictures") if k in best)
-    print(f"camloop compare, {seq.name} sequence: best {best['wall']:.2f} s wall ({best['cpu']:.2f} s CPU over "
-          f"{os.cpu_count()} cores); phases (s): {phases}; target <= 5 s")
+            for name, repo in repos.items():
+                r = _compare_once(seq, Path(tmp) / f"out{k}", repo)
+                runs[name].append(r)
+                print(f"  round {k + 1}, {name}: {r['wall']:.2f} s wall, {r['cpu']:.2f} s CPU, "
+                      f"load average {os.getloadavg()[0]:.2f}")
+    for name, rs in runs.items():
+        best = min(rs, key=lambda r: r["wall"])
+        phases = ", ".join(f"{k} {best[k]:.2f}" for k in ("setup", "frames", "pictures") if k in best)
+        print(f"camloop compare ({name}), {seq.name} sequence: best {best['wall']:.2f} s wall "
+              f"({best['cpu']:.2f} s CPU over {os.cpu_count()} cores); phases (s): {phases}; target <= 5 s")
 
 
 if __name__ == "__main__":
