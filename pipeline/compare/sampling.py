@@ -4,13 +4,16 @@ compare samples the scene twice (the projected points, and ~12 points per pixel 
 picture); trimesh's version builds several (count, 2, 3) temporaries and a searchsorted over random
 positions, which at millions of points costs seconds. :func:`sample_surface` draws the same random
 numbers from the same generator (``numpy.random.default_rng(seed)``: ``count`` face picks, then
-``count x 2`` edge lengths) and does the rest in one compiled pass with the same float64 operations.
+``count x 2`` edge lengths) and does the rest in one compiled pass with the same float64 operations
+(split over the threads).
 """
 from __future__ import annotations
 
 import numba
 import numpy as np
 import trimesh
+
+from pipeline.compare.threads import thread_count, thread_pool
 
 __all__ = ["sample_surface"]
 
@@ -26,16 +29,46 @@ def sample_surface(mesh: trimesh.Trimesh, count: int, seed: int) -> np.ndarray:
     rng = np.random.default_rng(seed)
     pick = rng.random(count) * weight_cum[-1]
     lengths = rng.random((count, 2))
-    return _samples(np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64),
-                    weight_cum, pick, lengths)
+    # Where each of len(faces) equal slices of [0, total) starts in weight_cum: a pick's face is then
+    # searched among the few faces of its slice (and its neighbours), not among all of them.
+    n_buckets = len(weight_cum)
+    bucket_start = np.searchsorted(weight_cum, np.arange(n_buckets + 1) * (weight_cum[-1] / n_buckets))
+    vertices = np.asarray(mesh.vertices, dtype=np.float64)
+    faces = np.asarray(mesh.faces, dtype=np.int64)
+    out = np.empty((count, 3))
+    edges = np.linspace(0, count, thread_count(count, 1 << 18) + 1).astype(int)
+    blocks = [slice(a, b) for a, b in zip(edges[:-1], edges[1:])]
+
+    def run(block: slice) -> None:
+        _samples(vertices, faces, weight_cum, bucket_start, pick[block], lengths[block], out[block])
+
+    for _ in thread_pool().map(run, blocks):
+        pass
+    return out
 
 
 @numba.njit(cache=True, nogil=True)
-def _samples(vertices, faces, weight_cum, pick, lengths):
-    out = np.empty((pick.shape[0], 3))
-    last = weight_cum.shape[0] - 1
+def _face_of(weight_cum, bucket_start, x):
+    """``numpy.searchsorted(weight_cum, x)`` (side "left", at most len - 1), searched in x's slice."""
+    n = weight_cum.shape[0]
+    b = int(x / weight_cum[n - 1] * n)
+    lo = bucket_start[max(min(b, n) - 1, 0)]
+    hi = min(bucket_start[min(b + 2, n)], n - 1)
+    if not ((lo == 0 or weight_cum[lo - 1] < x) and weight_cum[hi] >= x):
+        lo, hi = 0, n - 1                          # the slice was misjudged by rounding: search all
+    while lo < hi:                                 # first index with weight_cum[i] >= x
+        mid = (lo + hi) // 2
+        if weight_cum[mid] < x:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@numba.njit(cache=True, nogil=True)
+def _samples(vertices, faces, weight_cum, bucket_start, pick, lengths, out):
     for i in range(pick.shape[0]):
-        f = min(np.searchsorted(weight_cum, pick[i]), last)          # side="left", as trimesh
+        f = _face_of(weight_cum, bucket_start, pick[i])
         l0, l1 = lengths[i, 0], lengths[i, 1]
         if l0 + l1 > 1.0:
             l0, l1 = abs(l0 - 1.0), abs(l1 - 1.0)
@@ -43,4 +76,3 @@ def _samples(vertices, faces, weight_cum, pick, lengths):
         for k in range(3):
             o = vertices[a, k]
             out[i, k] = ((vertices[b, k] - o) * l0 + (vertices[c, k] - o) * l1) + o
-    return out
