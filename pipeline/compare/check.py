@@ -93,10 +93,11 @@ def compare_sequence(seq_dir: str | Path, options: CompareOptions | None = None,
     if not agrees and run.picture_set:
         worst = strict.worst.get("iou", next(iter(strict.worst.values()), None))
         if worst is not None and worst not in kept:    # the worst failing frame always gets a picture
-            kept[worst] = compare_frame(run.ctx, run.seq.T_world_cam[worst], run.load_strict(worst),
-                                        keep_arrays=True).arrays
-    pictures = [FramePicture(index=i, rgb=run.seq.load_rgb(i), metrics=frames[i], depth_scale=run.seq.depth_scale,
-                             arrays=kept[i]) for i in sorted(kept)]
+            kept[worst] = FramePicture(index=worst, rgb=run.seq.load_rgb(worst), metrics=frames[worst],
+                                       depth_scale=run.seq.depth_scale,
+                                       arrays=compare_frame(run.ctx, run.seq.T_world_cam[worst],
+                                                            run.load_strict(worst), keep_arrays=True).arrays)
+    pictures = [kept[i] for i in sorted(kept)]
     t_end = time.perf_counter()
 
     summary = summarize(frames, pooled, run.ctx.caster.backend, len(run.ctx.points_world), run.strict_kind,
@@ -208,12 +209,13 @@ def _picture_indices(n: int, pictures: int) -> list[int]:
 # --------------------------------------------------------------------------------------------- frames
 
 def _compare_frames(run: _Run, progress: bool) -> tuple[list[FrameMetrics], list[ShiftEstimate],
-                                                        list[ShiftEstimate], dict[int, FrameArrays]]:
-    """Every frame: its metrics, its displacement estimates (strict, raw) and the pictured frames' arrays."""
+                                                        list[ShiftEstimate], dict[int, FramePicture]]:
+    """Every frame: its metrics, its displacement estimates (strict, raw) and the pictured frames'
+    pictures, drawn here while the worker threads go on with the next frames."""
     frames: list[FrameMetrics] = []
     shifts: list[ShiftEstimate] = []
     raw_shifts: list[ShiftEstimate] = []
-    kept: dict[int, FrameArrays] = {}
+    kept: dict[int, FramePicture] = {}
     bar = progress_bar(len(run.seq), "compare", progress)
     for i, (metrics, shift, raw_shift, arrays) in enumerate(_each_frame(run)):
         frames.append(metrics)
@@ -221,10 +223,18 @@ def _compare_frames(run: _Run, progress: bool) -> tuple[list[FrameMetrics], list
         if raw_shift is not None:
             raw_shifts.append(raw_shift)
         if arrays is not None:
-            kept[i] = arrays
+            kept[i] = _drawn_picture(run, i, metrics, arrays)
         bar.update(1)
     bar.close()
     return frames, shifts, raw_shifts, kept
+
+
+def _drawn_picture(run: _Run, i: int, metrics: FrameMetrics, arrays: FrameArrays) -> FramePicture:
+    from pipeline.compare.pictures import frame_figure
+
+    pic = FramePicture(index=i, rgb=run.seq.load_rgb(i), metrics=metrics, depth_scale=run.seq.depth_scale,
+                       arrays=arrays)
+    return dataclasses.replace(pic, png=frame_figure(pic, run.ctx.tolerances))
 
 
 def _each_frame(run: _Run) -> Iterator[tuple[FrameMetrics, ShiftEstimate, ShiftEstimate | None, FrameArrays | None]]:

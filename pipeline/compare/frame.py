@@ -94,13 +94,15 @@ class FrameResult:
 
 @dataclass(frozen=True)
 class FramePicture:
-    """A pictured frame: its colour image (H, W, 3) uint8, figures and arrays."""
+    """A pictured frame: its colour image (H, W, 3) uint8, figures and arrays, and its picture (PNG
+    bytes) once drawn (None: not yet)."""
 
     index: int
     rgb: np.ndarray
     metrics: FrameMetrics
     depth_scale: float
     arrays: FrameArrays
+    png: bytes | None = None
 
 
 def compare_frame(ctx: FrameContext, T_world_cam: Any, z_rendered: Any, *,

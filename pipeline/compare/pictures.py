@@ -58,7 +58,7 @@ def _mm(x: float | None) -> str:
 
 
 def frame_figure(pic: FramePicture, tolerances: Tolerances) -> bytes:
-    """PNG bytes of one frame's four-panel picture.
+    """PNG bytes of one frame's four-panel picture (``pic.png`` when it is drawn already).
 
     Parameters
     ----------
@@ -67,6 +67,8 @@ def frame_figure(pic: FramePicture, tolerances: Tolerances) -> bytes:
     tolerances : Tolerances
         Thresholds drawn on the colour bars.
     """
+    if pic.png is not None:
+        return pic.png
     h, w = pic.arrays.z_analytic.shape
     m = pic.metrics
     fig = _figure(13.0, 13.0 * (h / w) * 0.98 + 0.9)
