@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.compare.figures import FrameMetrics, StrictFigures
+from pipeline.compare.kernels import splat_min_into
 from pipeline.compare.metrics import (
     PointsCheck,
     ShiftEstimate,
@@ -27,6 +28,8 @@ from pipeline.compare.options import Tolerances
 from pipeline.compare.raycast import DepthCaster
 from pipeline.geometry.camera import project
 from pipeline.geometry.transforms import invert_transform
+
+_SPLAT_BLOCK = 1 << 16       # splat points projected at a time (a multiple of project's own block)
 
 __all__ = ["FrameContext", "FrameArrays", "FrameResult", "FramePicture", "compare_frame", "back_facing",
            "png_depth_limit"]
@@ -156,19 +159,25 @@ def compare_frame(ctx: FrameContext, T_world_cam: Any, z_rendered: Any, *,
         back_face_pixels=int(back.sum()))
     arrays = None
     if keep_arrays:
-        splat_uv, splat_z = _splat_samples(ctx, T_world_cam, pts)
         h, w = z_a.shape
+        splat, splat_count = _splat(ctx, T_world_cam, pts, w, h)
         arrays = FrameArrays(z_analytic=z_a, z_rendered=z_r, edge=edge, excluded=excluded, points=pts,
-                             budget=budget, splat=splat_depth(splat_uv, splat_z, w, h), splat_points=int(len(splat_z)))
+                             budget=budget, splat=splat, splat_points=splat_count)
     return FrameResult(figures=figures, shift=shift, arrays=arrays)
 
 
-def _splat_samples(ctx: FrameContext, T_world_cam: Any, pts: PointsCheck) -> tuple[np.ndarray, np.ndarray]:
-    """(Q, 2) pixels and (Q,) depths of the splat picture's points."""
+def _splat(ctx: FrameContext, T_world_cam: Any, pts: PointsCheck, width: int, height: int) -> tuple[np.ndarray, int]:
+    """The splat picture's (H, W) depth and its number of points: the projected points, or
+    ``ctx.splat_points`` projected a block at a time (millions of points: no (Q, 2) temporaries)."""
     if ctx.splat_points is None:
-        return pts.uv, pts.z
-    return project(ctx.splat_points, invert_transform(np.asarray(T_world_cam, dtype=np.float64)),
-                   ctx.caster.intrinsics)
+        return splat_depth(pts.uv, pts.z, width, height), int(len(pts.z))
+    T_cam_world = invert_transform(np.asarray(T_world_cam, dtype=np.float64))
+    img = np.full(height * width, np.inf)
+    for start in range(0, len(ctx.splat_points), _SPLAT_BLOCK):
+        uv, z = project(ctx.splat_points[start:start + _SPLAT_BLOCK], T_cam_world, ctx.caster.intrinsics)
+        splat_min_into(img, np.ascontiguousarray(uv[:, 0]), np.ascontiguousarray(uv[:, 1]), z, width, height)
+    img[img == np.inf] = 0.0
+    return img.reshape(height, width), int(len(ctx.splat_points))
 
 
 def back_facing(caster: DepthCaster, T_world_cam: Any, face: np.ndarray) -> np.ndarray:

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["depth_pairs", "shift_samples", "splat_min"]
+__all__ = ["depth_pairs", "shift_samples", "splat_min", "splat_min_into"]
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -62,12 +62,11 @@ def shift_samples(za, zr, exclude, stride, smooth_rel):
 
 
 @numba.njit(cache=True, nogil=True)
-def splat_min(u, v, z, width, height):
-    """(height * width,) float64: the smallest z of the points whose rounded ``(u, v)`` is each pixel,
-    0 where none is (points with non-finite or non-positive z, or outside the image, are skipped).
+def splat_min_into(img, u, v, z, width, height):
+    """Lower ``img`` (height * width,) float64 to the z of the points whose rounded ``(u, v)`` is each
+    pixel (points with non-finite or non-positive z, or outside the image, are skipped).
 
     ``u, v`` are rounded half to even, as ``numpy.rint``."""
-    img = np.full(height * width, np.inf)
     for k in range(z.shape[0]):
         zk = z[k]
         if not (np.isfinite(zk) and zk > 0):
@@ -77,9 +76,14 @@ def splat_min(u, v, z, width, height):
             q = int(i) * width + int(j)
             if zk < img[q]:
                 img[q] = zk
-    for q in range(img.shape[0]):
-        if not np.isfinite(img[q]):
-            img[q] = 0.0
+
+
+def splat_min(u, v, z, width, height):
+    """(height * width,) float64: the smallest z of the points whose rounded ``(u, v)`` is each pixel,
+    0 where none is (:func:`splat_min_into` on an empty image)."""
+    img = np.full(height * width, np.inf)
+    splat_min_into(img, u, v, z, width, height)
+    img[img == np.inf] = 0.0
     return img
 
 

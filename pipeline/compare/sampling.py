@@ -17,6 +17,8 @@ from pipeline.compare.threads import thread_count, thread_pool
 
 __all__ = ["sample_surface"]
 
+_CHUNK = 1 << 18              # points per chunk of edge lengths
+
 
 def sample_surface(mesh: trimesh.Trimesh, count: int, seed: int) -> np.ndarray:
     """(count, 3) float64 points on ``mesh``, uniform by area (seeded).
@@ -27,8 +29,8 @@ def sample_surface(mesh: trimesh.Trimesh, count: int, seed: int) -> np.ndarray:
     """
     weight_cum = np.cumsum(mesh.area_faces)
     rng = np.random.default_rng(seed)
-    pick = rng.random(count) * weight_cum[-1]
-    lengths = rng.random((count, 2))
+    pick = rng.random(count)
+    pick *= weight_cum[-1]
     # Where each of len(faces) equal slices of [0, total) starts in weight_cum: a pick's face is then
     # searched among the few faces of its slice (and its neighbours), not among all of them.
     n_buckets = len(weight_cum)
@@ -36,14 +38,18 @@ def sample_surface(mesh: trimesh.Trimesh, count: int, seed: int) -> np.ndarray:
     vertices = np.asarray(mesh.vertices, dtype=np.float64)
     faces = np.asarray(mesh.faces, dtype=np.int64)
     out = np.empty((count, 3))
-    edges = np.linspace(0, count, thread_count(count, 1 << 18) + 1).astype(int)
-    blocks = [slice(a, b) for a, b in zip(edges[:-1], edges[1:])]
+    # The edge lengths follow the picks in the generator's stream: drawn a chunk at a time (the same
+    # numbers, one double per draw), which keeps a (count, 2) array out of memory.
+    for start in range(0, count, _CHUNK):
+        stop = min(count, start + _CHUNK)
+        lengths = rng.random((stop - start, 2))
+        edges = np.linspace(start, stop, thread_count(stop - start, _CHUNK // 2) + 1).astype(int)
 
-    def run(block: slice) -> None:
-        _samples(vertices, faces, weight_cum, bucket_start, pick[block], lengths[block], out[block])
+        def run(a: int, b: int, lengths: np.ndarray = lengths, start: int = start) -> None:
+            _samples(vertices, faces, weight_cum, bucket_start, pick[a:b], lengths[a - start:b - start], out[a:b])
 
-    for _ in thread_pool().map(run, blocks):
-        pass
+        for _ in thread_pool().map(run, edges[:-1], edges[1:]):
+            pass
     return out
 
 
