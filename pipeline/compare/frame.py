@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.compare.figures import FrameMetrics, StrictFigures
-from pipeline.compare.kernels import splat_min_into
+from pipeline.compare.kernels import frame_masks, splat_min_into
 from pipeline.compare.metrics import (
     PointsCheck,
     ShiftEstimate,
@@ -132,18 +132,16 @@ def compare_frame(ctx: FrameContext, T_world_cam: Any, z_rendered: Any, *,
     caster, tol = ctx.caster, ctx.tolerances
     z_a, face_a = analytic if analytic is not None else caster.cast_with_faces(T_world_cam)
     z_r = np.asarray(z_rendered, dtype=np.float64)
-    z_max = png_depth_limit(ctx.depth_scale)
-    out_of_range = (z_a >= z_max) | (z_r >= z_max)
     back = np.zeros(z_a.shape, dtype=bool)
     if ctx.ignore_back_faces:
         back = back_facing(caster, T_world_cam, face_a)
-        out_of_range |= back
     hit_a, hit_r = z_a > 0, z_r > 0
     step = tol.edge_step_mm / 1000.0
     budget = depth_budget(z_a, ctx.depth_scale, tol.znear_m, tol.zfar_m, tol.position_px)
-    with np.errstate(invalid="ignore"):
-        candidates = ((hit_a != hit_r) | (hit_a & hit_r & (np.abs(z_r - z_a) > np.maximum(step, budget))))
-    candidates &= ~out_of_range
+    # Out of the PNG's range (or a back face left out), and the pixels to test for edges: where
+    # one image sees a surface and the other does not, or the depths differ by more than a step.
+    out_of_range, candidates = frame_masks(z_a, z_r, np.broadcast_to(budget, z_a.shape), back,
+                                           png_depth_limit(ctx.depth_scale), step)
     edge = edge_pixels(caster, T_world_cam, z_a, candidates, eps_px=max(tol.edge_eps_px, tol.position_px),
                        step_m=step, face_analytic=face_a)
     excluded = edge | out_of_range

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["depth_pairs", "shift_samples", "splat_min", "splat_min_into"]
+__all__ = ["depth_pairs", "frame_masks", "shift_samples", "splat_min", "splat_min_into"]
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -122,3 +122,39 @@ def depth_pairs(za, zr, exclude, budget):
                     dz[k], b[k], ratio[k] = r - a, budget[i, j], r / a
                     k += 1
     return dz, b, ratio, max_all
+
+
+@numba.njit(cache=True, nogil=True)
+def frame_masks(za, zr, budget, back, z_max, step):
+    """The pixels :func:`pipeline.compare.frame.compare_frame` leaves out and those it tests for edges.
+
+    Parameters
+    ----------
+    za, zr : (H, W) float64
+        Analytic and rendered depth, 0 = no surface.
+    budget : (H, W) float64
+    back : (H, W) bool
+        Pixels whose analytic hit is a back face that is not compared.
+    z_max : float
+        Depths at or beyond this are out of the PNG's range.
+    step : float
+        Depth gap (metres) that may be another surface.
+
+    Returns
+    -------
+    out_of_range, candidates : (H, W) bool
+        ``za >= z_max or zr >= z_max or back``; and, elsewhere, the pixels where one image sees a
+        surface and the other does not, or both do and ``|zr - za| > max(step, budget)``.
+    """
+    h, w = za.shape
+    out_of_range = np.empty((h, w), dtype=np.bool_)
+    candidates = np.empty((h, w), dtype=np.bool_)
+    for i in range(h):
+        for j in range(w):
+            a, r = za[i, j], zr[i, j]
+            out = a >= z_max or r >= z_max or back[i, j]
+            out_of_range[i, j] = out
+            hit_a, hit_r = a > 0, r > 0
+            d = abs(r - a)                         # > step and > budget: > numpy.maximum(step, budget), NaN too
+            candidates[i, j] = not out and (hit_a != hit_r or (hit_a and hit_r and d > step and d > budget[i, j]))
+    return out_of_range, candidates

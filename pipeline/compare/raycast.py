@@ -282,14 +282,14 @@ class DepthCaster:
         R, origin = T[:3, :3], T[:3, 3]
         f = np.asarray(faces, dtype=np.int64)
         d = np.asarray(dirs_cam, dtype=np.float64)
-        # Every plane in the camera frame first (F is small next to the ray count), then one
-        # contiguous gather per coefficient: n_cam = R^T n, offset_cam = n . a - n . o.
-        nx, ny, nz = self._normal_cols
+        # The planes of the rays' triangles in the camera frame (n_cam = R^T n, offset_cam = n . a - n . o),
+        # then the ray parameter; FrameScan computes every plane with the same operations.
+        nx, ny, nz = (col[f] for col in self._normal_cols)
         n_cam = [nx * R[0, k] + ny * R[1, k] + nz * R[2, k] for k in range(3)]   # R^T n, per column
-        offset_cam = self._offsets - (nx * origin[0] + ny * origin[1] + nz * origin[2])
-        denom = n_cam[0][f] * d[:, 0] + n_cam[1][f] * d[:, 1] + n_cam[2][f] * d[:, 2]
+        offset_cam = self._offsets[f] - (nx * origin[0] + ny * origin[1] + nz * origin[2])
+        denom = n_cam[0] * d[:, 0] + n_cam[1] * d[:, 1] + n_cam[2] * d[:, 2]
         with np.errstate(divide="ignore", invalid="ignore"):
-            return offset_cam[f] / denom
+            return offset_cam / denom
 
     def cast(self, T_world_cam: Any) -> np.ndarray:
         """Analytic depth image: z of the first surface through every pixel centre.
