@@ -7,7 +7,7 @@ import trimesh
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pipeline.compare.kernels import depth_pairs, shift_samples, splat_min
+from pipeline.compare.kernels import depth_pairs, frame_masks, shift_samples, splat_min
 from pipeline.compare.quantiles import median, percentile
 from pipeline.compare.sampling import sample_surface
 
@@ -110,3 +110,16 @@ def test_splat_keeps_the_nearest_point_and_skips_what_is_not_in_the_image():
     expected[0, 0], expected[0, 1] = 2.0, 1.0
     expected[1, 2], expected[1, 3] = 3.0, 4.0                           # rint: 2.5 -> 2 (half to even)
     assert np.array_equal(img, expected)
+
+
+def test_frame_masks_are_the_whole_image_expressions():
+    za, zr, back = _depth_images(4)
+    za[3, 3], zr[4, 4] = 20.0, 20.0                                   # beyond the PNG's range
+    budget = 2e-4 + 1e-4 * za
+    step, z_max = 1e-3, 13.1
+    out, cand = frame_masks(za, zr, budget, back, z_max, step)
+    hit_a, hit_r = za > 0, zr > 0
+    expected_out = (za >= z_max) | (zr >= z_max) | back
+    expected_cand = ((hit_a != hit_r) | (hit_a & hit_r & (np.abs(zr - za) > np.maximum(step, budget)))) & ~expected_out
+    assert expected_out.sum() > 2 and expected_cand.sum() > 10
+    assert np.array_equal(out, expected_out) and np.array_equal(cand, expected_cand)
