@@ -135,6 +135,9 @@ class DepthCaster:
     (:meth:`cast_dirs`, :meth:`cast_uv`, frames of a camera with lens distortion). The ``trimesh``
     back end is slow where rays cross large boxes (inside a room it tests every ray against nearly
     every triangle: ~60 rays/s on 45k triangles); it exists for machines without embreex.
+
+    A caster may be used from several threads at once (compare casts its frames on worker threads);
+    each cast splits its own work over ``numba.get_num_threads()`` threads, a per-thread setting.
     """
 
     def __init__(self, mesh: trimesh.Trimesh, intrinsics: Intrinsics, backend: str = "auto"):
