@@ -211,21 +211,22 @@ def _picture_indices(n: int, pictures: int) -> list[int]:
 def _compare_frames(run: _Run, progress: bool) -> tuple[list[FrameMetrics], list[ShiftEstimate],
                                                         list[ShiftEstimate], dict[int, FramePicture]]:
     """Every frame: its metrics, its displacement estimates (strict, raw) and the pictured frames'
-    pictures, drawn here while the worker threads go on with the next frames."""
-    frames: list[FrameMetrics] = []
-    shifts: list[ShiftEstimate] = []
-    raw_shifts: list[ShiftEstimate] = []
+    pictures. The pictured frames come first and their pictures are drawn here while the worker
+    threads go on with the other frames; the lists are in frame order."""
+    n = len(run.seq)
+    order = sorted(run.picture_set) + [i for i in range(n) if i not in run.picture_set]
+    results: dict[int, tuple[FrameMetrics, ShiftEstimate, ShiftEstimate | None]] = {}
     kept: dict[int, FramePicture] = {}
-    bar = progress_bar(len(run.seq), "compare", progress)
-    for i, (metrics, shift, raw_shift, arrays) in enumerate(_each_frame(run)):
-        frames.append(metrics)
-        shifts.append(shift)
-        if raw_shift is not None:
-            raw_shifts.append(raw_shift)
+    bar = progress_bar(n, "compare", progress)
+    for i, (metrics, shift, raw_shift, arrays) in zip(order, _each_frame(run, order)):
+        results[i] = (metrics, shift, raw_shift)
         if arrays is not None:
             kept[i] = _drawn_picture(run, i, metrics, arrays)
         bar.update(1)
     bar.close()
+    frames = [results[i][0] for i in range(n)]
+    shifts = [results[i][1] for i in range(n)]
+    raw_shifts = [results[i][2] for i in range(n) if results[i][2] is not None]
     return frames, shifts, raw_shifts, kept
 
 
@@ -237,18 +238,19 @@ def _drawn_picture(run: _Run, i: int, metrics: FrameMetrics, arrays: FrameArrays
     return dataclasses.replace(pic, png=frame_figure(pic, run.ctx.tolerances))
 
 
-def _each_frame(run: _Run) -> Iterator[tuple[FrameMetrics, ShiftEstimate, ShiftEstimate | None, FrameArrays | None]]:
-    """:func:`_compare_one` of every frame, in order. Frames are independent: one per worker thread
-    (``numba.get_num_threads()`` of them), each casting single-threaded (numba's thread count is
-    per thread); the kernels and numpy release the GIL."""
-    workers = thread_count(len(run.seq), 2)
+def _each_frame(run: _Run, order: list[int]) -> Iterator[tuple[FrameMetrics, ShiftEstimate, ShiftEstimate | None,
+                                                                FrameArrays | None]]:
+    """:func:`_compare_one` of the frames ``order``, in that order. Frames are independent: one per
+    worker thread (``numba.get_num_threads()`` of them), each casting single-threaded (numba's thread
+    count is per thread); the kernels and numpy release the GIL."""
+    workers = thread_count(len(order), 2)
     if workers == 1:
-        yield from (_compare_one(run, i) for i in range(len(run.seq)))
+        yield from (_compare_one(run, i) for i in order)
         return
     pool = ThreadPoolExecutor(workers, thread_name_prefix="camloop-frame", initializer=numba.set_num_threads,
                               initargs=(1,))
     try:
-        yield from pool.map(partial(_compare_one, run), range(len(run.seq)))
+        yield from pool.map(partial(_compare_one, run), order)
     finally:                                  # a bad frame stops the rest
         pool.shutdown(cancel_futures=True)
 
