@@ -97,9 +97,10 @@ class FrameScan:
         # face indices (ties go to the lower one), so the order changes nothing but the speed.
         self._order = _spatial_order(vertices[faces].mean(axis=1))
         used, first = np.unique(faces[self._order].ravel(), return_index=True)
+        by_first_use = used[np.argsort(first, kind="stable")]
         renumber = np.empty(len(vertices), dtype=np.int64)
-        renumber[used[np.argsort(first, kind="stable")]] = np.arange(len(used))
-        self._vertices = np.ascontiguousarray(vertices[used[np.argsort(first, kind="stable")]])
+        renumber[by_first_use] = np.arange(len(used))
+        self._vertices = np.ascontiguousarray(vertices[by_first_use])
         self._faces = np.ascontiguousarray(renumber[faces[self._order]])
         self._normals = np.ascontiguousarray(np.asarray(normals, dtype=np.float64)[self._order])
         self._offsets = np.ascontiguousarray(np.asarray(offsets, dtype=np.float64)[self._order])
@@ -107,6 +108,12 @@ class FrameScan:
         x = np.asarray(dirs_cam, dtype=np.float64)[:, 0].reshape(height, width)
         self._x_rows = np.ascontiguousarray(x[:1] if (x == x[:1]).all() else x)
         self.width, self.height = int(width), int(height)
+
+    def _take_spare(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        try:                                       # list.pop is atomic: casts on other threads may race
+            return self._spare.pop()
+        except IndexError:
+            return np.empty(n), np.empty(n, dtype=np.int64)
 
     def cast(self, R: np.ndarray, origin: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Depth and triangle of every pixel for the pose ``(R, origin)`` (camera-to-world).
@@ -127,8 +134,7 @@ class FrameScan:
         # Part 0 scans into the arrays returned; the others into spare buffers kept between calls
         # (fresh multi-megabyte arrays cost a page fault per 4 kB on every frame).
         z, face = np.empty(n), np.empty(n, dtype=np.int64)
-        spares = [self._spare.pop() if self._spare else (np.empty(n), np.empty(n, dtype=np.int64))
-                  for _ in range(parts - 1)]
+        spares = [self._take_spare(n) for _ in range(parts - 1)]
         buffers = [(z, face)] + spares
 
         def part(k: int) -> None:
