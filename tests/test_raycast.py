@@ -68,6 +68,26 @@ def test_scanned_frame_is_the_first_hit_of_every_pixel_ray(seed):
     assert np.allclose(z, z_ref, rtol=0, atol=1e-9)
 
 
+@settings(max_examples=12, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_scanned_frame_of_a_triangle_soup_in_open_space_is_the_first_hit_or_a_miss(seed):
+    # Random triangles around the camera (some behind it, some across its plane, slivers), no walls.
+    rng = np.random.default_rng(seed)
+    n = 60
+    centres = rng.normal(size=(n, 1, 3)) * 2.0
+    tris = centres + rng.normal(size=(n, 3, 3)) * rng.choice([0.05, 0.5, 3.0], size=(n, 1, 1))
+    mesh = trimesh.Trimesh(tris.reshape(-1, 3), np.arange(3 * n).reshape(n, 3), process=False)
+    T = look_at([0.0, 0.0, 0.0], rng.normal(size=3), up=rng.normal(size=3))
+    z, face = DepthCaster(mesh, SMALL).cast_with_faces(T)
+    z_ref, face_ref = _oracle(mesh, T, pixel_rays(SMALL))
+    z, face = z.ravel(), face.ravel()
+    assert ((face >= 0) != (face_ref >= 0)).mean() < 0.005          # rays grazing an edge may differ
+    both = (face >= 0) & (face_ref >= 0)
+    same = both & (face == face_ref)
+    assert same.sum() >= 0.99 * both.sum()
+    assert np.allclose(z[same], z_ref[same], rtol=0, atol=1e-9)
+
+
 def test_triangle_across_the_camera_plane_is_scanned_where_it_is_in_front():
     # A floor triangle that reaches far behind the camera: z = h / y where the ray meets it, inside.
     h = 0.7
