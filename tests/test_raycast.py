@@ -28,11 +28,11 @@ def _oracle(mesh: trimesh.Trimesh, T: np.ndarray, dirs_cam: np.ndarray) -> tuple
     oracle = RayMeshIntersector(trimesh.Trimesh(mesh.vertices, mesh.faces, process=False))
     face = oracle.intersects_first(np.broadcast_to(o, dirs_cam.shape), dirs_cam @ R.T)
     z = np.zeros(len(dirs_cam))
-    for i in np.flatnonzero(face >= 0):
-        a, b, c = (mesh.vertices[mesh.faces[face[i]]] - o) @ R             # camera frame
-        # a + l1 (b - a) + l2 (c - a) = s d: the hit's depth is s (d has unit z).
-        _, _, s = np.linalg.solve(np.column_stack([b - a, c - a, -dirs_cam[i]]), -a)
-        z[i] = s
+    hit = np.flatnonzero(face >= 0)
+    a, b, c = np.moveaxis((mesh.vertices[mesh.faces[face[hit]]] - o) @ R, 1, 0)   # camera frame, (M, 3) each
+    # a + l1 (b - a) + l2 (c - a) = s d: the hit's depth is s (d has unit z).
+    system = np.stack([b - a, c - a, -dirs_cam[hit]], axis=2)                     # (M, 3, 3), columns
+    z[hit] = np.linalg.solve(system, -a[..., None])[:, 2, 0]
     return z, face
 
 
