@@ -22,7 +22,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Callable, Iterator
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
@@ -42,7 +42,7 @@ from pipeline.compare.report import CompareReport, write_report
 from pipeline.compare.sampling import sample_surface
 from pipeline.compare.sensor_check import SensorCheck
 from pipeline.compare.summary import kind_summaries, summarize
-from pipeline.compare.threads import thread_count
+from pipeline.compare.threads import thread_count, thread_pool
 from pipeline.compare.verdict import CHECKS, SENSOR_CHECKS, Verdict, frame_checks, sequence_checks
 from pipeline.errors import CamloopError
 from pipeline.formats.sequence import Sequence
@@ -217,25 +217,29 @@ def _compare_frames(run: _Run, progress: bool) -> tuple[list[FrameMetrics], list
     order = sorted(run.picture_set) + [i for i in range(n) if i not in run.picture_set]
     results: dict[int, tuple[FrameMetrics, ShiftEstimate, ShiftEstimate | None]] = {}
     kept: dict[int, FramePicture] = {}
+    encoded: dict[int, Future[bytes]] = {}
     bar = progress_bar(n, "compare", progress)
     for i, (metrics, shift, raw_shift, arrays) in zip(order, _each_frame(run, order)):
         results[i] = (metrics, shift, raw_shift)
         if arrays is not None:
-            kept[i] = _drawn_picture(run, i, metrics, arrays)
+            kept[i], encoded[i] = _drawn_picture(run, i, metrics, arrays)
         bar.update(1)
     bar.close()
+    kept = {i: dataclasses.replace(pic, png=encoded[i].result()) for i, pic in kept.items()}
     frames = [results[i][0] for i in range(n)]
     shifts = [results[i][1] for i in range(n)]
     raw_shifts = [results[i][2] for i in range(n) if results[i][2] is not None]
     return frames, shifts, raw_shifts, kept
 
 
-def _drawn_picture(run: _Run, i: int, metrics: FrameMetrics, arrays: FrameArrays) -> FramePicture:
-    from pipeline.compare.pictures import frame_figure
+def _drawn_picture(run: _Run, i: int, metrics: FrameMetrics, arrays: FrameArrays) -> tuple[FramePicture,
+                                                                                            Future[bytes]]:
+    """Frame ``i``'s picture drawn here and its PNG encoded on a worker thread."""
+    from pipeline.compare.pictures import encode_png, frame_pixels
 
     pic = FramePicture(index=i, rgb=run.seq.load_rgb(i), metrics=metrics, depth_scale=run.seq.depth_scale,
                        arrays=arrays)
-    return dataclasses.replace(pic, png=frame_figure(pic, run.ctx.tolerances))
+    return pic, thread_pool().submit(encode_png, *frame_pixels(pic, run.ctx.tolerances))
 
 
 def _each_frame(run: _Run, order: list[int]) -> Iterator[tuple[FrameMetrics, ShiftEstimate, ShiftEstimate | None,

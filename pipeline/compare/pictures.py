@@ -21,7 +21,7 @@ if TYPE_CHECKING:
     from pipeline.compare.frame import FramePicture
     from pipeline.compare.options import Tolerances
 
-__all__ = ["frame_figure", "sequence_figure"]
+__all__ = ["encode_png", "frame_figure", "frame_pixels", "sequence_figure"]
 
 # Silhouette classes -> RGB (colour-blind safe: Okabe-Ito orange / blue / yellow on greys).
 _SIL_COLOURS = {
@@ -42,15 +42,26 @@ def _figure(width_in: float, height_in: float):
     return fig
 
 
-def _png_bytes(fig) -> bytes:
-    """The figure as PNG: the bytes ``fig.savefig(buf, format="png")`` writes, from one draw (savefig runs
-    the constrained layout in a draw of its own first); no metadata, so the same figures give the same bytes."""
+def _pixels(fig) -> tuple[np.ndarray, float]:
+    """The figure drawn once: (H, W, 4) uint8 RGBA and its dpi (savefig would run the constrained layout
+    in a draw of its own first)."""
+    fig.canvas.draw()
+    return np.array(fig.canvas.buffer_rgba()), float(fig.dpi)
+
+
+def encode_png(rgba: np.ndarray, dpi: float) -> bytes:
+    """PNG bytes of a drawn figure (:func:`frame_pixels`): those ``fig.savefig(buf, format="png")``
+    writes, without metadata, so the same figures give the same bytes. zlib releases the GIL: this
+    may run on another thread while the next figure is drawn."""
     from matplotlib.image import imsave
 
-    fig.canvas.draw()
     buf = io.BytesIO()
-    imsave(buf, fig.canvas.buffer_rgba(), format="png", origin="upper", dpi=fig.dpi, metadata={"Software": None})
+    imsave(buf, rgba, format="png", origin="upper", dpi=dpi, metadata={"Software": None})
     return buf.getvalue()
+
+
+def _png_bytes(fig) -> bytes:
+    return encode_png(*_pixels(fig))
 
 
 def _mm(x: float | None) -> str:
@@ -69,6 +80,11 @@ def frame_figure(pic: FramePicture, tolerances: Tolerances) -> bytes:
     """
     if pic.png is not None:
         return pic.png
+    return encode_png(*frame_pixels(pic, tolerances))
+
+
+def frame_pixels(pic: FramePicture, tolerances: Tolerances) -> tuple[np.ndarray, float]:
+    """One frame's four-panel picture drawn: (H, W, 4) uint8 RGBA and its dpi (:func:`encode_png`)."""
     h, w = pic.arrays.z_analytic.shape
     m = pic.metrics
     fig = _figure(13.0, 13.0 * (h / w) * 0.98 + 0.9)
@@ -83,7 +99,7 @@ def frame_figure(pic: FramePicture, tolerances: Tolerances) -> bytes:
     _dz_panel(fig, axes[0, 1], pic)
     _silhouette_panel(axes[1, 0], pic)
     _splat_panel(fig, axes[1, 1], pic)
-    return _png_bytes(fig)
+    return _pixels(fig)
 
 
 def _points_panel(fig, ax, pic: FramePicture) -> None:
