@@ -21,11 +21,14 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
+import numba
 import numpy as np
 import trimesh
 
@@ -36,8 +39,10 @@ from pipeline.compare.metrics import ShiftEstimate, combine_shift_estimates
 from pipeline.compare.options import CompareOptions, check_memory, resolve_tolerances
 from pipeline.compare.raycast import DepthCaster
 from pipeline.compare.report import CompareReport, check_report_folder, write_report
+from pipeline.compare.sampling import sample_surface
 from pipeline.compare.sensor_check import SensorCheck
 from pipeline.compare.summary import kind_summaries, summarize
+from pipeline.compare.threads import thread_count, thread_pool
 from pipeline.compare.verdict import CHECKS, SENSOR_CHECKS, Verdict, frame_checks, sequence_checks
 from pipeline.errors import CamloopError
 from pipeline.formats.sequence import Sequence
@@ -88,10 +93,11 @@ def compare_sequence(seq_dir: str | Path, options: CompareOptions | None = None,
     if not agrees and run.picture_set:
         worst = strict.worst.get("iou", next(iter(strict.worst.values()), None))
         if worst is not None and worst not in kept:    # the worst failing frame always gets a picture
-            kept[worst] = compare_frame(run.ctx, run.seq.T_world_cam[worst], run.load_strict(worst),
-                                        keep_arrays=True).arrays
-    pictures = [FramePicture(index=i, rgb=run.seq.load_rgb(i), metrics=frames[i], depth_scale=run.seq.depth_scale,
-                             arrays=kept[i]) for i in sorted(kept)]
+            kept[worst] = FramePicture(index=worst, rgb=run.seq.load_rgb(worst), metrics=frames[worst],
+                                       depth_scale=run.seq.depth_scale,
+                                       arrays=compare_frame(run.ctx, run.seq.T_world_cam[worst],
+                                                            run.load_strict(worst), keep_arrays=True).arrays)
+    pictures = [kept[i] for i in sorted(kept)]
     t_end = time.perf_counter()
 
     summary = summarize(frames, pooled, run.ctx.caster.backend, len(run.ctx.points_world), run.strict_kind,
@@ -170,7 +176,7 @@ def _sample_surface(mesh: trimesh.Trimesh, count: int, seed: int) -> np.ndarray:
     """(count, 3) float64 area-weighted surface samples (seeded)."""
     if count <= 0:
         return np.zeros((0, 3))
-    return trimesh.sample.sample_surface(mesh, int(count), seed=seed)[0]
+    return sample_surface(mesh, int(count), seed)       # trimesh.sample.sample_surface's points, faster
 
 
 def _load_scene_mesh(seq: Sequence, scene_path: Path | None) -> tuple[Path, trimesh.Trimesh]:
@@ -204,24 +210,54 @@ def _picture_indices(n: int, pictures: int) -> list[int]:
 # --------------------------------------------------------------------------------------------- frames
 
 def _compare_frames(run: _Run, progress: bool) -> tuple[list[FrameMetrics], list[ShiftEstimate],
-                                                        list[ShiftEstimate], dict[int, FrameArrays]]:
-    """Every frame: its metrics, its displacement estimates (strict, raw) and the pictured frames' arrays."""
-    frames: list[FrameMetrics] = []
-    shifts: list[ShiftEstimate] = []
-    raw_shifts: list[ShiftEstimate] = []
-    kept: dict[int, FrameArrays] = {}
-    bar = progress_bar(len(run.seq), "compare", progress)
-    for i in range(len(run.seq)):
-        metrics, shift, raw_shift, arrays = _compare_one(run, i)
-        frames.append(metrics)
-        shifts.append(shift)
-        if raw_shift is not None:
-            raw_shifts.append(raw_shift)
+                                                        list[ShiftEstimate], dict[int, FramePicture]]:
+    """Every frame: its metrics, its displacement estimates (strict, raw) and the pictured frames'
+    pictures. The pictured frames come first and their pictures are drawn here while the worker
+    threads go on with the other frames; the lists are in frame order."""
+    n = len(run.seq)
+    order = sorted(run.picture_set) + [i for i in range(n) if i not in run.picture_set]
+    results: dict[int, tuple[FrameMetrics, ShiftEstimate, ShiftEstimate | None]] = {}
+    kept: dict[int, FramePicture] = {}
+    encoded: dict[int, Future[bytes]] = {}
+    bar = progress_bar(n, "compare", progress)
+    for i, (metrics, shift, raw_shift, arrays) in zip(order, _each_frame(run, order)):
+        results[i] = (metrics, shift, raw_shift)
         if arrays is not None:
-            kept[i] = arrays
+            kept[i], encoded[i] = _drawn_picture(run, i, metrics, arrays)
         bar.update(1)
     bar.close()
+    kept = {i: dataclasses.replace(pic, png=encoded[i].result()) for i, pic in kept.items()}
+    frames = [results[i][0] for i in range(n)]
+    shifts = [results[i][1] for i in range(n)]
+    raw_shifts = [results[i][2] for i in range(n) if results[i][2] is not None]
     return frames, shifts, raw_shifts, kept
+
+
+def _drawn_picture(run: _Run, i: int, metrics: FrameMetrics, arrays: FrameArrays) -> tuple[FramePicture,
+                                                                                            Future[bytes]]:
+    """Frame ``i``'s picture drawn here and its PNG encoded on a worker thread."""
+    from pipeline.compare.pictures import encode_png, frame_pixels
+
+    pic = FramePicture(index=i, rgb=run.seq.load_rgb(i), metrics=metrics, depth_scale=run.seq.depth_scale,
+                       arrays=arrays)
+    return pic, thread_pool().submit(encode_png, *frame_pixels(pic, run.ctx.tolerances))
+
+
+def _each_frame(run: _Run, order: list[int]) -> Iterator[tuple[FrameMetrics, ShiftEstimate, ShiftEstimate | None,
+                                                                FrameArrays | None]]:
+    """:func:`_compare_one` of the frames ``order``, in that order. Frames are independent: one per
+    worker thread (``numba.get_num_threads()`` of them), each casting single-threaded (numba's thread
+    count is per thread); the kernels and numpy release the GIL."""
+    workers = thread_count(len(order), 2)
+    if workers == 1:
+        yield from (_compare_one(run, i) for i in order)
+        return
+    pool = ThreadPoolExecutor(workers, thread_name_prefix="camloop-frame", initializer=numba.set_num_threads,
+                              initargs=(1,))
+    try:
+        yield from pool.map(partial(_compare_one, run), order)
+    finally:                                  # a bad frame stops the rest
+        pool.shutdown(cancel_futures=True)
 
 
 def _compare_one(run: _Run, i: int) -> tuple[FrameMetrics, ShiftEstimate, ShiftEstimate | None,
