@@ -19,8 +19,12 @@ def add_render_options(parser: argparse.ArgumentParser) -> None:
                              "(default %(default)s)")
     parser.add_argument("--no-video", dest="video", action="store_false", default=default.video,
                         help="skip the flythrough video")
-    parser.add_argument("--workers", type=int, default=default.workers,
-                        help="render processes, each with its own OSMesa contexts (default %(default)s)")
+    parser.add_argument("--workers", type=workers_arg, default=default.workers, metavar="N|auto",
+                        help="render processes, each with its own OSMesa contexts; auto: one per core (with "
+                             "--ray: Ray actors, auto: one per CPU of the cluster) (default %(default)s)")
+    parser.add_argument("--ray", metavar="ADDRESS",
+                        help="render on a Ray cluster: its address (HOST:6379), auto (the running cluster) or "
+                             "local (start one for this command); see README, Many machines")
     parser.add_argument("--root", help="confine mesh paths to this folder (for untrusted scene files)")
     parser.add_argument("--cull-back-faces", action="store_true",
                         help="cull back faces like stock OpenGL, in every camera (faster; exact for closed meshes "
@@ -28,6 +32,16 @@ def add_render_options(parser: argparse.ArgumentParser) -> None:
     group = parser.add_mutually_exclusive_group()
     group.add_argument("--overwrite", action="store_true", help="replace an existing sequence folder")
     group.add_argument("--resume", action="store_true", help="finish an interrupted job in the folder")
+
+
+def workers_arg(text: str) -> int | None:
+    """``--workers``: a count, or ``auto`` (None: one per core, or per CPU of a Ray cluster)."""
+    if text.strip().lower() == "auto":
+        return None
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number or auto, got {text!r}") from None
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -44,13 +44,14 @@ import numpy as np
 from pipeline.errors import CamloopError
 from pipeline.formats.io import (
     DEPTH_SCALE,
+    atomic_write_bytes,
     atomic_write_text,
     encode_depth_png,
+    encode_png,
     read_depth_png,
     read_png,
     read_png_info,
     sha256_file,
-    write_png,
 )
 from pipeline.formats.nerfstudio import transforms_dict
 from pipeline.formats.tum import (
@@ -239,7 +240,19 @@ class SequenceWriter:
 
     def write_frame(self, i: int, color: np.ndarray, depth: np.ndarray, depth_gt: np.ndarray | None = None,
                     depth_raw: np.ndarray | None = None) -> None:
-        """Write frame ``i``: colour PNG and 16-bit depth PNG(s), each atomically, colour last.
+        """Write frame ``i``: colour PNG and 16-bit depth PNG(s), each atomically, colour last
+        (:meth:`encode_frame` then :meth:`write_encoded`)."""
+        self.write_encoded(self.encode_frame(i, color, depth, depth_gt, depth_raw))
+
+    def write_encoded(self, files: list[tuple[str, bytes]]) -> None:
+        """Write the PNG files of one frame made by :meth:`encode_frame` (possibly in another process or
+        on another machine), each atomically, in the order given (colour last)."""
+        for rel, data in files:
+            atomic_write_bytes(self.root / rel, data)
+
+    def encode_frame(self, i: int, color: np.ndarray, depth: np.ndarray, depth_gt: np.ndarray | None = None,
+                     depth_raw: np.ndarray | None = None) -> list[tuple[str, bytes]]:
+        """The PNG files of frame ``i`` as ``[(relative path, bytes), ...]``, colour last; nothing written.
 
         Parameters
         ----------
@@ -266,7 +279,7 @@ class SequenceWriter:
             depth_gt = np.asarray(depth_gt)
             if depth_gt.shape != (h, w) or not np.issubdtype(depth_gt.dtype, np.floating):
                 raise ValueError(f"depth_gt: expected ({h}, {w}) float metres, got {depth_gt.shape} {depth_gt.dtype}")
-            extras.append((self.depth_gt_path(i), depth_gt))
+            extras.append((f"{DEPTH_GT_DIR}/{_check_index(i):06d}.png", depth_gt))
         if depth_raw is not None:
             if self.depth_rig is None:
                 raise ValueError("depth_raw: the writer has no depth_rig")
@@ -275,12 +288,12 @@ class SequenceWriter:
             if depth_raw.shape != (hd, wd) or not np.issubdtype(depth_raw.dtype, np.floating):
                 raise ValueError(f"depth_raw: expected ({hd}, {wd}) float metres, got {depth_raw.shape} "
                                  f"{depth_raw.dtype}")
-            extras.append((self.depth_raw_path(i), depth_raw))
+            extras.append((f"{DEPTH_RAW_DIR}/{_check_index(i):06d}.png", depth_raw))
         # Extras first, rgb last: an existing rgb PNG means the whole frame is on disk (resume).
-        for path, image in extras:
-            write_png(path, encode_depth_png(image, self.depth_scale))
-        write_png(self.depth_path(i), encode_depth_png(depth, self.depth_scale))
-        write_png(self.rgb_path(i), color)
+        files = [(rel, encode_png(encode_depth_png(image, self.depth_scale))) for rel, image in extras]
+        files.append((depth_name(i), encode_png(encode_depth_png(depth, self.depth_scale))))
+        files.append((rgb_name(i), encode_png(color)))
+        return files
 
     def frame_done(self, i: int) -> bool:
         """True when both PNGs of frame ``i`` exist (atomic writes: existing means complete)."""

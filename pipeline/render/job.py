@@ -44,8 +44,8 @@ from pipeline.geometry.rig import DepthRig
 from pipeline.jobs import ownership
 from pipeline.jobs.interrupts import check_interrupt
 from pipeline.jobs.lock import check_unlocked
-from pipeline.jobs.workers import WorkerPool
 from pipeline.progress import progress_bar
+from pipeline.render.frames import local_workers
 from pipeline.render.options import RenderOptions
 from pipeline.render.renderer import DEFAULT_ZFAR, DEFAULT_ZNEAR, Renderer
 from pipeline.render.rig import ALIGNMENT, SensorModel
@@ -152,10 +152,10 @@ def render_sequence(scene_path: str | os.PathLike, out_dir: str | os.PathLike, o
         todo = [i for i in range(n) if not writer.frame_done(i)]
         bar = progress_bar(n, "render", progress, initial=n - len(todo))
         if todo:
-            if plan.options.workers == 1:
+            if plan.options.ray is None and local_workers(plan.options, len(todo)) == 1:
                 _render_in_process(plan, scene, writer, todo, bar)
             else:
-                _render_in_workers(plan, todo, bar)
+                _render_in_workers(plan, scene, todo, bar)
         bar.close()
         if plan.options.video:
             _write_video(out, writer, n, plan.trajectory)
@@ -376,30 +376,16 @@ def _render_in_process(plan: RenderPlan, scene: Scene, writer: SequenceWriter, t
             bar.update(1)
 
 
-_WORKER: dict = {}   # per worker process: its renderer, writer and plan (set by _worker_init)
+def _render_in_workers(plan: RenderPlan, scene: Scene, todo: list[int], bar) -> None:
+    """Render the frames ``todo`` on worker processes or Ray actors (:mod:`pipeline.render.frames`)."""
+    from pipeline.render.frames import frame_executor, frame_tasks
 
-
-def _worker_init(plan: RenderPlan) -> None:
-    # Each worker process owns one OSMesa context per camera; pyrender is imported here, never in the parent.
-    os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
-    # One rasteriser thread per worker: the workers themselves are the parallelism (llvmpipe would
-    # otherwise start one thread per core in every process and they would fight over the cores).
-    os.environ.setdefault("LP_NUM_THREADS", "1")
-
-    scene = load_scene(plan.scene_path, root=plan.options.root)
-    _WORKER.update(renderer=_renderer(plan, scene), writer=_writer(plan), plan=plan)
-
-
-def _worker_render(i: int) -> int:
-    args, kwargs = _render_frame(_WORKER["renderer"], _WORKER["plan"], i)
-    _WORKER["writer"].write_frame(*args, **kwargs)
-    return i
-
-
-def _render_in_workers(plan: RenderPlan, todo: list[int], bar) -> None:
-    with WorkerPool(min(plan.options.workers, len(todo)), _worker_init, (plan,), _worker_render) as pool:
-        for _ in pool.run(todo):
+    writer = _writer(plan)
+    with frame_executor(plan.options, len(todo)) as executor:
+        for result in executor.run(frame_tasks(executor, 0, plan, scene, todo)):
             check_interrupt()
+            if result.files:
+                writer.write_encoded(list(result.files))
             bar.update(1)
 
 

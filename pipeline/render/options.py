@@ -52,8 +52,11 @@ class RenderOptions:
     cull_back_faces : bool
         Cull back faces like stock OpenGL in every camera (faster; exact for closed meshes seen from
         outside) instead of drawing two-sided surfaces as ``camloop compare`` ray-casts them.
-    workers : int
-        Render processes (>= 1), one OSMesa context each.
+    workers : int or None
+        Render processes (>= 1), one OSMesa context each; None: one per core available (with ``ray``:
+        one Ray actor per CPU of the cluster).
+    ray : str or None
+        Render on a Ray cluster: its address, ``auto`` (the running cluster) or ``local`` (start one).
     overwrite, resume : bool
         Replace an existing sequence folder / finish an interrupted job in it (not both).
     root : Path or None
@@ -67,7 +70,8 @@ class RenderOptions:
     seed: int = 0
     video: bool = True
     cull_back_faces: bool = False
-    workers: int = _how(1)
+    workers: int | None = _how(1)
+    ray: str | None = _how(None)
     overwrite: bool = _how(False)
     resume: bool = _how(False)
     root: Path | None = _how(None)
@@ -85,9 +89,12 @@ class RenderOptions:
                 raise CamloopError(f"must be > 0, got {self.fps}", field="--fps")
             self._set("fps", float(self.fps))
         self._set("seed", _integer("seed", self.seed))
-        self._set("workers", _integer("workers", self.workers))
-        if self.workers < 1:
-            raise CamloopError(f"must be >= 1, got {self.workers}", field="--workers")
+        if self.workers is not None:
+            self._set("workers", _integer("workers", self.workers))
+            if self.workers < 1:
+                raise CamloopError(f"must be >= 1 or auto, got {self.workers}", field="--workers")
+        if self.ray is not None and (not isinstance(self.ray, str) or not self.ray.strip()):
+            raise CamloopError(f"must be a Ray address, auto or local, got {self.ray!r}", field="--ray")
         for name in ("video", "cull_back_faces", "overwrite", "resume"):
             if not isinstance(getattr(self, name), bool):
                 raise CamloopError(f"must be true or false, got {getattr(self, name)!r}", field=_flag(name))

@@ -1,0 +1,181 @@
+"""Frames as units of work: what a worker process or a Ray actor renders, and what it hands back.
+
+A :class:`FrameTask` names one frame of one planned sequence (:class:`pipeline.render.job.RenderPlan`);
+it carries the plan itself, so a task is complete on its own: any worker can take any task, in any
+order, and a task that is retried (a worker killed, a Ray actor restarted elsewhere) renders the same
+bytes again. A worker (:class:`FrameWorker`, one per process) keeps the renderer of the sequence it
+rendered last -- tasks come in sequence order, so a worker switches sequence only at the boundaries.
+
+The worker encodes the PNGs itself (the costly part after rasterising, and it runs in parallel there)
+and either writes them into the sequence folder (``task.write``: same machine or shared storage) or
+returns their bytes in :class:`FrameResult` for the driver to write atomically
+(:meth:`pipeline.formats.sequence.SequenceWriter.write_encoded`), so a cluster needs no shared storage.
+
+The scene reaches a worker in one of two ways: loaded from the plan's scene file (a local worker, same
+file system), or as the pickled :class:`pipeline.scene.Scene` the driver put into Ray's object store
+once (``FrameTask.scene``, an ``ObjectRef``): a node needs neither the scene file nor its meshes.
+"""
+from __future__ import annotations
+
+import os
+import pickle
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+from pipeline.jobs.executors import Executor, LocalExecutor, RayExecutor, available_cores
+
+if TYPE_CHECKING:
+    from pipeline.render.job import RenderPlan
+    from pipeline.render.options import RenderOptions
+    from pipeline.scene import Scene
+
+__all__ = ["FrameTask", "FrameResult", "FrameWorker", "frame_executor", "frame_tasks", "local_workers",
+           "set_render_threads", "init_worker", "render_task"]
+
+
+@dataclass(frozen=True)
+class FrameTask:
+    """One frame to render.
+
+    Attributes
+    ----------
+    job : int
+        Which sequence of the command (0 for ``camloop render``; the item of a batch).
+    frame : int
+        Frame index in that sequence.
+    plan : RenderPlan
+        The sequence's plan (pickled with the task; small: poses, camera, options).
+    write : bool
+        The worker writes the PNGs into ``plan.out_dir`` itself (True) or returns their bytes (False).
+    scene : Any
+        None: the worker loads ``plan.scene_path``. Else a Ray ``ObjectRef`` of the pickled Scene.
+    """
+
+    job: int
+    frame: int
+    plan: RenderPlan
+    write: bool = True
+    scene: Any = None
+
+    def __repr__(self) -> str:
+        return f"frame {self.frame} of {self.plan.out_dir}"
+
+
+@dataclass(frozen=True)
+class FrameResult:
+    """A rendered frame: ``files`` are ``(relative path, PNG bytes)`` in write order (colour last), or
+    empty when the worker wrote them itself."""
+
+    job: int
+    frame: int
+    files: tuple[tuple[str, bytes], ...] = ()
+
+
+def set_render_threads(threads: int) -> None:
+    """Before pyrender is imported in a worker: OSMesa, and ``threads`` llvmpipe rasteriser threads.
+
+    A user's own ``LP_NUM_THREADS`` is kept. Workers share the cores, so each gets its share of them
+    (llvmpipe would otherwise start one thread per core in every process and they would fight).
+    """
+    os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
+    os.environ.setdefault("LP_NUM_THREADS", str(max(1, int(threads))))
+
+
+class FrameWorker:
+    """Renders :class:`FrameTask` s in one process, keeping the renderer of the last sequence."""
+
+    def __init__(self) -> None:
+        self._job: int | None = None
+        self._renderer: Any = None
+        self._writer: Any = None
+
+    def render(self, task: FrameTask) -> FrameResult:
+        """Render and encode one frame; write it (``task.write``) or return its bytes."""
+        from pipeline.render.job import _render_frame
+
+        if task.job != self._job:
+            self._open(task)
+        args, kwargs = _render_frame(self._renderer, task.plan, task.frame)
+        files = self._writer.encode_frame(*args, **kwargs)
+        if task.write:
+            self._writer.write_encoded(files)
+            return FrameResult(task.job, task.frame)
+        return FrameResult(task.job, task.frame, tuple(files))
+
+    def _open(self, task: FrameTask) -> None:
+        from pipeline.render.job import _renderer, _writer
+
+        self.close()
+        scene = _task_scene(task)
+        self._renderer = _renderer(task.plan, scene)
+        self._writer = _writer(task.plan)
+        self._job = task.job
+
+    def close(self) -> None:
+        """Release the GL contexts of the current sequence (idempotent)."""
+        if self._renderer is not None:
+            self._renderer.close()
+        self._job, self._renderer, self._writer = None, None, None
+
+
+def _task_scene(task: FrameTask) -> Any:
+    if task.scene is None:
+        from pipeline.scene import load_scene
+
+        return load_scene(task.plan.scene_path, root=task.plan.options.root)
+    import ray
+
+    # Unpickled here, not by Ray: Ray would hand out numpy arrays that are read-only views of its
+    # object store, and the scene's meshes are ours to use as they are.
+    return pickle.loads(ray.get(task.scene))
+
+
+_WORKER: dict[str, FrameWorker] = {}   # per worker process (set by init_worker)
+
+
+def init_worker(threads: int) -> None:
+    """Initialiser of a worker process (:class:`pipeline.jobs.workers.WorkerPool`)."""
+    set_render_threads(threads)
+    _WORKER["worker"] = FrameWorker()
+
+
+def render_task(task: FrameTask) -> FrameResult:
+    """Task function of a worker process: render ``task`` with the process's :class:`FrameWorker`."""
+    return _WORKER["worker"].render(task)
+
+
+# ------------------------------------------------------------------------------------------- the driver
+
+def local_workers(options: RenderOptions, tasks: int) -> int:
+    """Worker processes for ``tasks`` frames: ``options.workers`` (None: every core), at most ``tasks``."""
+    return max(1, min(options.workers or available_cores(), tasks))
+
+
+def frame_executor(options: RenderOptions, tasks: int) -> Executor:
+    """Where frames render: Ray actors (``options.ray``) or local processes, the cores shared among them.
+
+    On Ray every actor holds one CPU and renders with one llvmpipe thread; ``options.workers`` actors
+    (None: one per CPU of the cluster). Locally ``local_workers`` processes, each with its share of the
+    cores as llvmpipe threads (workers x threads = cores).
+    """
+    from pipeline.formats.sequence import package_versions
+
+    if options.ray is not None:
+        env = {"PYOPENGL_PLATFORM": "osmesa", "LP_NUM_THREADS": "1"}
+        return RayExecutor(options.ray, options.workers, init_worker, (1,), render_task, env=env,
+                           describe=package_versions)
+    workers = local_workers(options, tasks)
+    return LocalExecutor(workers, init_worker, (max(1, available_cores() // workers),), render_task)
+
+
+def frame_tasks(executor: Executor, job: int, plan: RenderPlan, scene: Scene,
+                frames: Iterable[int]) -> Iterator[FrameTask]:
+    """The tasks of one sequence's ``frames``, for ``executor``: a remote one gets the scene through its
+    object store (sent once, on the first task) and returns the PNGs' bytes; a local one reads the scene
+    file and writes the PNGs itself."""
+    shared = None
+    for i in frames:
+        if executor.remote and shared is None:
+            shared = executor.share(pickle.dumps(scene, protocol=pickle.HIGHEST_PROTOCOL))
+        yield FrameTask(job, i, plan, write=not executor.remote, scene=shared)
