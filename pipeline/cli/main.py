@@ -16,7 +16,7 @@ from pipeline.errors import CamloopError
 from pipeline.jobs.interrupts import INTERRUPTED, interrupted, interrupts_raise
 
 # Order is the order of `camloop --help`.
-COMMANDS = ("render", "demo", "compare", "reconstruct", "textbook")
+COMMANDS = ("render", "demo", "batch", "compare", "reconstruct", "textbook")
 
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):

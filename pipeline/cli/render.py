@@ -7,16 +7,19 @@ import sys
 from pipeline.render.options import RenderOptions
 
 
-def add_render_options(parser: argparse.ArgumentParser) -> None:
-    """Options shared by `render` and `demo`: the fields of pipeline.render.options.RenderOptions."""
+def add_render_options(parser: argparse.ArgumentParser, *, per_sequence: bool = True) -> None:
+    """Options shared by `render`, `demo` and `batch`: the fields of pipeline.render.options.RenderOptions
+    (``per_sequence=False``: not --frames and --seed, which a batch's dataset file gives)."""
     default = RenderOptions()
-    parser.add_argument("--frames", type=int, help="number of frames (overrides trajectory.frames)")
+    if per_sequence:
+        parser.add_argument("--frames", type=int, help="number of frames (overrides trajectory.frames)")
     parser.add_argument("--fps", type=float, help="frame rate for timestamps and the video (default: scene's, else 30)")
     parser.add_argument("--width", type=int, help="image width; intrinsics are rescaled exactly")
     parser.add_argument("--height", type=int, help="image height; intrinsics are rescaled exactly")
-    parser.add_argument("--seed", type=int, default=default.seed,
-                        help="seed of the random pose samplers and of the noise unless the scene sets one "
-                             "(default %(default)s)")
+    if per_sequence:
+        parser.add_argument("--seed", type=int, default=default.seed,
+                            help="seed of the random pose samplers and of the noise unless the scene sets one "
+                                 "(default %(default)s)")
     parser.add_argument("--no-video", dest="video", action="store_false", default=default.video,
                         help="skip the flythrough video")
     parser.add_argument("--workers", type=workers_arg, default=default.workers, metavar="N|auto",

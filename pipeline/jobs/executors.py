@@ -5,6 +5,7 @@ keeps a bounded number in flight (so the driver's memory stays bounded however m
 and yields each result as it arrives. A worker is set up once with ``init(*init_args)`` and then runs
 ``task(item)``; both are module-level functions of camloop (pickled by name).
 
+- :class:`InlineExecutor`: this process, one item at a time (one worker: no process to start).
 - :class:`LocalExecutor`: ``workers`` processes on this machine (:class:`pipeline.jobs.workers.WorkerPool`:
   spawned, one item in flight each, stopped with the command).
 - :class:`RayExecutor`: one Ray actor per worker on a Ray cluster (``address``: a cluster's address,
@@ -30,7 +31,8 @@ from typing import Any
 from pipeline.errors import CamloopError
 from pipeline.jobs.workers import WorkerPool
 
-__all__ = ["Executor", "LocalExecutor", "RayExecutor", "available_cores", "RAY_RETRIES", "RAY_START_SECONDS"]
+__all__ = ["Executor", "InlineExecutor", "LocalExecutor", "RayExecutor", "available_cores", "RAY_RETRIES",
+           "RAY_START_SECONDS"]
 
 RAY_RETRIES = 3
 """How many times Ray restarts a dead actor and re-runs the items it held, before the job stops."""
@@ -76,6 +78,29 @@ class Executor:
         """A handle the workers can read ``data`` through (large, read-only, sent once); None when the
         workers read the job's inputs from disk themselves."""
         return None
+
+
+class InlineExecutor(Executor):
+    """This process: ``init(*init_args)`` once, then ``task(item)`` one item at a time; ``close()`` at the end."""
+
+    def __init__(self, init: Callable, init_args: tuple, task: Callable[[Any], Any],
+                 close: Callable[[], None] | None = None) -> None:
+        self._spec = (init, init_args, task, close)
+
+    def __enter__(self) -> InlineExecutor:
+        init, init_args, _, _ = self._spec
+        init(*init_args)
+        return self
+
+    def __exit__(self, kind: type | None, value: BaseException | None, tb: TracebackType | None) -> None:
+        close = self._spec[3]
+        if close is not None:
+            close()
+
+    def run(self, items: Iterable[Any]) -> Iterator[Any]:
+        task = self._spec[2]
+        for item in items:
+            yield task(item)
 
 
 class LocalExecutor(Executor):

@@ -23,7 +23,7 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from pipeline.jobs.executors import Executor, LocalExecutor, RayExecutor, available_cores
+from pipeline.jobs.executors import Executor, InlineExecutor, LocalExecutor, RayExecutor, available_cores
 
 if TYPE_CHECKING:
     from pipeline.render.job import RenderPlan
@@ -31,7 +31,7 @@ if TYPE_CHECKING:
     from pipeline.scene import Scene
 
 __all__ = ["FrameTask", "FrameResult", "FrameWorker", "frame_executor", "frame_tasks", "local_workers",
-           "set_render_threads", "init_worker", "render_task"]
+           "set_render_threads", "init_worker", "init_inline_worker", "close_worker", "render_task"]
 
 
 @dataclass(frozen=True)
@@ -140,6 +140,18 @@ def init_worker(threads: int) -> None:
     _WORKER["worker"] = FrameWorker()
 
 
+def init_inline_worker() -> None:
+    """Initialiser when the frames render in the command's own process (its environment left as it is)."""
+    _WORKER["worker"] = FrameWorker()
+
+
+def close_worker() -> None:
+    """Release the worker's GL contexts (the command's own process goes on)."""
+    worker = _WORKER.pop("worker", None)
+    if worker is not None:
+        worker.close()
+
+
 def render_task(task: FrameTask) -> FrameResult:
     """Task function of a worker process: render ``task`` with the process's :class:`FrameWorker`."""
     return _WORKER["worker"].render(task)
@@ -152,12 +164,12 @@ def local_workers(options: RenderOptions, tasks: int) -> int:
     return max(1, min(options.workers or available_cores(), tasks))
 
 
-def frame_executor(options: RenderOptions, tasks: int) -> Executor:
+def frame_executor(options: RenderOptions, tasks: int, *, inline: bool = False) -> Executor:
     """Where frames render: Ray actors (``options.ray``) or local processes, the cores shared among them.
 
     On Ray every actor holds one CPU and renders with one llvmpipe thread; ``options.workers`` actors
     (None: one per CPU of the cluster). Locally ``local_workers`` processes, each with its share of the
-    cores as llvmpipe threads (workers x threads = cores).
+    cores as llvmpipe threads (workers x threads = cores); with ``inline``, one worker is this process.
     """
     from pipeline.formats.sequence import package_versions
 
@@ -166,16 +178,22 @@ def frame_executor(options: RenderOptions, tasks: int) -> Executor:
         return RayExecutor(options.ray, options.workers, init_worker, (1,), render_task, env=env,
                            describe=package_versions)
     workers = local_workers(options, tasks)
+    if workers == 1 and inline:
+        return InlineExecutor(init_inline_worker, (), render_task, close=close_worker)
     return LocalExecutor(workers, init_worker, (max(1, available_cores() // workers),), render_task)
 
 
-def frame_tasks(executor: Executor, job: int, plan: RenderPlan, scene: Scene,
-                frames: Iterable[int]) -> Iterator[FrameTask]:
+def frame_tasks(executor: Executor, job: int, plan: RenderPlan, scene: Scene, frames: Iterable[int],
+                shared: dict[int, Any] | None = None) -> Iterator[FrameTask]:
     """The tasks of one sequence's ``frames``, for ``executor``: a remote one gets the scene through its
-    object store (sent once, on the first task) and returns the PNGs' bytes; a local one reads the scene
-    file and writes the PNGs itself."""
-    shared = None
+    object store (sent once, with the first task; ``shared`` keeps the handles of the scenes sent, by
+    ``id(scene)``, for the next sequence of the same scene) and returns the PNGs' bytes; a local one
+    reads the scene file and writes the PNGs itself."""
+    shared = {} if shared is None else shared
     for i in frames:
-        if executor.remote and shared is None:
-            shared = executor.share(pickle.dumps(scene, protocol=pickle.HIGHEST_PROTOCOL))
-        yield FrameTask(job, i, plan, write=not executor.remote, scene=shared)
+        handle = None
+        if executor.remote:
+            if id(scene) not in shared:
+                shared[id(scene)] = executor.share(pickle.dumps(scene, protocol=pickle.HIGHEST_PROTOCOL))
+            handle = shared[id(scene)]
+        yield FrameTask(job, i, plan, write=not executor.remote, scene=handle)

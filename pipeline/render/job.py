@@ -104,14 +104,16 @@ def _options(options: RenderOptions | None, changes: dict[str, Any]) -> RenderOp
 
 
 def plan_render(scene_path: str | os.PathLike, out_dir: str | os.PathLike, options: RenderOptions | None = None,
-                **changes: Any) -> tuple[RenderPlan, Scene]:
+                *, scene: Scene | None = None, check_out: bool = True, **changes: Any) -> tuple[RenderPlan, Scene]:
     """Validate the input and build the plan; touches nothing on disk. Raises CamloopError.
 
     ``changes`` are :class:`RenderOptions` fields, applied to ``options`` (default: the defaults).
+    ``scene`` is the scene file already loaded (a batch loads each once); ``check_out=False`` leaves
+    the output folder's state to the caller (a batch sorts its sequences into new, partial and done).
     """
     options = _options(options, changes)
     scene_path = Path(scene_path)
-    scene = load_scene(scene_path, root=options.root)
+    scene = load_scene(scene_path, root=options.root) if scene is None else scene
     intrinsics = _override_resolution(scene.camera, options.width, options.height)
     trajectory = _trajectory(scene, options, scene_path.name)
     _check_lenses(scene, intrinsics, scene_path.name)
@@ -127,7 +129,8 @@ def plan_render(scene_path: str | os.PathLike, out_dir: str | os.PathLike, optio
     check_unlocked(out_dir)
     plan = RenderPlan(scene_path.resolve(), out_dir, options, intrinsics, trajectory, job, sensor=sensor,
                       camera_extra=_camera_extra(scene, sensor))
-    _check_out_dir(plan, scene)
+    if check_out:
+        _check_out_dir(plan, scene)
     return plan, scene
 
 
@@ -146,7 +149,7 @@ def render_sequence(scene_path: str | os.PathLike, out_dir: str | os.PathLike, o
     """
     plan, scene = plan_render(scene_path, out_dir, options, **changes)
     with ownership.locked_output(plan.out_dir) as out:
-        _start_job(plan, _check_out_dir(plan, scene))   # checked again under the lock: it may have changed
+        start_sequence(plan, scene)
         writer = _writer(plan)
         n = len(plan.trajectory)
         todo = [i for i in range(n) if not writer.frame_done(i)]
@@ -157,12 +160,26 @@ def render_sequence(scene_path: str | os.PathLike, out_dir: str | os.PathLike, o
             else:
                 _render_in_workers(plan, scene, todo, bar)
         bar.close()
-        if plan.options.video:
-            _write_video(out, writer, n, plan.trajectory)
-        writer.finish(plan.trajectory.timestamps, plan.trajectory.T_world_cam, scene_file=plan.scene_path,
-                      scene_text=plan.scene_path.read_text(), seed=plan.options.seed, extra=_manifest_extra(plan))
-        (out / JOB_FILE).unlink()
+        finish_sequence(plan, writer)
     return out
+
+
+def start_sequence(plan: RenderPlan, scene: Scene) -> None:
+    """Check the (locked) folder again -- it may have changed since :func:`plan_render` -- then clear it
+    (--overwrite) or its temporary files (--resume) and write the record and the job file."""
+    _start_job(plan, _check_out_dir(plan, scene))
+
+
+def finish_sequence(plan: RenderPlan, writer: SequenceWriter | None = None) -> None:
+    """Every frame is on disk: write the video and the metadata (manifest.json last), then remove the
+    job file, which marks the sequence finished."""
+    writer = _writer(plan) if writer is None else writer
+    n = len(plan.trajectory)
+    if plan.options.video:
+        _write_video(plan.out_dir, writer, n, plan.trajectory)
+    writer.finish(plan.trajectory.timestamps, plan.trajectory.T_world_cam, scene_file=plan.scene_path,
+                  scene_text=plan.scene_path.read_text(), seed=plan.options.seed, extra=_manifest_extra(plan))
+    (plan.out_dir / JOB_FILE).unlink()
 
 
 def _manifest_extra(plan: RenderPlan) -> dict[str, Any]:
