@@ -95,8 +95,9 @@ def run_batch(dataset_path: str | os.PathLike, out_dir: str | os.PathLike, optio
     with ownership.locked_output(out):
         old_items = _check_batch_folder(out, job, options, items)   # again, under the lock
         _start_batch(out, job, options, old_items)
-        for item in items:
-            _sort_item(item)
+        if not options.overwrite:
+            for item in items:
+                _sort_item(item)
         _write_index(out, dataset, items)
         _render_items(out, dataset, items, options, progress)
         _write_index(out, dataset, items)
@@ -114,7 +115,7 @@ def _plan_items(dataset: DatasetSpec, out: Path, options: RenderOptions) -> list
         path = spec.scene.path
         if path not in scenes:
             scenes[path] = load_scene(path, root=options.root)
-        item_options = options.replace(seed=spec.seed, frames=dataset.frames or options.frames, overwrite=False)
+        item_options = options.replace(seed=spec.seed, frames=dataset.frames or options.frames)
         plan, scene = plan_render(path, out / spec.name, item_options, scene=scenes[path], check_out=False)
         items.append(_Item(spec, plan, scene))
     return items
@@ -223,7 +224,9 @@ def _start_batch(out: Path, job: dict, options: RenderOptions, old_items: list[s
 
 
 def _clear_sequence(folder: Path) -> None:
-    """Delete what camloop wrote in an item folder of the old batch (under its lock), and the folder when empty."""
+    """Delete what camloop wrote in an item folder of the old batch (under its lock). A folder left with
+    nothing else is removed; one that holds the user's own files keeps its record, so the item that
+    renders there (``overwrite``) or a resumed batch finds it camloop's."""
     if not folder.is_dir() or folder.is_symlink():
         return
     record = ownership.folder_record(folder, "sequence")
@@ -231,7 +234,8 @@ def _clear_sequence(folder: Path) -> None:
         return
     with FolderLock(folder):
         ownership.clear(folder, record)
-        (folder / ownership.RECORD).unlink(missing_ok=True)
+        if ownership.is_vacant(folder, record_too=True):
+            (folder / ownership.RECORD).unlink(missing_ok=True)
     if not any(os.scandir(folder)):
         folder.rmdir()
 
