@@ -112,11 +112,11 @@ def _plan_items(dataset: DatasetSpec, out: Path, options: RenderOptions) -> list
     scenes: dict[Path, Scene] = {}
     items = []
     for spec in dataset.items():
-        path = spec.scene.path
-        if path not in scenes:
-            scenes[path] = load_scene(path, root=options.root)
+        path, key = spec.scene.path, spec.scene.path.resolve()
+        if key not in scenes:
+            scenes[key] = load_scene(path, root=options.root)
         item_options = options.replace(seed=spec.seed, frames=dataset.frames or options.frames)
-        plan, scene = plan_render(path, out / spec.name, item_options, scene=scenes[path], check_out=False)
+        plan, scene = plan_render(path, out / spec.name, item_options, scene=scenes[key], check_out=False)
         items.append(_Item(spec, plan, scene))
     return items
 

@@ -77,7 +77,7 @@ class _Dataset(_Section):
 
 @dataclass(frozen=True)
 class DatasetScene:
-    """One ``scenes`` entry: ``given`` as written, ``path`` resolved against the dataset file's folder."""
+    """One ``scenes`` entry: ``given`` as written, ``path`` the file (the dataset file's folder joined to it)."""
 
     given: str
     path: Path
@@ -152,12 +152,11 @@ def load_dataset(path: str | os.PathLike) -> DatasetSpec:
         model = _Dataset.model_validate(raw)
     except ValidationError as exc:
         raise error_from_validation(exc, file) from None
-    folder = path.resolve().parent
     scenes = []
     for i, entry in enumerate(model.scenes):
-        scene_path = (folder / entry.path).resolve()
+        scene_path = path.parent / entry.path   # as the user finds it from here: how messages name it
         if not scene_path.is_file():
-            raise CamloopError(f"scene file not found: {scene_path}", file=file, field=f"scenes[{i}].path")
+            raise CamloopError(f"scene file not found: {scene_path.resolve()}", file=file, field=f"scenes[{i}].path")
         scenes.append(DatasetScene(entry.path, scene_path, entry.sequences))
     total = sum(s.sequences for s in scenes)
     if total > MAX_SEQUENCES:
