@@ -25,14 +25,15 @@ from __future__ import annotations
 import logging
 import os
 from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 from types import TracebackType
 from typing import Any
 
 from pipeline.errors import CamloopError
 from pipeline.jobs.workers import WorkerPool
 
-__all__ = ["Executor", "InlineExecutor", "LocalExecutor", "RayExecutor", "available_cores", "RAY_RETRIES",
-           "RAY_START_SECONDS"]
+__all__ = ["Executor", "InlineExecutor", "LocalExecutor", "RayExecutor", "ray_connection", "available_cores",
+           "RAY_RETRIES", "RAY_START_SECONDS"]
 
 RAY_RETRIES = 3
 """How many times Ray restarts a dead actor and re-runs the items it held, before the job stops."""
@@ -268,17 +269,60 @@ class RayExecutor(Executor):
                 yield result
 
 
+@contextmanager
+def ray_connection(address: str | None) -> Iterator[None]:
+    """This process connected to the Ray cluster at ``address`` (one started for ``local``) while the
+    context is open, then disconnected (that cluster shut down). Nothing for None, or when the process
+    is connected already. A job opens it before it touches its output folder: a cluster that cannot
+    be reached is refused with one line, like any other bad input."""
+    if address is None:
+        yield
+        return
+    import ray
+
+    if ray.is_initialized():
+        yield
+        return
+    _connect(ray, address)
+    try:
+        yield
+    finally:
+        ray.shutdown()
+
+
 def _connect(ray: Any, address: str) -> None:
     quiet = {"logging_level": logging.WARNING, "log_to_driver": True}
     try:
         if address == "local":
             ray.init(address="local", num_cpus=available_cores(), include_dashboard=False, **quiet)
         else:
+            _check_reachable(ray, address)
             ray.init(address=address, **quiet)
-    except (ConnectionError, ValueError, RuntimeError) as err:
+    except (ConnectionError, ValueError, RuntimeError, OSError) as err:
         hint = "start one with `ray start --head`, or use --ray local"
         raise CamloopError(f"cannot connect to a Ray cluster at {address!r} ({_first_line(err)}); {hint}",
                            field="--ray") from None
+
+
+def _check_reachable(ray: Any, address: str, seconds: float = 5.0) -> None:
+    """OSError unless something answers at the cluster's address: ray.init itself retries a dead
+    address for minutes, in code that a Ctrl-C does not reach."""
+    import socket
+
+    target = address.removeprefix("ray://")
+    if target == "auto":
+        try:
+            from ray._private.services import canonicalize_bootstrap_address
+        except ImportError:
+            return   # another Ray: let it find the cluster
+        target = canonicalize_bootstrap_address("auto")   # ConnectionError when there is none
+    host, _, port = target.rpartition(":")
+    if not host or not port.isdigit():
+        raise ValueError(f"not HOST:PORT: {address}")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=seconds).close()
+    except OSError as err:
+        raise OSError(f"nothing answers at {host}:{port}: {err.strerror or err}") from None
 
 
 def _result(ray: Any, ref: Any, item: Any) -> Any:

@@ -39,6 +39,7 @@ from pipeline.errors import CamloopError
 from pipeline.formats.io import atomic_write_text, sha256_file
 from pipeline.formats.sequence import MANIFEST, SequenceWriter, dumps_json
 from pipeline.jobs import ownership
+from pipeline.jobs.executors import ray_connection
 from pipeline.jobs.interrupts import check_interrupt
 from pipeline.jobs.lock import FolderLock, check_unlocked
 from pipeline.progress import progress_bar
@@ -92,7 +93,7 @@ def run_batch(dataset_path: str | os.PathLike, out_dir: str | os.PathLike, optio
     items = _plan_items(dataset, out, options)
     job = _batch_job(dataset, items)
     _check_batch_folder(out, job, options, items)   # everything checked before anything is deleted
-    with ownership.locked_output(out):
+    with ray_connection(options.ray), ownership.locked_output(out):
         old_items = _check_batch_folder(out, job, options, items)   # again, under the lock
         _start_batch(out, job, options, old_items)
         if not options.overwrite:

@@ -42,6 +42,7 @@ from pipeline.formats.sequence import DEPTH_DIR, DEPTH_GT_DIR, DEPTH_RAW_DIR, MA
 from pipeline.geometry.camera import Intrinsics
 from pipeline.geometry.rig import DepthRig
 from pipeline.jobs import ownership
+from pipeline.jobs.executors import ray_connection
 from pipeline.jobs.interrupts import check_interrupt
 from pipeline.jobs.lock import check_unlocked
 from pipeline.progress import progress_bar
@@ -148,7 +149,7 @@ def render_sequence(scene_path: str | os.PathLike, out_dir: str | os.PathLike, o
     **changes : RenderOptions fields applied to ``options``, e.g. ``frames=3, video=False``.
     """
     plan, scene = plan_render(scene_path, out_dir, options, **changes)
-    with ownership.locked_output(plan.out_dir) as out:
+    with ray_connection(plan.options.ray), ownership.locked_output(plan.out_dir) as out:
         start_sequence(plan, scene)
         writer = _writer(plan)
         n = len(plan.trajectory)
