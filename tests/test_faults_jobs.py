@@ -230,6 +230,8 @@ def test_reconstruct_validates_every_frame_before_it_deletes_or_creates_anything
     args = ["--no-eval", "--voxel", "0.05", "--method", "points"]
     first = camloop("reconstruct", str(old_sequence), *args)
     assert first.returncode == 0, first.stderr
+    recon = old_sequence / "reconstruction"
+    assert set(os.listdir(recon)) == ownership.read_record(recon).files | {".camloop-owned"}
     rgb = old_sequence / "rgb" / "000001.png"
     rgb.write_bytes(rgb.read_bytes()[:60])       # truncated after the header
     before = snapshot(tmp_path)
@@ -297,6 +299,24 @@ def test_clear_deletes_recorded_regular_files_and_their_temp_files_only(tmp_path
                               "rgb/.notes.txt.tmp-1": snapshot(root)["rgb/.notes.txt.tmp-1"],
                               "depth": f"-> {outside}"}
     assert (outside / "000000.png").read_bytes() == b"precious"
+
+
+def test_folders_of_an_older_camloop_are_adopted_by_their_own_listing(tmp_path, old_sequence):
+    manifest = json.loads((old_sequence / "manifest.json").read_text())
+    assert ownership.legacy_record(old_sequence, "sequence").files == set(manifest["files"]) | {"manifest.json"}
+    (old_sequence / "rgb.txt").write_text("edited by the user\n")
+    assert "rgb.txt" not in ownership.legacy_record(old_sequence, "sequence").files
+    report = tmp_path / "report"
+    report.mkdir()
+    (report / "report.json").write_text(json.dumps({"verdict": "agrees", "pictures": {
+        "sequence": "sequence.png", "frames": {"0": "frame_000000.png", "1": "../escape.png"}}}))
+    assert ownership.legacy_record(report, "compare").files == {"report.json", "report.md", "sequence.png",
+                                                                "frame_000000.png"}
+    recon = tmp_path / "recon"
+    recon.mkdir()
+    (recon / "metrics.json").write_text(json.dumps({"sizes": {}, "files": {"cloud": "cloud.ply", "x": "/etc/x"}}))
+    assert ownership.legacy_record(recon, "reconstruction").files == {"metrics.json", "cloud.ply"}
+    assert ownership.legacy_record(recon, "sequence") is None and ownership.legacy_record(report, "sequence") is None
 
 
 @pytest.mark.parametrize("text", ["camloop-owned 1 sequence\n../etc/passwd\n", "camloop-owned 1 sequence\n/abs\n",
