@@ -10,8 +10,8 @@ and yields each result as it arrives. A worker is set up once with ``init(*init_
   spawned, one item in flight each, stopped with the command).
 - :class:`RayExecutor`: one Ray actor per worker on a Ray cluster (``address``: a cluster's address,
   ``auto`` for the one this machine is part of, ``local`` to start one for this command). Each actor holds
-  ``cpus_per_worker`` CPUs and gets ``env`` before Python starts; ``in_flight`` items per actor are
-  queued so an actor never waits for the driver. An actor that dies (its process killed, its node lost)
+  ``cpus_per_worker`` CPUs and gets ``env`` before Python starts; :data:`RAY_IN_FLIGHT` items per actor
+  are queued so an actor never waits for the driver. An actor that dies (its process killed, its node lost)
   is restarted by Ray, elsewhere if need be, and the items it held are run again (:data:`RAY_RETRIES`
   times); so a task must be deterministic and leave nothing half done, as camloop's frames are.
   Every actor reports ``describe()`` (the package versions) and must match the driver's, so a mixed
@@ -37,6 +37,8 @@ __all__ = ["Executor", "InlineExecutor", "LocalExecutor", "RayExecutor", "ray_co
 
 RAY_RETRIES = 3
 """How many times Ray restarts a dead actor and re-runs the items it held, before the job stops."""
+RAY_IN_FLIGHT = 2
+"""Items queued on each actor: one renders while the next waits, so no actor waits for the driver."""
 RAY_START_SECONDS = 300.0
 """How long the actors may take to start (the cluster may be scaling up) before the job gives up."""
 _END = object()
@@ -159,21 +161,18 @@ class RayExecutor(Executor):
         Environment variables of the actors' processes (set before Python starts in them).
     describe : callable or None
         ``describe() -> dict`` run on the driver and on every actor; any difference is refused.
-    in_flight : int
-        Items queued per actor.
     """
 
     remote = True
 
     def __init__(self, address: str, workers: int | None, init: Callable, init_args: tuple,
                  task: Callable[[Any], Any], *, cpus_per_worker: int = 1, env: dict[str, str] | None = None,
-                 describe: Callable[[], dict] | None = None, in_flight: int = 2) -> None:
+                 describe: Callable[[], dict] | None = None) -> None:
         self._address = address
         self._requested = workers
         self._worker_args = (init, init_args, task, describe)
         self._cpus = cpus_per_worker
         self._env = dict(env or {})
-        self._in_flight = in_flight
         self._actors: list = []
         self._started_ray = False
         self.workers = 0
@@ -256,7 +255,7 @@ class RayExecutor(Executor):
             if item is not _END:
                 pending[self._actors[k].run.remote(item)] = (k, item)
 
-        for _ in range(self._in_flight):
+        for _ in range(RAY_IN_FLIGHT):
             for k in range(len(self._actors)):
                 submit(k)
         while pending:
