@@ -93,6 +93,8 @@ def test_workers_auto_is_every_core_and_at_most_the_frames():
         RenderOptions(workers=0)
     with pytest.raises(CamloopError, match="--ray: must be a Ray address, auto or local"):
         RenderOptions(ray="")
+    with pytest.raises(CamloopError, match="--shared-storage: is for Ray workers; give --ray too"):
+        RenderOptions(shared_storage=True)
 
 
 def test_bad_workers_value_is_one_line(capsys):
@@ -184,7 +186,8 @@ def test_ray_render_with_an_actor_killed_mid_render_is_byte_identical(tmp_path, 
 @pytest.mark.render
 @pytest.mark.slow
 def test_a_batch_on_ray_local_gives_the_bytes_of_a_local_batch(tmp_path):
-    """``--ray local`` starts its own cluster (2 CPUs here) and shuts it down: nothing is left."""
+    """``--ray local`` starts its own cluster (2 CPUs here) and shuts it down: nothing is left. With
+    ``--shared-storage`` the actors write the PNGs into the folder themselves (one machine: shared)."""
     pytest.importorskip("ray")
     scene = make_scene(tmp_path / "scenes", frames=3)
     data = tmp_path / "data.yaml"
@@ -193,7 +196,7 @@ def test_a_batch_on_ray_local_gives_the_bytes_of_a_local_batch(tmp_path):
     assert main(["batch", str(data), "--out", str(local), "--workers", "2", "--no-video"]) == 0
     before = set(ray_processes())
     done = subprocess.run([sys.executable, "-m", "pipeline", "batch", str(data), "--out", str(on_ray), "--ray", "local",
-                           "--no-video"], env=env(), capture_output=True, text=True, timeout=300)
+                           "--shared-storage", "--no-video"], env=env(), capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert tree_digest(on_ray) == tree_digest(local)
     assert wait_gone(set(ray_processes()) - before) == set(), "the command's Ray cluster outlived it"

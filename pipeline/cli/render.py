@@ -28,6 +28,9 @@ def add_render_options(parser: argparse.ArgumentParser, *, per_sequence: bool = 
     parser.add_argument("--ray", metavar="ADDRESS",
                         help="render on a Ray cluster: its address (HOST:6379), auto (the running cluster) or "
                              "local (start one for this command); see README, Many machines")
+    parser.add_argument("--shared-storage", action="store_true",
+                        help="with --ray: --out is the same folder on every node (a shared file system); the "
+                             "Ray workers write the PNGs there instead of sending them to this machine")
     parser.add_argument("--root", help="confine mesh paths to this folder (for untrusted scene files)")
     parser.add_argument("--cull-back-faces", action="store_true",
                         help="cull back faces like stock OpenGL, in every camera (faster; exact for closed meshes "

@@ -43,7 +43,7 @@ from pipeline.jobs.executors import ray_connection
 from pipeline.jobs.interrupts import check_interrupt
 from pipeline.jobs.lock import FolderLock, check_unlocked
 from pipeline.progress import progress_bar
-from pipeline.render.frames import frame_executor, frame_tasks
+from pipeline.render.frames import frame_executor, frame_tasks, receive
 from pipeline.render.job import JOB_FILE, RenderPlan, finish_sequence, plan_render, start_sequence
 from pipeline.render.options import RenderOptions
 from pipeline.scene import Scene, load_scene
@@ -331,8 +331,7 @@ def _render_items(out: Path, dataset: DatasetSpec, items: list[_Item], options: 
             for result in executor.run(tasks()):
                 check_interrupt()
                 item = items[result.job]
-                if result.files:
-                    item.writer.write_encoded(list(result.files))
+                receive(item.writer, result, item.plan)
                 bar.update(1)
                 item.remaining -= 1
                 if item.remaining == 0:

@@ -17,21 +17,24 @@ once (``FrameTask.scene``, an ``ObjectRef``): a node needs neither the scene fil
 """
 from __future__ import annotations
 
+import dataclasses
 import os
 import pickle
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+from pipeline.errors import CamloopError
 from pipeline.jobs.executors import Executor, InlineExecutor, LocalExecutor, RayExecutor, available_cores
 
 if TYPE_CHECKING:
+    from pipeline.formats.sequence import SequenceWriter
     from pipeline.render.job import RenderPlan
     from pipeline.render.options import RenderOptions
     from pipeline.scene import Scene
 
 __all__ = ["FrameTask", "FrameResult", "FrameWorker", "frame_executor", "frame_tasks", "local_workers",
-           "set_render_threads", "init_worker", "init_inline_worker", "close_worker", "render_task"]
+           "set_render_threads", "init_worker", "init_inline_worker", "close_worker", "render_task", "receive"]
 
 
 @dataclass(frozen=True)
@@ -187,13 +190,27 @@ def frame_tasks(executor: Executor, job: int, plan: RenderPlan, scene: Scene, fr
                 shared: dict[int, Any] | None = None) -> Iterator[FrameTask]:
     """The tasks of one sequence's ``frames``, for ``executor``: a remote one gets the scene through its
     object store (sent once, with the first task; ``shared`` keeps the handles of the scenes sent, by
-    ``id(scene)``, for the next sequence of the same scene) and returns the PNGs' bytes; a local one
-    reads the scene file and writes the PNGs itself."""
+    ``id(scene)``, for the next sequence of the same scene) and returns the PNGs' bytes, unless the
+    folder is on storage every node shares (``plan.options.shared_storage``: written there, by its
+    absolute path); a local one reads the scene file and writes the PNGs itself."""
     shared = {} if shared is None else shared
+    write = not executor.remote or plan.options.shared_storage
+    if executor.remote and write:
+        plan = dataclasses.replace(plan, out_dir=plan.out_dir.resolve())
     for i in frames:
         handle = None
         if executor.remote:
             if id(scene) not in shared:
                 shared[id(scene)] = executor.share(pickle.dumps(scene, protocol=pickle.HIGHEST_PROTOCOL))
             handle = shared[id(scene)]
-        yield FrameTask(job, i, plan, write=not executor.remote, scene=handle)
+        yield FrameTask(job, i, plan, write=write, scene=handle)
+
+
+def receive(writer: SequenceWriter, result: FrameResult, plan: RenderPlan) -> None:
+    """Write a result's PNG bytes into the sequence folder, or check that its worker wrote them there."""
+    if result.files:
+        writer.write_encoded(list(result.files))
+    elif not writer.frame_done(result.frame):
+        raise CamloopError(f"frame {result.frame} was written by a Ray worker but is not here; is it the same "
+                           "folder on every node? (without --shared-storage the frames come back to this machine)",
+                           file=str(plan.out_dir), field="--shared-storage")

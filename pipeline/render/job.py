@@ -396,14 +396,13 @@ def _render_in_process(plan: RenderPlan, scene: Scene, writer: SequenceWriter, t
 
 def _render_in_workers(plan: RenderPlan, scene: Scene, todo: list[int], bar) -> None:
     """Render the frames ``todo`` on worker processes or Ray actors (:mod:`pipeline.render.frames`)."""
-    from pipeline.render.frames import frame_executor, frame_tasks
+    from pipeline.render.frames import frame_executor, frame_tasks, receive
 
     writer = _writer(plan)
     with frame_executor(plan.options, len(todo)) as executor:
         for result in executor.run(frame_tasks(executor, 0, plan, scene, todo)):
             check_interrupt()
-            if result.files:
-                writer.write_encoded(list(result.files))
+            receive(writer, result, plan)
             bar.update(1)
 
 

@@ -57,6 +57,9 @@ class RenderOptions:
         one Ray actor per CPU of the cluster).
     ray : str or None
         Render on a Ray cluster: its address, ``auto`` (the running cluster) or ``local`` (start one).
+    shared_storage : bool
+        With ``ray``: the output folder is the same path on every node (a shared file system), so the
+        actors write the PNGs there themselves instead of sending their bytes to this machine.
     overwrite, resume : bool
         Replace an existing sequence folder / finish an interrupted job in it (not both).
     root : Path or None
@@ -72,6 +75,7 @@ class RenderOptions:
     cull_back_faces: bool = False
     workers: int | None = _how(1)
     ray: str | None = _how(None)
+    shared_storage: bool = _how(False)
     overwrite: bool = _how(False)
     resume: bool = _how(False)
     root: Path | None = _how(None)
@@ -95,9 +99,11 @@ class RenderOptions:
                 raise CamloopError(f"must be >= 1 or auto, got {self.workers}", field="--workers")
         if self.ray is not None and (not isinstance(self.ray, str) or not self.ray.strip()):
             raise CamloopError(f"must be a Ray address, auto or local, got {self.ray!r}", field="--ray")
-        for name in ("video", "cull_back_faces", "overwrite", "resume"):
+        for name in ("video", "cull_back_faces", "shared_storage", "overwrite", "resume"):
             if not isinstance(getattr(self, name), bool):
                 raise CamloopError(f"must be true or false, got {getattr(self, name)!r}", field=_flag(name))
+        if self.shared_storage and self.ray is None:
+            raise CamloopError("is for Ray workers; give --ray too", field="--shared-storage")
         if self.overwrite and self.resume:
             raise CamloopError("choose one of --overwrite and --resume", field="--resume")
         if self.root is not None:
