@@ -151,7 +151,7 @@ def test_batch_help_has_no_per_sequence_seed_or_frames(capsys):
 def test_batch_writes_one_ordinary_sequence_per_item_and_an_index(tmp_path):
     data = make_dataset(tmp_path)
     a, b, single = tmp_path / "a", tmp_path / "b", tmp_path / "single"
-    assert main(["batch", str(data), "--out", str(a), "--no-video"]) == 0
+    assert main(["batch", str(data), "--out", str(a), "--no-video", "--workers", "1"]) == 0
     assert sorted(p.name for p in a.iterdir()) == [".camloop-owned", INDEX, "orbit-0002", "sphere-0000", "sphere-0001"]
     index = json.loads((a / INDEX).read_text())
     assert index["format"] == INDEX_FORMAT and index["seed"] == 7

@@ -18,6 +18,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("dataset", help="YAML dataset file (seed, frames, scenes: [{path, sequences}])")
     parser.add_argument("--out", required=True, help="output folder: one sequence folder per item + index.json")
     add_render_options(parser, per_sequence=False)
+    parser.set_defaults(workers="auto")   # a batch is long: every core (argparse converts the string default)
     parser.set_defaults(func=run)
 
 

@@ -24,7 +24,7 @@ def add_render_options(parser: argparse.ArgumentParser, *, per_sequence: bool = 
                         help="skip the flythrough video")
     parser.add_argument("--workers", type=workers_arg, default=default.workers, metavar="N|auto",
                         help="render processes, each with its own OSMesa contexts; auto: one per core (with "
-                             "--ray: Ray actors, auto: one per CPU of the cluster) (default %(default)s)")
+                             "--ray: Ray actors, auto: one per CPU of the cluster)")
     parser.add_argument("--ray", metavar="ADDRESS",
                         help="render on a Ray cluster: its address (HOST:6379), auto (the running cluster) or "
                              "local (start one for this command); see README, Many machines")
