@@ -1,8 +1,9 @@
 """Scaling out (issue 11): --workers N|auto and Ray, for real (a local Ray cluster the test starts, 2 CPUs).
 
 Byte-identical to one local worker: ``--workers 2``, ``--ray ADDRESS`` with an actor killed with SIGKILL
-mid-render (found by its PID: Ray restarts it and runs its frames again), and a batch with
-``--ray local`` (the cluster the command starts for itself is gone when it ends). The Ray tests are few
+mid-render (found by its PID: Ray restarts it and runs its frames again) and the command then
+interrupted and resumed, and a batch with ``--ray local`` (the cluster the command starts for itself is
+gone when it ends). The Ray tests are few
 and small (tiny images, few frames) and leave no process behind.
 """
 from __future__ import annotations
@@ -69,6 +70,7 @@ def ray_processes() -> dict[int, str]:
 
 
 def actor_pids() -> list[int]:
+    """The PIDs of camloop's Ray actors (``ray::CamloopRayWorker...`` in ps)."""
     return sorted(pid for pid, cmd in ray_processes().items() if cmd.startswith("ray::CamloopRayWorker"))
 
 
@@ -157,30 +159,43 @@ def ray_cluster():
         assert not wait_gone(ours), "Ray processes left behind"
 
 
+def frames_in(folder: Path) -> int:
+    return len(list((folder / "rgb").glob("*.png"))) if (folder / "rgb").is_dir() else 0
+
+
 @pytest.mark.render
 @pytest.mark.slow
-def test_ray_render_with_an_actor_killed_mid_render_is_byte_identical(tmp_path, ray_cluster):
-    scene = make_scene(tmp_path, frames=40, w=96, h=72)
+def test_ray_render_with_an_actor_killed_then_interrupted_and_resumed_is_byte_identical(tmp_path, ray_cluster):
+    """SIGKILL to one actor (found by its PID) mid-render: Ray restarts it and renders its frames again;
+    then SIGINT to the command: exit 130 within 5 s, one line; --resume on the cluster finishes it."""
+    frames = 60
+    scene = make_scene(tmp_path, frames=frames, w=96, h=72)
     ref, out = tmp_path / "ref", tmp_path / "ray"
     assert main(["render", str(scene), "--out", str(ref), "--no-video"]) == 0
-    proc = subprocess.Popen([sys.executable, "-m", "pipeline", "render", str(scene), "--out", str(out), "--no-video",
-                             "--ray", ray_cluster], env=env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            text=True)
-    killed, frames_then = None, None
+    cmd = [sys.executable, "-m", "pipeline", "render", str(scene), "--out", str(out), "--no-video",
+           "--ray", ray_cluster]
+    proc = subprocess.Popen(cmd, env=env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    killed, at_kill, stopped = None, None, None
     deadline = time.monotonic() + 180
-    while proc.poll() is None and time.monotonic() < deadline and killed is None:
-        written = len(list((out / "rgb").glob("*.png"))) if (out / "rgb").is_dir() else 0
-        pids = actor_pids()
-        if written >= 2 and pids:
-            killed, frames_then = pids[0], written
+    while proc.poll() is None and time.monotonic() < deadline and stopped is None:
+        written, pids = frames_in(out), actor_pids()
+        if killed is None and written >= 2 and pids:
+            killed, at_kill = pids[0], written
             os.kill(killed, signal.SIGKILL)
+        elif killed is not None and written >= at_kill + 3:
+            proc.send_signal(signal.SIGINT)
+            stopped = time.monotonic()
         time.sleep(0.01)
-    _, stderr = proc.communicate(timeout=180)
-    assert killed is not None, "the render ended before an actor could be killed"
-    assert frames_then < 40
-    assert proc.returncode == 0, stderr
+    _, stderr = proc.communicate(timeout=60)
+    assert killed is not None and stopped is not None, "the render ended before it could be killed and stopped"
+    assert proc.returncode == 130, stderr
+    assert time.monotonic() - stopped < 5.0
+    assert stderr.strip().splitlines() == ["camloop: interrupted; run again with --resume to finish"]
+    assert at_kill < frames_in(out) < frames
+    assert wait_gone({killed, *actor_pids()}) == set()   # the stopped command's actors are gone
+    done = subprocess.run(cmd + ["--resume"], env=env(), capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
     assert tree_digest(out) == tree_digest(ref)
-    assert killed not in actor_pids() and wait_gone(set(actor_pids())) == set()   # the job's actors are gone
 
 
 @pytest.mark.render

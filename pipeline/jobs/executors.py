@@ -24,6 +24,8 @@ from __future__ import annotations
 
 import logging
 import os
+import signal
+import threading
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from types import TracebackType
@@ -174,6 +176,7 @@ class RayExecutor(Executor):
         self._cpus = cpus_per_worker
         self._env = dict(env or {})
         self._actors: list = []
+        self._pending: dict[Any, tuple[int, Any]] = {}   # task ref -> (actor index, item)
         self._started_ray = False
         self.workers = 0
         self.pids: list[int] = []
@@ -196,6 +199,12 @@ class RayExecutor(Executor):
     def __exit__(self, kind: type | None, value: BaseException | None, tb: TracebackType | None) -> None:
         import ray
 
+        for ref in self._pending:   # stopped early: what is queued is not to be retried
+            try:
+                ray.cancel(ref)
+            except Exception:
+                pass
+        self._pending = {}
         for actor in self._actors:
             try:
                 ray.kill(actor, no_restart=True)
@@ -248,7 +257,7 @@ class RayExecutor(Executor):
         import ray
 
         items = iter(items)
-        pending: dict[Any, tuple[int, Any]] = {}
+        pending = self._pending
 
         def submit(k: int) -> None:
             item = next(items, _END)
@@ -290,7 +299,10 @@ def ray_connection(address: str | None) -> Iterator[None]:
 
 
 def _connect(ray: Any, address: str) -> None:
-    quiet = {"logging_level": logging.WARNING, "log_to_driver": True}
+    # Quiet: an actor's failure comes back as the exception of its task; Ray's own log lines stay in its logs.
+    quiet = {"logging_level": logging.WARNING, "log_to_driver": False}
+    # ray.init installs its own SIGTERM handler (it aborts the process); camloop's stays in charge.
+    handlers = {signum: signal.getsignal(signum) for signum in (signal.SIGINT, signal.SIGTERM)}
     try:
         if address == "local":
             ray.init(address="local", num_cpus=available_cores(), include_dashboard=False, **quiet)
@@ -301,6 +313,11 @@ def _connect(ray: Any, address: str) -> None:
         hint = "start one with `ray start --head`, or use --ray local"
         raise CamloopError(f"cannot connect to a Ray cluster at {address!r} ({_first_line(err)}); {hint}",
                            field="--ray") from None
+    finally:
+        if threading.current_thread() is threading.main_thread():
+            for signum, handler in handlers.items():
+                if handler is not None:
+                    signal.signal(signum, handler)
 
 
 def _check_reachable(ray: Any, address: str, seconds: float = 5.0) -> None:
