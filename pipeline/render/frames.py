@@ -1,10 +1,12 @@
 """Frames as units of work: what a worker process or a Ray actor renders, and what it hands back.
 
 A :class:`FrameTask` names one frame of one planned sequence (:class:`pipeline.render.job.RenderPlan`);
-it carries the plan itself, so a task is complete on its own: any worker can take any task, in any
-order, and a task that is retried (a worker killed, a Ray actor restarted elsewhere) renders the same
-bytes again. A worker (:class:`FrameWorker`, one per process) keeps the renderer of the sequence it
-rendered last -- tasks come in sequence order, so a worker switches sequence only at the boundaries.
+it carries the frame's pose and the plan without its trajectory (:func:`worker_plan`: the camera, the
+sensor, the options -- a few kB, whatever the sequence's length), so a task is complete on its own: any
+worker can take any task, in any order, and a task that is retried (a worker killed, a Ray actor
+restarted elsewhere) renders the same bytes again. A worker (:class:`FrameWorker`, one per process)
+keeps the renderer of the sequence it rendered last -- tasks come in sequence order, so a worker
+switches sequence only at the boundaries.
 
 The worker encodes the PNGs itself (the costly part after rasterising, and it runs in parallel there)
 and either writes them into the sequence folder (``task.write``: same machine or shared storage) or
@@ -24,6 +26,8 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from pipeline.errors import CamloopError
 from pipeline.jobs.executors import Executor, InlineExecutor, LocalExecutor, RayExecutor, available_cores
 
@@ -34,7 +38,8 @@ if TYPE_CHECKING:
     from pipeline.scene import Scene
 
 __all__ = ["FrameTask", "FrameResult", "FrameWorker", "frame_executor", "frame_tasks", "local_workers",
-           "set_render_threads", "init_worker", "init_inline_worker", "close_worker", "render_task", "receive"]
+           "set_render_threads", "init_worker", "init_inline_worker", "close_worker", "render_task", "receive",
+           "worker_plan"]
 
 
 @dataclass(frozen=True)
@@ -46,9 +51,11 @@ class FrameTask:
     job : int
         Which sequence of the command (0 for ``camloop render``; the item of a batch).
     frame : int
-        Frame index in that sequence.
+        Frame index in that sequence (it also selects the frame's noise streams).
+    pose : (4, 4) float64
+        ``T_world_cam`` of the frame.
     plan : RenderPlan
-        The sequence's plan (pickled with the task; small: poses, camera, options).
+        The sequence's :func:`worker_plan`.
     write : bool
         The worker writes the PNGs into ``plan.out_dir`` itself (True) or returns their bytes (False).
     scene : Any
@@ -57,6 +64,7 @@ class FrameTask:
 
     job: int
     frame: int
+    pose: np.ndarray
     plan: RenderPlan
     write: bool = True
     scene: Any = None
@@ -95,12 +103,11 @@ class FrameWorker:
 
     def render(self, task: FrameTask) -> FrameResult:
         """Render and encode one frame; write it (``task.write``) or return its bytes."""
-        from pipeline.render.job import _render_frame
-
         if task.job != self._job:
             self._open(task)
-        args, kwargs = _render_frame(self._renderer, task.plan, task.frame)
-        files = self._writer.encode_frame(*args, **kwargs)
+        result = self._renderer.render(task.pose, frame=task.frame)
+        files = self._writer.encode_frame(task.frame, result.color, result.depth, depth_gt=result.depth_gt,
+                                          depth_raw=result.depth_raw)
         if task.write:
             self._writer.write_encoded(files)
             return FrameResult(task.job, task.frame)
@@ -195,15 +202,25 @@ def frame_tasks(executor: Executor, job: int, plan: RenderPlan, scene: Scene, fr
     absolute path); a local one reads the scene file and writes the PNGs itself."""
     shared = {} if shared is None else shared
     write = not executor.remote or plan.options.shared_storage
-    if executor.remote and write:
-        plan = dataclasses.replace(plan, out_dir=plan.out_dir.resolve())
+    poses = plan.trajectory.T_world_cam
+    slim = worker_plan(plan, absolute=executor.remote and write)
     for i in frames:
         handle = None
         if executor.remote:
             if id(scene) not in shared:
                 shared[id(scene)] = executor.share(pickle.dumps(scene, protocol=pickle.HIGHEST_PROTOCOL))
             handle = shared[id(scene)]
-        yield FrameTask(job, i, plan, write=write, scene=handle)
+        yield FrameTask(job, i, poses[i], slim, write=write, scene=handle)
+
+
+def worker_plan(plan: RenderPlan, absolute: bool = False) -> RenderPlan:
+    """The plan as a worker needs it: without the trajectory and the job record (each task brings its
+    pose), the folder absolute when a worker elsewhere writes into it."""
+    from pipeline.scene import Trajectory
+
+    none = Trajectory(np.empty((0, 4, 4)), np.empty(0))
+    return dataclasses.replace(plan, trajectory=none, job={},
+                               out_dir=plan.out_dir.resolve() if absolute else plan.out_dir)
 
 
 def receive(writer: SequenceWriter, result: FrameResult, plan: RenderPlan) -> None:
