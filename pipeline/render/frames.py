@@ -94,10 +94,17 @@ def set_render_threads(threads: int) -> None:
 
 
 class FrameWorker:
-    """Renders :class:`FrameTask` s in one process, keeping the renderer of the last sequence."""
+    """Renders :class:`FrameTask` s in one process.
+
+    It keeps the renderer (its GL contexts, textures uploaded, shaders compiled) while the tasks need
+    the same one: the next sequence of a batch that differs only in its seed reuses it with the new
+    sequence's sensor (the noise seed is read per frame), so a worker loads a scene and sets up its
+    contexts once per scene, not once per sequence.
+    """
 
     def __init__(self) -> None:
         self._job: int | None = None
+        self._key: tuple | None = None
         self._renderer: Any = None
         self._writer: Any = None
 
@@ -116,17 +123,36 @@ class FrameWorker:
     def _open(self, task: FrameTask) -> None:
         from pipeline.render.job import _renderer, _writer
 
-        self.close()
-        scene = _task_scene(task)
-        self._renderer = _renderer(task.plan, scene)
-        self._writer = _writer(task.plan)
+        plan = task.plan
+        key = _renderer_key(task)
+        if key == self._key:
+            self._renderer.sensor = plan.sensor
+        else:
+            self.close()
+            self._renderer = _renderer(plan, _task_scene(task))
+            self._key = key
+        self._writer = _writer(plan)
         self._job = task.job
 
     def close(self) -> None:
-        """Release the GL contexts of the current sequence (idempotent)."""
+        """Release the GL contexts (idempotent)."""
         if self._renderer is not None:
             self._renderer.close()
-        self._job, self._renderer, self._writer = None, None, None
+        self._job, self._key, self._renderer, self._writer = None, None, None, None
+
+
+def _renderer_key(task: FrameTask) -> tuple:
+    """What a renderer is made of: the scene (its file and how it was loaded, or the shared copy), the
+    camera, the culling and the sensor but for its noise seed."""
+    plan = task.plan
+    if task.scene is None:
+        scene = ("file", str(plan.scene_path), str(plan.options.root),
+                 getattr(plan.options, "allow_missing_textures", False))
+    else:
+        scene = ("shared", task.scene.hex())
+    sensor = None if plan.sensor is None else dataclasses.replace(plan.sensor, seed=0)
+    # Pickled: the same content gives the same bytes (SensorModel compares by identity, a rig holds arrays).
+    return scene, pickle.dumps((plan.intrinsics, plan.options.cull_back_faces, sensor))
 
 
 def _task_scene(task: FrameTask) -> Any:
