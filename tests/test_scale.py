@@ -99,6 +99,22 @@ def test_workers_auto_is_every_core_and_at_most_the_frames():
         RenderOptions(shared_storage=True)
 
 
+def test_workers_default_is_one_for_render_auto_for_a_batch_and_every_cluster_cpu_with_ray():
+    from pipeline.cli.main import build_parser
+    from pipeline.cli.render import options_from_args
+
+    parser = build_parser()
+
+    def workers(*argv: str) -> int | None:
+        return options_from_args(parser.parse_args(list(argv))).workers
+
+    assert workers("render", "s.yaml", "--out", "o") == 1 and workers("demo") == 1
+    assert workers("render", "s.yaml", "--out", "o", "--ray", "auto") is None
+    assert workers("render", "s.yaml", "--out", "o", "--ray", "auto", "--workers", "1") == 1
+    assert workers("batch", "d.yaml", "--out", "o") is None
+    assert workers("batch", "d.yaml", "--out", "o", "--workers", "2") == 2
+
+
 def test_bad_workers_value_is_one_line(capsys):
     with pytest.raises(SystemExit) as exit_:
         main(["render", "s.yaml", "--out", "o", "--workers", "many"])

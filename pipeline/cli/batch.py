@@ -8,8 +8,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from pipeline.cli.render import add_render_options
-from pipeline.render.options import RenderOptions
+from pipeline.cli.render import add_render_options, options_from_args
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -18,13 +17,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("dataset", help="YAML dataset file (seed, frames, scenes: [{path, sequences}])")
     parser.add_argument("--out", required=True, help="output folder: one sequence folder per item + index.json")
     add_render_options(parser, per_sequence=False)
-    parser.set_defaults(workers="auto")   # a batch is long: every core (argparse converts the string default)
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from pipeline.render.batch import run_batch
 
-    path = run_batch(args.dataset, args.out, RenderOptions.from_args(args), progress=True)
+    path = run_batch(args.dataset, args.out, options_from_args(args), progress=True)
     print(f"camloop: wrote {path}", file=sys.stderr)
     return 0

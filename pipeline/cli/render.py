@@ -9,7 +9,8 @@ from pipeline.render.options import RenderOptions
 
 def add_render_options(parser: argparse.ArgumentParser, *, per_sequence: bool = True) -> None:
     """Options shared by `render`, `demo` and `batch`: the fields of pipeline.render.options.RenderOptions
-    (``per_sequence=False``: not --frames and --seed, which a batch's dataset file gives)."""
+    (``per_sequence=False``, a batch's: not --frames and --seed, which its dataset file gives, and
+    --workers auto by default: a batch is a long job)."""
     default = RenderOptions()
     if per_sequence:
         parser.add_argument("--frames", type=int, help="number of frames (overrides trajectory.frames)")
@@ -22,9 +23,11 @@ def add_render_options(parser: argparse.ArgumentParser, *, per_sequence: bool = 
                                  "(default %(default)s)")
     parser.add_argument("--no-video", dest="video", action="store_false", default=default.video,
                         help="skip the flythrough video")
-    parser.add_argument("--workers", type=workers_arg, default=default.workers, metavar="N|auto",
-                        help="render processes, each with its own OSMesa contexts; auto: one per core (with "
-                             "--ray: Ray actors, auto: one per CPU of the cluster)")
+    local_default = default.workers if per_sequence else "auto"
+    # Not given: the local default, or every CPU of the cluster with --ray (options_from_args).
+    parser.add_argument("--workers", type=workers_arg, default=local_default, action=_GivenAction, metavar="N|auto",
+                        help=f"render processes, each with its own OSMesa contexts, auto: one per core; with --ray: "
+                             f"Ray actors, auto: one per CPU of the cluster (default {local_default}, with --ray auto)")
     parser.add_argument("--ray", metavar="ADDRESS",
                         help="render on a Ray cluster: its address (HOST:6379), auto (the running cluster) or "
                              "local (start one for this command); see README, Many machines")
@@ -59,11 +62,29 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run)
 
 
+class _GivenAction(argparse.Action):
+    """Stores the value and notes that the option was given (``args.<dest>_given``)."""
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: object,
+                 option_string: str | None = None) -> None:
+        setattr(namespace, self.dest, values)
+        setattr(namespace, f"{self.dest}_given", True)
+
+
+def options_from_args(args: argparse.Namespace) -> RenderOptions:
+    """The RenderOptions of a parser made by :func:`add_render_options`; ``--workers`` not given means
+    the default locally and every CPU of the cluster with ``--ray``."""
+    options = RenderOptions.from_args(args)
+    if options.ray is not None and not getattr(args, "workers_given", False):
+        options = options.replace(workers=None)
+    return options
+
+
 def run_render(scene, out, args: argparse.Namespace) -> int:
     """Render ``scene`` into ``out`` with the options of a parser made by :func:`add_render_options`."""
     from pipeline.render.job import render_sequence
 
-    path = render_sequence(scene, out, RenderOptions.from_args(args), progress=True)
+    path = render_sequence(scene, out, options_from_args(args), progress=True)
     print(f"camloop: wrote {path}", file=sys.stderr)
     return 0
 
