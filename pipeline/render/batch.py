@@ -44,9 +44,9 @@ from pipeline.jobs.interrupts import check_interrupt
 from pipeline.jobs.lock import FolderLock, check_unlocked
 from pipeline.progress import progress_bar
 from pipeline.render.frames import frame_executor, frame_tasks, receive
-from pipeline.render.job import JOB_FILE, RenderPlan, finish_sequence, plan_render, start_sequence
+from pipeline.render.job import JOB_FILE, RenderPlan, _load, finish_sequence, plan_render, start_sequence
 from pipeline.render.options import RenderOptions
-from pipeline.scene import Scene, load_scene
+from pipeline.scene import Scene
 from pipeline.scene.dataset import DatasetItem, DatasetSpec, load_dataset
 
 __all__ = ["run_batch", "INDEX", "BATCH_JOB_FILE", "INDEX_FORMAT"]
@@ -115,7 +115,7 @@ def _plan_items(dataset: DatasetSpec, out: Path, options: RenderOptions) -> list
     for spec in dataset.items():
         path, key = spec.scene.path, spec.scene.path.resolve()
         if key not in scenes:
-            scenes[key] = load_scene(path, root=options.root)
+            scenes[key] = _load(path, options)
         item_options = options.replace(seed=spec.seed, frames=dataset.frames or options.frames)
         plan, scene = plan_render(path, out / spec.name, item_options, scene=scenes[key], check_out=False)
         items.append(_Item(spec, plan, scene))

@@ -157,9 +157,9 @@ def _renderer_key(task: FrameTask) -> tuple:
 
 def _task_scene(task: FrameTask) -> Any:
     if task.scene is None:
-        from pipeline.scene import load_scene
+        from pipeline.render.job import _load
 
-        return load_scene(task.plan.scene_path, root=task.plan.options.root)
+        return _load(task.plan.scene_path, task.plan.options)
     import ray
 
     # Unpickled here, not by Ray: Ray would hand out numpy arrays that are read-only views of its

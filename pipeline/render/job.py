@@ -114,7 +114,7 @@ def plan_render(scene_path: str | os.PathLike, out_dir: str | os.PathLike, optio
     """
     options = _options(options, changes)
     scene_path = Path(scene_path)
-    scene = load_scene(scene_path, root=options.root) if scene is None else scene
+    scene = _load(scene_path, options) if scene is None else scene
     intrinsics = _override_resolution(scene.camera, options.width, options.height)
     trajectory = _trajectory(scene, options, scene_path.name)
     _check_lenses(scene, intrinsics, scene_path.name)
@@ -209,6 +209,11 @@ def _override_resolution(camera: Intrinsics, width: int | None, height: int | No
         return camera.resized(width, height)
     except ValueError as err:
         raise CamloopError(str(err), field="--width/--height") from None
+
+
+def _load(scene_path: Path, options: RenderOptions) -> Scene:
+    """The scene file loaded as the options say; the one way the job, its workers and a batch load it."""
+    return load_scene(scene_path, root=options.root)
 
 
 def _trajectory(scene: Scene, options: RenderOptions, file: str) -> Trajectory:
