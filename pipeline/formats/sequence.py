@@ -32,10 +32,8 @@ associations.txt, ground truth at a higher rate than the frames) when given the 
 """
 from __future__ import annotations
 
-import importlib.metadata
 import json
 import os
-import platform
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -46,13 +44,14 @@ from pipeline.errors import CamloopError
 from pipeline.formats.integrity import check_against_manifest, check_frame_file
 from pipeline.formats.io import (
     DEPTH_SCALE,
+    atomic_write_bytes,
     atomic_write_text,
     encode_depth_png,
+    encode_png,
     read_depth_png,
     read_json_object,
     read_png,
     sha256_file,
-    write_png,
 )
 from pipeline.formats.nerfstudio import POINT_CLOUD_FILE, ngp_aabb_scale, transforms_dict
 from pipeline.formats.ply import write_ply
@@ -68,6 +67,7 @@ from pipeline.formats.tum import (
     write_groundtruth,
     write_rgb_list,
 )
+from pipeline.formats.versions import package_versions
 from pipeline.geometry.camera import Intrinsics
 from pipeline.geometry.rig import DepthRig
 
@@ -94,18 +94,6 @@ CONVENTIONS = {
     "transforms_json": "nerfstudio: OpenGL camera axes (T_world_cam @ diag(1, -1, -1, 1)), cx/cy + 0.5 (corner origin)",
 }
 
-# Manifest key -> distribution names to try (the first one installed wins).
-_VERSION_DISTS = {
-    "camloop": ("camloop",),
-    "numpy": ("numpy",),
-    "trimesh": ("trimesh",),
-    "pyrender": ("pyrender2", "pyrender"),
-    "PyOpenGL": ("PyOpenGL",),
-    "opencv": ("opencv-python-headless", "opencv-python", "opencv-contrib-python-headless", "opencv-contrib-python"),
-    "imageio": ("imageio",),
-    "imageio-ffmpeg": ("imageio-ffmpeg",),
-}
-
 
 def rgb_name(i: int) -> str:
     """Relative path of colour frame ``i``: ``rgb/000000.png``."""
@@ -126,20 +114,6 @@ def _check_index(i: Any) -> int:
 def dumps_json(data: Any) -> str:
     """The project's deterministic JSON text: ``json.dumps(indent=2, sort_keys=True) + "\\n"``."""
     return json.dumps(data, indent=2, sort_keys=True, allow_nan=False) + "\n"
-
-
-def package_versions() -> dict[str, str | None]:
-    """Installed versions of camloop and the packages whose output lands in a sequence (None: absent)."""
-    versions: dict[str, str | None] = {"python": platform.python_version()}
-    for key, dists in _VERSION_DISTS.items():
-        versions[key] = None
-        for dist in dists:
-            try:
-                versions[key] = importlib.metadata.version(dist)
-                break
-            except importlib.metadata.PackageNotFoundError:
-                continue
-    return versions
 
 
 def checksum_files(root: str | os.PathLike) -> dict[str, str]:
@@ -242,7 +216,19 @@ class SequenceWriter:
 
     def write_frame(self, i: int, color: np.ndarray, depth: np.ndarray, depth_gt: np.ndarray | None = None,
                     depth_raw: np.ndarray | None = None) -> None:
-        """Write frame ``i``: colour PNG and 16-bit depth PNG(s), each atomically, colour last.
+        """Write frame ``i``: colour PNG and 16-bit depth PNG(s), each atomically, colour last
+        (:meth:`encode_frame` then :meth:`write_encoded`)."""
+        self.write_encoded(self.encode_frame(i, color, depth, depth_gt, depth_raw))
+
+    def write_encoded(self, files: list[tuple[str, bytes]]) -> None:
+        """Write the PNG files of one frame made by :meth:`encode_frame` (possibly in another process or
+        on another machine), each atomically, in the order given (colour last)."""
+        for rel, data in files:
+            atomic_write_bytes(self.root / rel, data)
+
+    def encode_frame(self, i: int, color: np.ndarray, depth: np.ndarray, depth_gt: np.ndarray | None = None,
+                     depth_raw: np.ndarray | None = None) -> list[tuple[str, bytes]]:
+        """The PNG files of frame ``i`` as ``[(relative path, bytes), ...]``, colour last; nothing written.
 
         Parameters
         ----------
@@ -269,7 +255,7 @@ class SequenceWriter:
             depth_gt = np.asarray(depth_gt)
             if depth_gt.shape != (h, w) or not np.issubdtype(depth_gt.dtype, np.floating):
                 raise ValueError(f"depth_gt: expected ({h}, {w}) float metres, got {depth_gt.shape} {depth_gt.dtype}")
-            extras.append((self.depth_gt_path(i), depth_gt))
+            extras.append((f"{DEPTH_GT_DIR}/{_check_index(i):06d}.png", depth_gt))
         if depth_raw is not None:
             if self.depth_rig is None:
                 raise ValueError("depth_raw: the writer has no depth_rig")
@@ -278,12 +264,12 @@ class SequenceWriter:
             if depth_raw.shape != (hd, wd) or not np.issubdtype(depth_raw.dtype, np.floating):
                 raise ValueError(f"depth_raw: expected ({hd}, {wd}) float metres, got {depth_raw.shape} "
                                  f"{depth_raw.dtype}")
-            extras.append((self.depth_raw_path(i), depth_raw))
+            extras.append((f"{DEPTH_RAW_DIR}/{_check_index(i):06d}.png", depth_raw))
         # Extras first, rgb last: an existing rgb PNG means the whole frame is on disk (resume).
-        for path, image in extras:
-            write_png(path, encode_depth_png(image, self.depth_scale))
-        write_png(self.depth_path(i), encode_depth_png(depth, self.depth_scale))
-        write_png(self.rgb_path(i), color)
+        files = [(rel, encode_png(encode_depth_png(image, self.depth_scale))) for rel, image in extras]
+        files.append((depth_name(i), encode_png(encode_depth_png(depth, self.depth_scale))))
+        files.append((rgb_name(i), encode_png(color)))
+        return files
 
     def frame_done(self, i: int) -> bool:
         """True when both PNGs of frame ``i`` exist (atomic writes: existing means complete)."""

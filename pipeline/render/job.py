@@ -52,10 +52,11 @@ from pipeline.formats.sequence import (
 from pipeline.geometry.camera import Intrinsics
 from pipeline.geometry.rig import DepthRig
 from pipeline.jobs import ownership
+from pipeline.jobs.executors import ray_connection
 from pipeline.jobs.interrupts import check_interrupt
 from pipeline.jobs.lock import check_unlocked
-from pipeline.jobs.workers import WorkerPool
 from pipeline.progress import progress_bar
+from pipeline.render.frames import local_workers
 from pipeline.render.job_record import job_difference, job_record
 from pipeline.render.options import RenderOptions
 from pipeline.render.renderer import DEFAULT_ZFAR, DEFAULT_ZNEAR, Renderer
@@ -114,16 +115,18 @@ def _options(options: RenderOptions | None, changes: dict[str, Any]) -> RenderOp
 
 
 def plan_render(scene_path: str | os.PathLike, out_dir: str | os.PathLike, options: RenderOptions | None = None,
-                **changes: Any) -> tuple[RenderPlan, Scene]:
+                *, scene: Scene | None = None, check_out: bool = True, **changes: Any) -> tuple[RenderPlan, Scene]:
     """Validate the input and build the plan; touches nothing on disk. Raises CamloopError.
 
     ``changes`` are :class:`RenderOptions` fields, applied to ``options`` (default: the defaults).
+    ``scene`` is the scene file already loaded (a batch loads each once); ``check_out=False`` leaves
+    the output folder's state to the caller (a batch sorts its sequences into new, partial and done).
     """
     options, note = _options(options, changes).capped_workers()
     if note:
         print(f"camloop: {note}", file=sys.stderr)
     scene_path = Path(scene_path)
-    scene = _load(scene_path, options)
+    scene = _load(scene_path, options) if scene is None else scene
     intrinsics = _override_resolution(scene.camera, options.width, options.height)
     trajectory = _trajectory(scene, options, str(scene_path))
     _check_lenses(scene, intrinsics, str(scene_path))
@@ -133,7 +136,8 @@ def plan_render(scene_path: str | os.PathLike, out_dir: str | os.PathLike, optio
     check_unlocked(out_dir)
     plan = RenderPlan(scene_path.resolve(), out_dir, options, intrinsics, trajectory, job, sensor=sensor,
                       camera_extra=_camera_extra(scene, sensor))
-    _check_out_dir(plan, scene)
+    if check_out:
+        _check_out_dir(plan, scene)
     return plan, scene
 
 
@@ -151,27 +155,41 @@ def render_sequence(scene_path: str | os.PathLike, out_dir: str | os.PathLike, o
     **changes : RenderOptions fields applied to ``options``, e.g. ``frames=3, video=False``.
     """
     plan, scene = plan_render(scene_path, out_dir, options, **changes)
-    with ownership.locked_output(plan.out_dir) as out:
-        _start_job(plan, _check_out_dir(plan, scene))   # checked again under the lock: it may have changed
+    with ray_connection(plan.options.ray), ownership.locked_output(plan.out_dir) as out:
+        start_sequence(plan, scene)
         writer = _writer(plan)
         n = len(plan.trajectory)
         todo = [i for i in range(n) if not writer.frame_done(i)]
         bar = progress_bar(n, "render", progress, initial=n - len(todo))
         if todo:
-            if plan.options.workers == 1:
+            if plan.options.ray is None and local_workers(plan.options, len(todo)) == 1:
                 _render_in_process(plan, scene, writer, todo, bar)
             else:
-                _render_in_workers(plan, todo, bar)
+                _render_in_workers(plan, scene, todo, bar)
         bar.close()
-        if plan.options.video:
-            _write_video(out, writer, n, plan.trajectory)
-        cloud = sample_surface_points([(p, m.T_world_mesh) for m in scene.meshes for p in m.parts],
-                                      seed=plan.options.seed)
-        writer.finish(plan.trajectory.timestamps, plan.trajectory.T_world_cam, scene_file=plan.scene_path,
-                      scene_text=plan.scene_path.read_text(), seed=plan.options.seed, extra=_manifest_extra(plan),
-                      point_cloud=cloud)
-        (out / JOB_FILE).unlink()
+        finish_sequence(plan, scene, writer)
     return out
+
+
+def start_sequence(plan: RenderPlan, scene: Scene) -> None:
+    """Check the (locked) folder again -- it may have changed since :func:`plan_render` -- then clear it
+    (--overwrite) or its temporary files (--resume) and write the record and the job file."""
+    _start_job(plan, _check_out_dir(plan, scene))
+
+
+def finish_sequence(plan: RenderPlan, scene: Scene, writer: SequenceWriter | None = None) -> None:
+    """Every frame is on disk: write the video, the scene's point cloud and the metadata (manifest.json
+    last), then remove the job file, which marks the sequence finished."""
+    writer = _writer(plan) if writer is None else writer
+    n = len(plan.trajectory)
+    if plan.options.video:
+        _write_video(plan.out_dir, writer, n, plan.trajectory)
+    cloud = sample_surface_points([(p, m.T_world_mesh) for m in scene.meshes for p in m.parts],
+                                  seed=plan.options.seed)
+    writer.finish(plan.trajectory.timestamps, plan.trajectory.T_world_cam, scene_file=plan.scene_path,
+                  scene_text=plan.scene_path.read_text(), seed=plan.options.seed, extra=_manifest_extra(plan),
+                  point_cloud=cloud)
+    (plan.out_dir / JOB_FILE).unlink()
 
 
 def _manifest_extra(plan: RenderPlan) -> dict[str, Any]:
@@ -202,6 +220,7 @@ def _override_resolution(camera: Intrinsics, width: int | None, height: int | No
 
 
 def _load(scene_path: Path, options: RenderOptions) -> Scene:
+    """The scene file loaded as the options say; the one way the job, its workers and a batch load it."""
     return load_scene(scene_path, root=options.root, allow_missing_textures=options.allow_missing_textures)
 
 
@@ -410,30 +429,15 @@ def _render_in_process(plan: RenderPlan, scene: Scene, writer: SequenceWriter, t
             bar.update(1)
 
 
-_WORKER: dict = {}   # per worker process: its renderer, writer and plan (set by _worker_init)
+def _render_in_workers(plan: RenderPlan, scene: Scene, todo: list[int], bar) -> None:
+    """Render the frames ``todo`` on worker processes or Ray actors (:mod:`pipeline.render.frames`)."""
+    from pipeline.render.frames import frame_executor, frame_tasks, receive
 
-
-def _worker_init(plan: RenderPlan) -> None:
-    # Each worker process owns one OSMesa context per camera; pyrender is imported here, never in the parent.
-    os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
-    # One rasteriser thread per worker: the workers themselves are the parallelism (llvmpipe would
-    # otherwise start one thread per core in every process and they would fight over the cores).
-    os.environ.setdefault("LP_NUM_THREADS", "1")
-
-    scene = _load(plan.scene_path, plan.options)
-    _WORKER.update(renderer=_renderer(plan, scene), writer=_writer(plan), plan=plan)
-
-
-def _worker_render(i: int) -> int:
-    args, kwargs = _render_frame(_WORKER["renderer"], _WORKER["plan"], i)
-    _WORKER["writer"].write_frame(*args, **kwargs)
-    return i
-
-
-def _render_in_workers(plan: RenderPlan, todo: list[int], bar) -> None:
-    with WorkerPool(min(plan.options.workers, len(todo)), _worker_init, (plan,), _worker_render) as pool:
-        for _ in pool.run(todo):
+    writer = _writer(plan)
+    with frame_executor(plan.options, len(todo)) as executor:
+        for result in executor.run(frame_tasks(executor, 0, plan, scene, todo)):
             check_interrupt()
+            receive(writer, result, plan)
             bar.update(1)
 
 

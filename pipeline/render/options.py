@@ -62,9 +62,15 @@ class RenderOptions:
     allow_missing_textures : bool
         Render the parts whose texture is missing or does not decode with their material colour
         instead of refusing the scene (recorded: it changes the frames).
-    workers : int
-        Render processes (>= 1), one OSMesa context each; the job uses at most the cores available
+    workers : int or None
+        Render processes (>= 1), one OSMesa context each; None: one per core available (with ``ray``:
+        one Ray actor per CPU of the cluster). Locally the job uses at most the cores available
         (:meth:`capped_workers`).
+    ray : str or None
+        Render on a Ray cluster: its address, ``auto`` (the running cluster) or ``local`` (start one).
+    shared_storage : bool
+        With ``ray``: the output folder is the same path on every node (a shared file system), so the
+        actors write the PNGs there themselves instead of sending their bytes to this machine.
     overwrite, resume : bool
         Replace an existing sequence folder / finish an interrupted job in it (not both).
     root : Path or None
@@ -79,7 +85,9 @@ class RenderOptions:
     video: bool = True
     cull_back_faces: bool = False
     allow_missing_textures: bool = _when_set(False)
-    workers: int = _how(1)
+    workers: int | None = _how(1)
+    ray: str | None = _how(None)
+    shared_storage: bool = _how(False)
     overwrite: bool = _how(False)
     resume: bool = _how(False)
     root: Path | None = _how(None)
@@ -99,12 +107,17 @@ class RenderOptions:
         self._set("seed", _integer("seed", self.seed))
         if self.seed < 0:
             raise CamloopError(f"must be >= 0, got {self.seed}", field="--seed")
-        self._set("workers", _integer("workers", self.workers))
-        if self.workers < 1:
-            raise CamloopError(f"must be >= 1, got {self.workers}", field="--workers")
-        for name in ("video", "cull_back_faces", "allow_missing_textures", "overwrite", "resume"):
+        if self.workers is not None:
+            self._set("workers", _integer("workers", self.workers))
+            if self.workers < 1:
+                raise CamloopError(f"must be >= 1 or auto, got {self.workers}", field="--workers")
+        if self.ray is not None and (not isinstance(self.ray, str) or not self.ray.strip()):
+            raise CamloopError(f"must be a Ray address, auto or local, got {self.ray!r}", field="--ray")
+        for name in ("video", "cull_back_faces", "allow_missing_textures", "shared_storage", "overwrite", "resume"):
             if not isinstance(getattr(self, name), bool):
                 raise CamloopError(f"must be true or false, got {getattr(self, name)!r}", field=_flag(name))
+        if self.shared_storage and self.ray is None:
+            raise CamloopError("is for Ray workers; give --ray too", field="--shared-storage")
         if self.overwrite and self.resume:
             raise CamloopError("choose one of --overwrite and --resume", field="--resume")
         if self.root is not None:
@@ -121,9 +134,9 @@ class RenderOptions:
     def capped_workers(self) -> tuple[RenderOptions, str | None]:
         """These options with ``workers`` at most the cores available, and the line that says so (None
         when nothing changed): more render processes than cores only share them, each with its own
-        memory."""
+        memory. ``auto`` and Ray actors (the cluster's CPUs, not this machine's) are left as they are."""
         cores = available_cores()
-        if self.workers <= cores:
+        if self.ray is not None or self.workers is None or self.workers <= cores:
             return self, None
         return (self.replace(workers=cores),
                 f"--workers {self.workers}: using {cores}, the cores available to this process")
