@@ -25,9 +25,17 @@ def add_render_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--cull-back-faces", action="store_true",
                         help="cull back faces like stock OpenGL, in every camera (faster; exact for closed meshes "
                              "seen from outside); default: two-sided surfaces, as `camloop compare` ray-casts them")
+    parser.add_argument("--outputs", type=_output_list, metavar="LIST",
+                        help="optional ground-truth channels, comma-separated: normal, normal_shading, flow, "
+                             "flow_forward, flow_backward; '' for none (default: the scene's outputs: key)")
     group = parser.add_mutually_exclusive_group()
     group.add_argument("--overwrite", action="store_true", help="replace an existing sequence folder")
     group.add_argument("--resume", action="store_true", help="finish an interrupted job in the folder")
+
+
+def _output_list(text: str) -> tuple[str, ...]:
+    """``normal,flow`` -> ("normal", "flow"); blanks ignored, so "" is the empty list."""
+    return tuple(name.strip() for name in text.split(",") if name.strip())
 
 
 def register(sub: argparse._SubParsersAction) -> None:

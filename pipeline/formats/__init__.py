@@ -4,6 +4,7 @@
     tum         groundtruth.txt, rgb.txt / depth.txt, associations.txt, associate.py matching
     nerfstudio  transforms.json (OpenGL camera axes, corner-origin principal point)
     sequence    the RGB-D sequence folder of docs/CONVENTIONS.md: SequenceWriter, read_sequence
+    channels    the optional ground-truth channels: normal PNGs, Middlebury .flo flow, validity masks
     ply         point clouds and meshes as PLY
     video       fly-through mp4 / GIF: colour beside colour-mapped depth
 

@@ -111,7 +111,7 @@ def encode_png(array: np.ndarray) -> bytes:
 
     Parameters
     ----------
-    array : (H, W, 3) uint8 RGB, (H, W, 4) uint8 RGBA, (H, W) uint8 grey or (H, W) uint16 grey.
+    array : (H, W, 3) uint8 or uint16 RGB, (H, W, 4) uint8 RGBA, (H, W) uint8 grey or (H, W) uint16 grey.
 
     Returns
     -------
@@ -122,8 +122,8 @@ def encode_png(array: np.ndarray) -> bytes:
     if array.dtype not in (np.uint8, np.uint16):
         raise ValueError(f"array: PNG needs uint8 or uint16, got dtype {array.dtype}")
     if array.ndim == 3 and array.shape[2] in (3, 4):
-        if array.dtype != np.uint8:
-            raise ValueError(f"array: colour PNG must be uint8, got dtype {array.dtype}")
+        if array.dtype != np.uint8 and array.shape[2] == 4:
+            raise ValueError(f"array: RGBA PNG must be uint8, got dtype {array.dtype}")
         # OpenCV encodes BGR(A) buffers; PNG stores RGB(A).
         code = cv2.COLOR_RGB2BGR if array.shape[2] == 3 else cv2.COLOR_RGBA2BGRA
         array = cv2.cvtColor(np.ascontiguousarray(array), code)
@@ -144,7 +144,7 @@ def write_png(path: str | os.PathLike, array: np.ndarray) -> Path:
     ----------
     path : str or PathLike
         Target ``.png`` file.
-    array : (H, W, 3) uint8 RGB, (H, W, 4) uint8 RGBA, (H, W) uint8 or (H, W) uint16.
+    array : (H, W, 3) uint8 or uint16 RGB, (H, W, 4) uint8 RGBA, (H, W) uint8 or (H, W) uint16.
 
     Returns
     -------

@@ -20,6 +20,9 @@ With a depth sensor or depth noise (pipeline.render.rig), also (same PNG format 
 and camera.json says so: ``depth_gt_dir``, ``depth_sensor`` (intrinsics, K, T_color_depth,
 ``depth_raw_dir``) and ``noise`` (seed and the parameters of every model on).
 
+Optional ground-truth channels (normals, optical flow: :mod:`pipeline.formats.channels`) have their
+own folders, camera.json ``channels`` (each one's folder and encoding) and manifest.json ``channels``.
+
 Resume works per frame: each PNG is written atomically, the extra depth images first and rgb last,
 so ``frame_done(i)`` (rgb and depth exist) means frame i is complete. The metadata is written only
 by :meth:`SequenceWriter.finish`, manifest.json last, so a folder with a manifest is a finished
@@ -42,6 +45,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.errors import CamloopError
+from pipeline.formats.channels import channels_block, channels_from_outputs, missing_channel_files, write_frame_channels
 from pipeline.formats.io import (
     DEPTH_SCALE,
     atomic_write_text,
@@ -199,10 +203,14 @@ class SequenceWriter:
         ``depth_raw`` of the depth camera's size.
     camera_extra : dict or None
         More camera.json keys (:func:`camera_dict`'s ``extra``).
+    channels : sequence of str
+        Optional channels (:data:`pipeline.formats.channels.CHANNELS`): frames then carry their
+        images, camera.json and manifest.json list them.
     """
 
     def __init__(self, out_dir: str | os.PathLike, intrinsics: Intrinsics, depth_scale: float = DEPTH_SCALE,
-                 depth_rig: DepthRig | None = None, camera_extra: dict[str, Any] | None = None):
+                 depth_rig: DepthRig | None = None, camera_extra: dict[str, Any] | None = None,
+                 channels: tuple[str, ...] = ()):
         if not isinstance(intrinsics, Intrinsics):
             raise ValueError(f"intrinsics: must be an Intrinsics, got {type(intrinsics).__name__}")
         if depth_rig is not None and not isinstance(depth_rig, DepthRig):
@@ -216,7 +224,10 @@ class SequenceWriter:
         self.intrinsics = intrinsics
         self.depth_scale = depth_scale
         self.depth_rig = depth_rig
+        self.channels = channels_from_outputs(channels)
         self.camera_extra = dict(camera_extra) if camera_extra else None
+        if self.channels:
+            self.camera_extra = {**(self.camera_extra or {}), "channels": channels_block(self.channels)}
         if self.camera_extra:
             camera_dict(intrinsics, depth_scale, self.camera_extra)   # clashing keys fail now
 
@@ -238,7 +249,7 @@ class SequenceWriter:
         return self.root / DEPTH_RAW_DIR / f"{_check_index(i):06d}.png"
 
     def write_frame(self, i: int, color: np.ndarray, depth: np.ndarray, depth_gt: np.ndarray | None = None,
-                    depth_raw: np.ndarray | None = None) -> None:
+                    depth_raw: np.ndarray | None = None, channels: dict[str, np.ndarray] | None = None) -> None:
         """Write frame ``i``: colour PNG and 16-bit depth PNG(s), each atomically, colour last.
 
         Parameters
@@ -253,6 +264,9 @@ class SequenceWriter:
             Ground-truth depth of the colour camera -> depth_gt/.
         depth_raw : (H_d, W_d) float, optional
             The depth camera's image (``depth_rig.depth``'s size) -> depth_raw/.
+        channels : dict, optional
+            The frame's channel images (:func:`pipeline.formats.channels.write_frame_channels`); required
+            when the writer has ``channels``.
         """
         h, w = self.intrinsics.height, self.intrinsics.width
         color = np.asarray(color)
@@ -277,6 +291,8 @@ class SequenceWriter:
                                  f"{depth_raw.dtype}")
             extras.append((self.depth_raw_path(i), depth_raw))
         # Extras first, rgb last: an existing rgb PNG means the whole frame is on disk (resume).
+        if self.channels or channels:
+            write_frame_channels(self.root, i, channels or {}, self.channels, (h, w))
         for path, image in extras:
             write_png(path, encode_depth_png(image, self.depth_scale))
         write_png(self.depth_path(i), encode_depth_png(depth, self.depth_scale))
@@ -337,7 +353,10 @@ class SequenceWriter:
                 f"frames: {len(missing)} of {n} not written yet "
                 f"(first: {rgb_name(missing[0])} / {depth_name(missing[0])})"
             )
-        extra = dict(extra or {})
+        missing_files = missing_channel_files(self.root, self.channels, n)
+        if missing_files:
+            raise ValueError(f"channels: {len(missing_files)} files not written yet (first: {missing_files[0]})")
+        extra = dict(extra or {}, **({"channels": list(self.channels)} if self.channels else {}))
         clash = sorted(set(extra) & _MANIFEST_KEYS)
         if clash:
             raise ValueError(f"extra: keys {clash} are standard manifest keys")

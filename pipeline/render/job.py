@@ -19,6 +19,11 @@ resample), a ``depth_sensor`` (depth rendered from its own pose ``T_world_cam @ 
 intrinsics, written to depth_raw/, aligned into colour for depth/), ``noise`` (seeded per frame from
 ``(seed, frame index)``, so resumed and parallel runs match). Then depth_gt/ holds the exact depth of the
 colour camera. A plain scene renders without a sensor, unchanged.
+
+Optional ground-truth channels (``--outputs``, else the scene's ``outputs:``) are written with each
+frame (normals, and the frame's triangle-index image in a hidden scratch folder); once every frame is
+on disk the flow pass computes the flow of each pair of frames from those images
+(:mod:`pipeline.render.channels`), before the metadata.
 """
 from __future__ import annotations
 
@@ -40,6 +45,7 @@ from pipeline.formats.sequence import SequenceWriter
 from pipeline.geometry.camera import Intrinsics
 from pipeline.geometry.rig import DepthRig
 from pipeline.progress import progress_bar
+from pipeline.render.channels import frame_channel_images, remove_scratch, write_flow
 from pipeline.render.options import RenderOptions
 from pipeline.render.renderer import DEFAULT_ZFAR, DEFAULT_ZNEAR, Renderer
 from pipeline.render.rig import ALIGNMENT, SensorModel
@@ -70,6 +76,8 @@ class RenderPlan:
         None: the plain renderer (pinhole camera, no depth sensor, no noise).
     camera_extra : dict or None
         The camera.json blocks that describe the sensor.
+    channels : tuple of str
+        The optional channels (``--outputs``, else the scene's ``outputs:``; pipeline.render.channels).
     """
 
     scene_path: Path
@@ -80,6 +88,7 @@ class RenderPlan:
     job: dict
     sensor: SensorModel | None = None
     camera_extra: dict | None = None
+    channels: tuple[str, ...] = ()
 
     @property
     def depth_rig(self) -> DepthRig | None:
@@ -118,7 +127,7 @@ def plan_render(scene_path: str | os.PathLike, out_dir: str | os.PathLike, optio
     out_dir = Path(out_dir)
     _check_out_dir(out_dir, job, overwrite=options.overwrite, resume=options.resume)
     plan = RenderPlan(scene_path.resolve(), out_dir, options, intrinsics, trajectory, job, sensor=sensor,
-                      camera_extra=_camera_extra(scene, sensor))
+                      camera_extra=_camera_extra(scene, sensor), channels=options.channels(scene.outputs))
     return plan, scene
 
 
@@ -147,10 +156,12 @@ def render_sequence(scene_path: str | os.PathLike, out_dir: str | os.PathLike, o
         else:
             _render_in_workers(plan, todo, bar)
     bar.close()
+    write_flow(out, plan.channels, plan.intrinsics, plan.trajectory.T_world_cam, scene, threads=plan.options.workers)
     if plan.options.video:
         _write_video(out, writer, n, plan.trajectory)
     writer.finish(plan.trajectory.timestamps, plan.trajectory.T_world_cam, scene_file=plan.scene_path,
                   scene_text=plan.scene_path.read_text(), seed=plan.options.seed, extra=_manifest_extra(plan))
+    remove_scratch(out)
     (out / JOB_FILE).unlink()
     return out
 
@@ -302,17 +313,20 @@ def _start_job(plan: RenderPlan) -> Path:
 
 
 def _writer(plan: RenderPlan) -> SequenceWriter:
-    return SequenceWriter(plan.out_dir, plan.intrinsics, depth_rig=plan.depth_rig, camera_extra=plan.camera_extra)
+    return SequenceWriter(plan.out_dir, plan.intrinsics, depth_rig=plan.depth_rig, camera_extra=plan.camera_extra,
+                          channels=plan.channels)
 
 
 def _renderer(plan: RenderPlan, scene: Scene) -> Renderer:
-    return Renderer(scene, plan.intrinsics, cull_back_faces=plan.options.cull_back_faces, sensor=plan.sensor)
+    return Renderer(scene, plan.intrinsics, cull_back_faces=plan.options.cull_back_faces, sensor=plan.sensor,
+                    outputs=plan.channels)
 
 
 def _render_frame(renderer: Renderer, plan: RenderPlan, i: int) -> tuple[tuple, dict]:
     """Frame i rendered, as the arguments of ``writer.write_frame``: ``(args, kwargs)``."""
     result = renderer.render(plan.trajectory.T_world_cam[i], frame=i)
-    return (i, result.color, result.depth), {"depth_gt": result.depth_gt, "depth_raw": result.depth_raw}
+    return (i, result.color, result.depth), {"depth_gt": result.depth_gt, "depth_raw": result.depth_raw,
+                                             "channels": frame_channel_images(result, plan.channels)}
 
 
 def _render_in_process(plan: RenderPlan, scene: Scene, writer: SequenceWriter, todo: Iterable[int], bar) -> None:

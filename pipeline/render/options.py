@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.errors import CamloopError
+from pipeline.formats.channels import channels_from_outputs
 
 __all__ = ["RenderOptions", "MAX_FRAMES", "MAX_SIDE"]
 
@@ -52,6 +53,11 @@ class RenderOptions:
     cull_back_faces : bool
         Cull back faces like stock OpenGL in every camera (faster; exact for closed meshes seen from
         outside) instead of drawing two-sided surfaces as ``camloop compare`` ray-casts them.
+    outputs : tuple of str or None
+        The optional ground-truth channels (:data:`pipeline.formats.channels.OUTPUT_NAMES`: normal,
+        normal_shading, flow, flow_forward, flow_backward), replacing the scene's ``outputs:``;
+        ``()`` for none. None (default): the scene's. Recorded in the manifest only when given, so a
+        render without it writes the same manifest as before the option existed.
     workers : int
         Render processes (>= 1), one OSMesa context each.
     overwrite, resume : bool
@@ -67,6 +73,7 @@ class RenderOptions:
     seed: int = 0
     video: bool = True
     cull_back_faces: bool = False
+    outputs: tuple[str, ...] | None = field(default=None, metadata={"recorded": "when_given"})
     workers: int = _how(1)
     overwrite: bool = _how(False)
     resume: bool = _how(False)
@@ -95,6 +102,8 @@ class RenderOptions:
             raise CamloopError("choose one of --overwrite and --resume", field="--resume")
         if self.root is not None:
             self._set("root", Path(self.root))
+        if self.outputs is not None:
+            self._set("outputs", _outputs(self.outputs))
 
     def _set(self, name: str, value: Any) -> None:
         object.__setattr__(self, name, value)
@@ -110,10 +119,30 @@ class RenderOptions:
 
     def recorded(self) -> dict[str, Any]:
         """The options that shape the output, as given (JSON-ready): what manifest.json records."""
-        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.metadata.get("recorded", True)}
+        out = {}
+        for f in dataclasses.fields(self):
+            recorded, value = f.metadata.get("recorded", True), getattr(self, f.name)
+            if recorded is True or (recorded == "when_given" and value is not None):
+                out[f.name] = list(value) if isinstance(value, tuple) else value
+        return out
+
+    def channels(self, scene_outputs: tuple[str, ...]) -> tuple[str, ...]:
+        """The channels to write: ``outputs`` when given, else the scene's (``Scene.outputs``)."""
+        return scene_outputs if self.outputs is None else channels_from_outputs(self.outputs)
 
 
 def _integer(name: str, value: Any) -> int:
     if isinstance(value, bool) or not isinstance(value, Integral):
         raise CamloopError(f"must be an integer, got {value!r}", field=_flag(name))
     return int(value)
+
+
+def _outputs(value: Any) -> tuple[str, ...]:
+    """A list of output names, checked (unknown or repeated names name --outputs)."""
+    if isinstance(value, str) or not isinstance(value, (list, tuple)):
+        raise CamloopError(f"must be a list of output names, got {value!r}", field="--outputs")
+    try:
+        channels_from_outputs(value)
+    except ValueError as err:
+        raise CamloopError(str(err), field="--outputs") from None
+    return tuple(value)

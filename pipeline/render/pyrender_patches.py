@@ -26,6 +26,15 @@ an upgrade that changes it fails there first.
    addition is not associative). Small integer hashes make the set order a function of the insertion
    order alone.
 
+5. Triangle-index shader (:func:`use_face_index_shader`). pyrender has no pass that says which triangle
+   covers a pixel. A face-ID renderer's shader cache is pointed at a copy of pyrender's shaders whose
+   ``segmentation.frag`` writes ``offset + gl_PrimitiveID + 1`` as 24-bit RGB, the offset (the mesh's
+   first triangle index) coming in as the node's segmentation colour. The segmentation pass draws
+   without lighting, blending or multisampling, so the bytes read back are the index.
+6. Colour-only read-back (:func:`read_color_rgba`). ``OffscreenRenderer.render`` reads the depth
+   buffer too and converts it to metres; the face-ID pass needs only the colour, read as RGBA (the
+   buffer's own layout, no per-pixel repacking).
+
 pyrender (and so OpenGL) is imported by the caller; these functions take what they patch as arguments.
 """
 from __future__ import annotations
@@ -38,7 +47,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-__all__ = ["install", "two_sided_shader_dir", "culling_disabled", "ordered_node_class", "FRONT_NORMAL_LINE"]
+__all__ = ["install", "two_sided_shader_dir", "culling_disabled", "ordered_node_class", "FRONT_NORMAL_LINE",
+           "use_face_index_shader", "face_index_shader_dir", "read_color_rgba", "SEGMENTATION_COLOR_UNIFORM"]
 
 FRONT_NORMAL_LINE = "vec3 n = normalize(get_normal());"
 """The line of pyrender's ``shaders/mesh.frag`` that the two-sided lighting patch extends."""
@@ -89,15 +99,101 @@ def two_sided_shader_dir(shader_dir: str | os.PathLike) -> Path | None:
         return None
     patched = mesh_frag.replace(FRONT_NORMAL_LINE, FRONT_NORMAL_LINE + _BACK_FACE_FLIP)
     digest = hashlib.sha256(patched.encode()).hexdigest()[:16]
-    target = Path(tempfile.gettempdir()) / f"camloop-shaders-{digest}"
+    return _shader_copy(source, Path(tempfile.gettempdir()) / f"camloop-shaders-{digest}", {"mesh.frag": patched})
+
+
+SEGMENTATION_COLOR_UNIFORM = "uniform vec3 color;"
+"""The uniform of pyrender's ``shaders/segmentation.frag`` that carries a node's colour (patch 5 reads it)."""
+_FACE_INDEX_FRAG = """#version 330 core
+// camloop: the triangle index offset + gl_PrimitiveID + 1 as 24-bit RGB (0 = background).
+uniform vec3 color;   // the primitive's first triangle index, 3 bytes / 255 (low byte in red)
+out vec4 frag_color;
+void main()
+{
+    uvec3 b = uvec3(round(color * 255.0));
+    uint id = (b.r | (b.g << 8) | (b.b << 16)) + uint(gl_PrimitiveID) + 1u;
+    frag_color = vec4(float(id & 255u), float((id >> 8) & 255u), float((id >> 16) & 255u), 255.0) / 255.0;
+}
+"""
+
+
+def face_index_shader_dir(shader_dir: str | os.PathLike) -> Path | None:
+    """Patch 5: a copy of the shader folder whose ``segmentation.frag`` writes triangle indices.
+
+    Returns the copy's path (a temporary folder named by its digest, shared by every process), or
+    None when pyrender's ``segmentation.frag`` has no :data:`SEGMENTATION_COLOR_UNIFORM`.
+    """
+    source = Path(shader_dir)
+    frag = source / "segmentation.frag"
+    if not frag.is_file() or SEGMENTATION_COLOR_UNIFORM not in frag.read_text():
+        return None
+    digest = hashlib.sha256(_FACE_INDEX_FRAG.encode()).hexdigest()[:16]
+    return _shader_copy(source, Path(tempfile.gettempdir()) / f"camloop-face-shaders-{digest}",
+                        {"segmentation.frag": _FACE_INDEX_FRAG})
+
+
+def use_face_index_shader(offscreen: Any) -> bool:
+    """Point one renderer's shader cache at :func:`face_index_shader_dir`; False when it cannot be."""
+    cache = getattr(getattr(offscreen, "_renderer", None), "_program_cache", None)
+    shader_dir = getattr(cache, "shader_dir", None)
+    if shader_dir is None:
+        return False
+    if Path(shader_dir).name.startswith("camloop-face-shaders-"):
+        return True
+    target = face_index_shader_dir(shader_dir)
+    if target is None:
+        return False
+    cache.shader_dir = str(target)
+    return True
+
+
+def _shader_copy(source: Path, target: Path, replaced: dict[str, str]) -> Path:
+    """``source``'s shaders copied into ``target`` with some files' text replaced (atomic per file)."""
     target.mkdir(exist_ok=True)
     for shader in source.iterdir():
         if shader.is_file() and not (target / shader.name).exists():
-            text = patched if shader.name == "mesh.frag" else shader.read_text()
+            text = replaced.get(shader.name, None)
+            text = shader.read_text() if text is None else text
             tmp = target / f".{shader.name}.{os.getpid()}"
             tmp.write_text(text)
             os.replace(tmp, target / shader.name)       # atomic: worker processes may race here
     return target
+
+
+def read_color_rgba(offscreen: Any, scene: Any, flags: Any, seg_node_map: Any = None) -> Any:
+    """Patch 6: draw ``scene`` and read only its colour buffer: (H, W, 4) uint8, top row first.
+
+    Where the platform renders into framebuffer objects (EGL), pyrender's own ``render`` is used
+    and its RGB gets an opaque alpha.
+    """
+    import numpy as np
+
+    platform = offscreen._platform
+    if platform.supports_framebuffers():
+        color, _ = offscreen.render(scene, flags=flags, seg_node_map=seg_node_map)
+        return np.dstack([color[..., :3], np.full(color.shape[:2], 255, np.uint8)])
+    from OpenGL.GL import (
+        GL_FRONT,
+        GL_READ_FRAMEBUFFER,
+        GL_RGBA,
+        GL_UNSIGNED_BYTE,
+        glBindFramebuffer,
+        glReadBuffer,
+        glReadPixels,
+    )
+
+    platform.make_current()
+    try:
+        renderer = offscreen._renderer
+        renderer.viewport_width, renderer.viewport_height = offscreen.viewport_width, offscreen.viewport_height
+        renderer.render(scene, flags, seg_node_map)
+        glBindFramebuffer(GL_READ_FRAMEBUFFER, 0)
+        glReadBuffer(GL_FRONT)
+        data = glReadPixels(0, 0, offscreen.viewport_width, offscreen.viewport_height, GL_RGBA, GL_UNSIGNED_BYTE)
+    finally:
+        platform.make_uncurrent()
+    rgba = np.frombuffer(data, dtype=np.uint8).reshape(offscreen.viewport_height, offscreen.viewport_width, 4)
+    return rgba[::-1]
 
 
 def _use_two_sided_shaders(cache: Any) -> None:

@@ -25,6 +25,12 @@ Conventions
 - Lights: pyrender's PBR shading (point, spot, directional lights; ``Scene.ambient``); a light
   with ``frame == "camera"`` is re-posed with the camera every frame. Shadows are off.
 - ``instance`` (with ``segmentation=True``) is uint16: 0 = background, ``i + 1`` = scene mesh i.
+- ``outputs`` (:data:`pipeline.formats.channels.CHANNELS`) add a face-ID pass
+  (:class:`pipeline.render.faces.FaceView`): ``face`` is the triangle drawn at each pixel centre
+  (:class:`~pipeline.render.faces.SceneTriangles` index, -1 = none; through a lens, the triangle the
+  pixel's own ray meets, :func:`pipeline.render.surface.resolve_faces`), and ``normal`` /
+  ``normal_shading`` follow from it exactly (:mod:`pipeline.render.surface`). Flow needs two frames:
+  the render job computes it from the ``face`` images (:mod:`pipeline.render.channels`).
 - Without a sensor only the pinhole part of the camera is rendered; with one, distortion is applied
   by resampling a wider render (docs/CONVENTIONS.md). Skew cannot be rendered (ValueError).
 - Surfaces are two-sided (back-face culling off in every pass), like the ray casting the project
@@ -54,12 +60,15 @@ import numpy as np
 import trimesh
 
 from pipeline.checks import check_intrinsics
+from pipeline.formats.channels import NORMAL, NORMAL_SHADING, channels_from_outputs, needs_faces
 from pipeline.geometry import conventions as _conventions
 from pipeline.geometry.camera import Intrinsics
 from pipeline.geometry.transforms import check_rigid_transform
+from pipeline.render.faces import FaceView, SceneTriangles
 from pipeline.render.lens import LensResampler
 from pipeline.render.noise import apply_noise
 from pipeline.render.rig import SensorModel, align_depth_to_color, fill_holes
+from pipeline.render.surface import geometric_normals, resolve_faces, shading_normals
 from pipeline.scene import Scene, SceneLight
 
 __all__ = ["Renderer", "RenderResult", "depth_resolution", "DEFAULT_ZNEAR", "DEFAULT_ZFAR"]
@@ -88,6 +97,11 @@ class RenderResult:
         depth, registered to ``color`` (``depth`` is then the measurement); else None.
     depth_raw : (H_d, W_d) float32 or None
         With a depth camera: its own image (its intrinsics and pose, noisy), before alignment.
+    face : (H, W) int32 or None
+        With any ``outputs``: the triangle at each pixel centre (``Renderer.triangles`` index), -1 = none.
+    normal, normal_shading : (H, W, 3) float32 or None
+        When asked for: unit geometric / shading normals in the camera frame (OpenCV axes), facing
+        the camera; 0 where there is no surface.
     """
 
     color: np.ndarray
@@ -95,6 +109,9 @@ class RenderResult:
     instance: np.ndarray | None = None
     depth_gt: np.ndarray | None = None
     depth_raw: np.ndarray | None = None
+    face: np.ndarray | None = None
+    normal: np.ndarray | None = None
+    normal_shading: np.ndarray | None = None
 
 
 def depth_resolution(z: Any, znear: float = DEFAULT_ZNEAR, zfar: float = DEFAULT_ZFAR) -> np.ndarray:
@@ -338,6 +355,9 @@ class Renderer:
         holes where an open surface or the inside of a mesh is seen from behind.
     sensor : SensorModel, optional
         The RGB-D sensor's stages; its rig's colour camera must be ``intrinsics``.
+    outputs : sequence of str
+        Optional channels (:data:`pipeline.formats.channels.OUTPUT_NAMES`): any adds ``face``;
+        ``normal`` and ``normal_shading`` add those images to every :class:`RenderResult`.
 
     Examples
     --------
@@ -347,7 +367,7 @@ class Renderer:
 
     def __init__(self, scene_or_meshes: Scene | Sequence[trimesh.Trimesh], intrinsics: Intrinsics | None = None,
                  segmentation: bool = False, znear: float = DEFAULT_ZNEAR, zfar: float = DEFAULT_ZFAR,
-                 cull_back_faces: bool = False, sensor: SensorModel | None = None):
+                 cull_back_faces: bool = False, sensor: SensorModel | None = None, outputs: Sequence[str] = ()):
         scene = _as_scene(scene_or_meshes, intrinsics)
         intr = check_intrinsics(scene.camera if intrinsics is None else intrinsics)
         znear, zfar = float(znear), float(zfar)
@@ -374,6 +394,23 @@ class Renderer:
         self._depth_view = None
         if self.rig is not None:
             self._depth_view = self._view(self._depth_lens.render if self._depth_lens else self.rig.depth, False)
+        try:
+            self.outputs = channels_from_outputs(outputs)
+        except ValueError as err:
+            raise ValueError(f"outputs: {err}") from None
+        self.triangles = SceneTriangles.from_scene(scene) if needs_faces(self.outputs) else None
+        self._face_view = None
+        if self.triangles is not None:
+            self._face_view = FaceView(scene, self._color_lens.render if self._color_lens else intr, znear=znear,
+                                       zfar=zfar, cull_back_faces=self.cull_back_faces)
+            self._views.append(self._face_view)
+
+    @property
+    def image_intrinsics(self) -> Intrinsics:
+        """The camera the images are in: ``intrinsics``, or its pinhole part without a sensor."""
+        if self.sensor is None and self.intrinsics.distortion is not None:
+            return dataclasses.replace(self.intrinsics, distortion=None)
+        return self.intrinsics
 
     def _view(self, intrinsics: Intrinsics, segmentation: bool) -> _CameraView:
         view = _CameraView(self.scene, intrinsics, segmentation=segmentation, znear=self.znear, zfar=self.zfar,
@@ -403,12 +440,28 @@ class Renderer:
         """
         T = self._check_pose(T_world_cam)
         color, depth, instance = self._color_view.frame(T)
+        surface = self._surface(T)
         if self.sensor is None:
-            return RenderResult(color=color, depth=depth, instance=instance)
+            return RenderResult(color=color, depth=depth, instance=instance, **surface)
         if self._color_lens is not None:
             color, depth = self._color_lens.color(color), self._color_lens.depth(depth)
             instance = None if instance is None else self._color_lens.labels(instance)
-        return self._measure(T, frame, RenderResult(color=color, depth=depth, instance=instance))
+        return self._measure(T, frame, RenderResult(color=color, depth=depth, instance=instance, **surface))
+
+    def _surface(self, T_world_cam: np.ndarray) -> dict[str, np.ndarray]:
+        """The face image and the normals asked for (RenderResult fields); {} without outputs."""
+        if self._face_view is None:
+            return {}
+        faces = self._face_view.faces(T_world_cam)
+        if self._color_lens is not None:
+            faces = resolve_faces(faces, self._color_lens.map_x, self._color_lens.map_y, self.triangles,
+                                  T_world_cam, self.intrinsics)
+        out = {"face": faces}
+        if NORMAL in self.outputs:
+            out["normal"] = geometric_normals(faces, self.triangles, T_world_cam)
+        if NORMAL_SHADING in self.outputs:
+            out["normal_shading"] = shading_normals(faces, self.triangles, T_world_cam, self.image_intrinsics)
+        return out
 
     def _measure(self, T_world_cam: np.ndarray, frame: int, exact: RenderResult) -> RenderResult:
         """The sensor's depth for a frame whose colour camera image is ``exact``."""

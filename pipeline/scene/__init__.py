@@ -73,12 +73,17 @@ Keys (``*`` = required)
     ``quantization {baseline * (> 0), subpixel * (> 0), focal (> 0; default the depth sensor's fx)}``,
     ``grazing {max_angle_deg * in (0, 90]}``, ``range {min, max (> min)}``, ``dark {threshold * in [0, 1]}``.
     -> :class:`NoiseSpec` with the preset expanded (``Scene.noise``; ``NoiseSpec()`` without the section).
+``outputs`` : the optional ground-truth channels to write beside colour and depth: a list of
+    ``normal`` (geometric normals), ``normal_shading`` (interpolated vertex normals), ``flow`` (forward
+    and backward optical flow with validity masks), ``flow_forward``, ``flow_backward``; default none
+    (``camloop render --outputs`` overrides it). -> ``Scene.outputs``, the channel tuple
+    (:mod:`pipeline.formats.channels`, docs/CONVENTIONS.md "Ground-truth channels").
 ``description`` : free text.
 
 Meshes and their up axis: :mod:`pipeline.scene.loader`. Modules: ``yaml_io`` (reading the YAML),
-``schema`` (the checks and the one defaults table), ``schema_errors`` (their wording), ``specs`` (the
-typed sections), ``presets``, ``loader``, ``trajectory`` (pose samplers), ``targets`` (the checkerboard
-calibration target and its scene).
+``schema`` (the checks and the one defaults table; ``schema_outputs`` its ``outputs:`` type),
+``schema_errors`` (their wording), ``specs`` (the typed sections), ``presets``, ``loader``,
+``trajectory`` (pose samplers), ``targets`` (the checkerboard calibration target and its scene).
 """
 from pipeline.scene.loader import Scene, SceneMesh, load_scene
 from pipeline.scene.schema import validate_noise, validate_trajectory

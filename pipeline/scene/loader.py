@@ -31,6 +31,7 @@ import trimesh
 
 from pipeline.checks import format_literal
 from pipeline.errors import CamloopError
+from pipeline.formats.channels import channels_from_outputs
 from pipeline.geometry.camera import Intrinsics
 from pipeline.geometry.rig import DepthRig
 from pipeline.scene.schema import DEFAULT_AMBIENT, DEFAULT_BACKGROUND, validate_scene_file, validate_trajectory
@@ -132,6 +133,9 @@ class Scene:
         The rest of that section (preset, hole filling); None exactly when ``depth_rig`` is None.
     noise : NoiseSpec
         The ``noise:`` section with its preset expanded; ``NoiseSpec()`` (nothing on) without one.
+    outputs : tuple of str
+        The optional ground-truth channels the ``outputs:`` key asks for
+        (:data:`pipeline.formats.channels.CHANNELS`), ``()`` without it.
     """
 
     meshes: list[SceneMesh]
@@ -145,6 +149,7 @@ class Scene:
     depth_rig: DepthRig | None = None
     depth_sensor: DepthSensorSpec | None = None
     noise: NoiseSpec = field(default_factory=NoiseSpec)
+    outputs: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if not isinstance(self.camera, Intrinsics):
@@ -160,6 +165,10 @@ class Scene:
         if not all(isinstance(m, SceneMesh) for m in self.meshes):
             raise ValueError("meshes: must be SceneMesh objects (use Scene.from_meshes for trimeshes)")
         self.lights = list(self.lights)
+        try:
+            self.outputs = channels_from_outputs(self.outputs)
+        except ValueError as err:
+            raise ValueError(f"outputs: {err}") from None
         self.background = _colour(self.background, "background", (3, 4), pad_alpha=True)
         self.ambient = _colour(self.ambient, "ambient", (3,))
 
@@ -363,4 +372,4 @@ def load_scene(path: str | Path, root: str | Path | None = None) -> Scene:
     meshes = [_build_mesh(m, i, p, names, file) for i, (m, p) in enumerate(zip(spec.meshes, resolved))]
     return Scene(path=path.resolve(), meshes=meshes, camera=spec.camera, trajectory=spec.trajectory,
                  lights=list(spec.lights), background=spec.background, ambient=spec.ambient, raw=raw,
-                 depth_rig=spec.depth_rig, depth_sensor=spec.depth_sensor, noise=spec.noise)
+                 depth_rig=spec.depth_rig, depth_sensor=spec.depth_sensor, noise=spec.noise, outputs=spec.outputs)

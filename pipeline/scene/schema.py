@@ -37,6 +37,7 @@ from pipeline.geometry.transforms import check_rigid_transform, transform_from
 from pipeline.render.lens import check_distortion_folds
 from pipeline.scene.presets import DEPTH_SENSOR_PRESETS, NOISE_PRESETS
 from pipeline.scene.schema_errors import error_from_validation, first_message, key_error, unknown_key_error
+from pipeline.scene.schema_outputs import Outputs
 from pipeline.scene.specs import (
     NOISE_MODELS,
     TRAJECTORY_TYPES,
@@ -663,6 +664,7 @@ class _SceneFile(_Section):
     ambient: RGB = list(DEFAULT_AMBIENT)
     depth_sensor: _DepthSensor | None = None
     noise: _Noise | None = None
+    outputs: Outputs | None = None
     description: Str | None = None
 
 
@@ -692,4 +694,5 @@ def validate_scene_file(data: dict[str, Any], file: str | None = None) -> SceneF
         depth_rig=depth_rig,
         depth_sensor=depth_sensor,
         noise=NoiseSpec() if model.noise is None else model.noise.spec(),
+        outputs=tuple(model.outputs or ()),
     )

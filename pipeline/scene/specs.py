@@ -369,7 +369,8 @@ class SceneFileSpec:
     """A validated scene file before its mesh files are read.
 
     ``depth_rig`` and ``depth_sensor`` are both None without a ``depth_sensor:`` section;
-    ``lights`` are :func:`~pipeline.scene.specs.default_lights` without a ``lights:`` section.
+    ``lights`` are :func:`~pipeline.scene.specs.default_lights` without a ``lights:`` section;
+    ``outputs`` are the optional channels asked for (:mod:`pipeline.scene.schema_outputs`), ``()`` for none.
     """
 
     meshes: tuple[MeshSpec, ...]
@@ -381,3 +382,4 @@ class SceneFileSpec:
     depth_rig: DepthRig | None
     depth_sensor: DepthSensorSpec | None
     noise: NoiseSpec
+    outputs: tuple[str, ...]

@@ -1,0 +1,186 @@
+"""numba kernels of :mod:`pipeline.render.surface`: one pass over the pixels per channel, float64 throughout.
+
+Why numba: each channel is a chain of gathers and small products per pixel (the triangle's plane,
+the ray's point, a transform, the lens, a second gather in the other frame); numpy would write a
+(H W, 3) temporary at every step and the chain would cost several times the rasteriser's own pass.
+The kernels take their arrays one by one (no objects cross into nopython code) and run serially
+(``nogil``): the render job's parallelism is its worker processes. ``fastmath`` stays off, so the
+arithmetic is IEEE and the same in every process. The lens is OpenCV's Brown-Conrady model written
+as :func:`pipeline.geometry.distortion.brown_conrady` writes it (the tests hold the two together).
+"""
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+__all__ = ["flow_kernel", "shading_kernel", "resolve_faces_kernel"]
+
+
+@numba.njit(cache=True, inline="always")
+def _plane_depth(n_cam, offset_cam, f, dx, dy):
+    """z where the ray (dx, dy, 1) meets the plane of triangle f (inf when parallel)."""
+    den = n_cam[f, 0] * dx + n_cam[f, 1] * dy + n_cam[f, 2]
+    if den == 0.0:
+        return math.inf
+    return offset_cam[f] / den
+
+
+@numba.njit(cache=True, inline="always")
+def _barycentric(corners, f, px, py, pz):
+    """(beta, gamma) of the world point p on triangle f (alpha = 1 - beta - gamma)."""
+    ax, ay, az = corners[f, 0, 0], corners[f, 0, 1], corners[f, 0, 2]
+    v0x, v0y, v0z = corners[f, 1, 0] - ax, corners[f, 1, 1] - ay, corners[f, 1, 2] - az
+    v1x, v1y, v1z = corners[f, 2, 0] - ax, corners[f, 2, 1] - ay, corners[f, 2, 2] - az
+    v2x, v2y, v2z = px - ax, py - ay, pz - az
+    d00 = v0x * v0x + v0y * v0y + v0z * v0z
+    d01 = v0x * v1x + v0y * v1y + v0z * v1z
+    d11 = v1x * v1x + v1y * v1y + v1z * v1z
+    d20 = v2x * v0x + v2y * v0y + v2z * v0z
+    d21 = v2x * v1x + v2y * v1y + v2z * v1z
+    den = d00 * d11 - d01 * d01
+    if den == 0.0:
+        return math.nan, math.nan
+    return (d11 * d20 - d01 * d21) / den, (d00 * d21 - d01 * d20) / den
+
+
+@numba.njit(cache=True, nogil=True)
+def flow_kernel(faces_src, rays, n_src, off_src, T_rel, faces_dst, n_dst, off_dst, cam, k8, distorted,
+                rational, r_max2, width, height, tolerance, unknown, flow, valid):
+    """Flow and validity of every source pixel (pipeline.render.surface.flow_between).
+
+    faces_* (H W,) int32; rays (H W, 3); n_* (F, 3), off_* (F,); T_rel (4, 4) = T_dst^-1 T_src;
+    cam (fx, fy, cx, cy, skew); k8 the 8 OpenCV coefficients; r_max2 the squared one-to-one radius;
+    out: flow (H W, 2) float32, valid (H W,) bool.
+    """
+    fx, fy, cx, cy, skew = cam[0], cam[1], cam[2], cam[3], cam[4]
+    k1, k2, p1, p2, k3, k4, k5, k6 = k8[0], k8[1], k8[2], k8[3], k8[4], k8[5], k8[6], k8[7]
+    for p in range(faces_src.shape[0]):
+        flow[p, 0] = unknown
+        flow[p, 1] = unknown
+        valid[p] = False
+        f = faces_src[p]
+        dx, dy = rays[p, 0], rays[p, 1]
+        if f < 0 or not (math.isfinite(dx) and math.isfinite(dy)):
+            continue
+        s = _plane_depth(n_src, off_src, f, dx, dy)
+        if not (s > 0.0 and math.isfinite(s)):
+            continue
+        X, Y, Z = s * dx, s * dy, s
+        qx = T_rel[0, 0] * X + T_rel[0, 1] * Y + T_rel[0, 2] * Z + T_rel[0, 3]
+        qy = T_rel[1, 0] * X + T_rel[1, 1] * Y + T_rel[1, 2] * Z + T_rel[1, 3]
+        qz = T_rel[2, 0] * X + T_rel[2, 1] * Y + T_rel[2, 2] * Z + T_rel[2, 3]
+        if not qz > 0.0:
+            continue
+        x, y = qx / qz, qy / qz
+        r2 = x * x + y * y
+        xd, yd = x, y
+        if distorted:
+            if not r2 < r_max2:
+                continue
+            g = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+            if rational:
+                g = g / (1.0 + r2 * (k4 + r2 * (k5 + r2 * k6)))
+            xy = x * y
+            xd = x * g + 2.0 * p1 * xy + p2 * (r2 + 2.0 * x * x)
+            yd = y * g + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * xy
+        u = fx * xd + skew * yd + cx
+        v = fy * yd + cy
+        flow[p, 0] = u - p % width
+        flow[p, 1] = v - p // width
+        if not (-0.5 <= u < width - 0.5 and -0.5 <= v < height - 0.5):
+            continue
+        q = int(math.floor(v + 0.5)) * width + int(math.floor(u + 0.5))
+        other = faces_dst[q]
+        if other < 0 or other == f:
+            valid[p] = True
+            continue
+        z_occ = _plane_depth(n_dst, off_dst, other, x, y)
+        valid[p] = not (0.0 < z_occ < qz * (1.0 - tolerance))
+
+
+@numba.njit(cache=True, nogil=True)
+def shading_kernel(faces, rays, R, origin, n_cam, off_cam, facing, corners, corner_normals, out):
+    """Interpolated shading normals (camera frame, toward the facing face normal) of every pixel.
+
+    faces (H W,) int32; rays (H W, 3); R (3, 3), origin (3,) of T_world_cam; n_cam (F, 3),
+    off_cam (F,), facing (F,) +-1; corners, corner_normals (F, 3, 3) world; out (H W, 3) float32 (0 = none).
+    """
+    for p in range(faces.shape[0]):
+        out[p, 0] = 0.0
+        out[p, 1] = 0.0
+        out[p, 2] = 0.0
+        f = faces[p]
+        dx, dy = rays[p, 0], rays[p, 1]
+        if f < 0 or not (math.isfinite(dx) and math.isfinite(dy)):
+            continue
+        s = _plane_depth(n_cam, off_cam, f, dx, dy)
+        if not (s > 0.0 and math.isfinite(s)):
+            continue
+        px = origin[0] + s * (R[0, 0] * dx + R[0, 1] * dy + R[0, 2])
+        py = origin[1] + s * (R[1, 0] * dx + R[1, 1] * dy + R[1, 2])
+        pz = origin[2] + s * (R[2, 0] * dx + R[2, 1] * dy + R[2, 2])
+        beta, gamma = _barycentric(corners, f, px, py, pz)
+        if not (math.isfinite(beta) and math.isfinite(gamma)):
+            continue
+        alpha = 1.0 - beta - gamma
+        wx = alpha * corner_normals[f, 0, 0] + beta * corner_normals[f, 1, 0] + gamma * corner_normals[f, 2, 0]
+        wy = alpha * corner_normals[f, 0, 1] + beta * corner_normals[f, 1, 1] + gamma * corner_normals[f, 2, 1]
+        wz = alpha * corner_normals[f, 0, 2] + beta * corner_normals[f, 1, 2] + gamma * corner_normals[f, 2, 2]
+        nx = R[0, 0] * wx + R[1, 0] * wy + R[2, 0] * wz          # R^T w
+        ny = R[0, 1] * wx + R[1, 1] * wy + R[2, 1] * wz
+        nz = R[0, 2] * wx + R[1, 2] * wy + R[2, 2] * wz
+        norm = math.sqrt(nx * nx + ny * ny + nz * nz)
+        if not norm > 0.0:
+            continue
+        side = facing[f] * (nx * n_cam[f, 0] + ny * n_cam[f, 1] + nz * n_cam[f, 2])
+        scale = (-1.0 if side < 0.0 else 1.0) / norm
+        out[p, 0] = nx * scale
+        out[p, 1] = ny * scale
+        out[p, 2] = nz * scale
+
+
+@numba.njit(cache=True, nogil=True)
+def resolve_faces_kernel(wide, map_x, map_y, rays, R, origin, n_cam, off_cam, corners, edge_eps, out):
+    """The triangle each distorted pixel's own ray meets, from the faces of a wider pinhole render.
+
+    wide (H_r, W_r) int32 faces of the render; map_x, map_y (H W,) its source positions; rays
+    (H W, 3) the distorted camera's rays. Candidates: the four render pixels around the source
+    position; among those whose triangle contains the ray's point (barycentrics >= -edge_eps), the
+    nearest; none: the nearest render pixel's face (as nearest-neighbour resampling). out (H W,) int32.
+    """
+    hr, wr = wide.shape
+    for p in range(map_x.shape[0]):
+        mx, my = map_x[p], map_y[p]
+        out[p] = -1
+        if not (-0.5 <= mx < wr - 0.5 and -0.5 <= my < hr - 0.5):
+            continue
+        out[p] = wide[int(math.floor(my + 0.5)), int(math.floor(mx + 0.5))]
+        dx, dy = rays[p, 0], rays[p, 1]
+        if not (math.isfinite(dx) and math.isfinite(dy)):
+            out[p] = -1
+            continue
+        x0, y0 = int(math.floor(mx)), int(math.floor(my))
+        best, best_s = -1, math.inf
+        for k in range(4):
+            xi, yi = min(max(x0 + k % 2, 0), wr - 1), min(max(y0 + k // 2, 0), hr - 1)
+            f = wide[yi, xi]
+            if f < 0:
+                continue
+            s = _plane_depth(n_cam, off_cam, f, dx, dy)
+            if not (s > 0.0 and s < best_s):
+                continue
+            px = origin[0] + s * (R[0, 0] * dx + R[0, 1] * dy + R[0, 2])
+            py = origin[1] + s * (R[1, 0] * dx + R[1, 1] * dy + R[1, 2])
+            pz = origin[2] + s * (R[2, 0] * dx + R[2, 1] * dy + R[2, 2])
+            beta, gamma = _barycentric(corners, f, px, py, pz)
+            if beta >= -edge_eps and gamma >= -edge_eps and beta + gamma <= 1.0 + edge_eps:
+                best, best_s = f, s
+        if best >= 0:
+            out[p] = best
+
+
+def as_int32_flat(faces: np.ndarray) -> np.ndarray:
+    """Contiguous (H W,) int32 view/copy of a face image."""
+    return np.ascontiguousarray(faces, dtype=np.int32).reshape(-1)
