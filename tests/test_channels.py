@@ -115,12 +115,16 @@ def test_flo_files_round_trip_through_opencv_both_ways(tmp_path):
         ch.read_flo(tmp_path / "short.flo")
 
 
-def test_triangle_index_images_round_trip_24_bits(tmp_path):
+def test_triangle_index_images_round_trip(tmp_path):
     faces = np.array([[-1, 0, 255], [256, 65535, (1 << 24) - 2]], dtype=np.int64)
-    ch.write_faces(tmp_path / "f.png", faces)
-    assert np.array_equal(ch.read_faces(tmp_path / "f.png"), faces)
+    ch.write_faces(tmp_path / "f.npy", faces)
+    back = ch.read_faces(tmp_path / "f.npy")
+    assert back.dtype == np.int32 and np.array_equal(back, faces)
     with pytest.raises(ValueError):
-        ch.write_faces(tmp_path / "g.png", np.array([[1 << 24]]))
+        ch.write_faces(tmp_path / "g.npy", np.array([[-2]]))
+    (tmp_path / "bad.npy").write_bytes(b"not numpy")
+    with pytest.raises(CamloopError, match="triangle-index"):
+        ch.read_faces(tmp_path / "bad.npy")
 
 
 # --------------------------------------------------------------------------------------------- the job
@@ -196,7 +200,7 @@ def test_interrupted_and_two_worker_runs_give_the_same_bytes(tmp_path, monkeypat
     monkeypatch.setattr(SequenceWriter, "write_frame", stock_write)
     assert len(list((tmp_path / "resumed" / ch.FACES_DIR).iterdir())) == 2
 
-    # Killed again in the flow pass, after its first file.
+    # Killed again while writing flow, after its first file.
     stock_flo = render_channels.write_flo
     written = []
 

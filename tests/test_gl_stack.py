@@ -182,6 +182,44 @@ def test_stock_nodes_hash_by_address_and_ordered_nodes_iterate_in_insertion_orde
     assert [hash(n) for n in nodes] == list(range(8)) and nodes[0] != ordered(0)
 
 
+def test_stock_segmentation_writes_the_node_colour_and_the_face_index_shader_writes_triangle_indices():
+    from pathlib import Path
+
+    import pyrender
+    import trimesh
+
+    from pipeline.render import pyrender_patches
+
+    stock_frag = (Path(pyrender.__file__).parent / "shaders" / "segmentation.frag").read_text()
+    assert pyrender_patches.SEGMENTATION_COLOR_UNIFORM in stock_frag, "segmentation.frag changed: revisit patch 5"
+    flags = pyrender.RenderFlags.SEG | pyrender.RenderFlags.SKIP_CULL_FACES
+    offset = 300 + (2 << 16)                     # the node's first triangle index, as (low, mid, high) bytes
+    colour = (offset & 0xFF, (offset >> 8) & 0xFF, offset >> 16)
+    stock = pyrender.OffscreenRenderer(64, 48)
+    patched = pyrender.OffscreenRenderer(64, 48)
+    try:
+        scene = _plane_scene(pyrender, trimesh, from_below=False)
+        node = next(iter(scene.mesh_nodes))
+        seg, _ = stock.render(scene, flags=flags, seg_node_map={node: colour})
+        assert (seg == colour).all(), "stock segmentation no longer writes the node colour: revisit patch 5"
+        # Patch 6 reads what pyrender's own read-back reads, as RGBA.
+        rgba = pyrender_patches.read_color_rgba(stock, scene, flags, {node: colour})
+        assert rgba.shape == (48, 64, 4) and np.array_equal(rgba[..., :3], seg) and (rgba[..., 3] == 255).all()
+        assert pyrender_patches.use_face_index_shader(patched)
+        scene = _plane_scene(pyrender, trimesh, from_below=False)       # a mesh binds to one context
+        ids = pyrender_patches.read_color_rgba(patched, scene, flags, {next(iter(scene.mesh_nodes)): colour})
+    finally:
+        stock.delete()
+        patched.delete()
+    index = ids[..., 0].astype(int) | (ids[..., 1].astype(int) << 8) | (ids[..., 2].astype(int) << 16)
+    # Triangle 0 (offset + 1) is the half y < x of the quad, triangle 1 (offset + 2) the other half.
+    v, u = np.mgrid[0:48, 0:64]
+    x, y = (u + 0.5 - 32.0) / 20.0, -(v + 0.5 - 24.0) / 20.0     # world x, y seen from 2 m above, f = 40
+    clear = np.abs(x - y) > 0.05                                 # away from the shared diagonal
+    assert np.array_equal(index[clear], np.where(y < x, offset + 1, offset + 2)[clear])
+    assert set(np.unique(index)) == {offset + 1, offset + 2}
+
+
 def test_the_patch_module_keeps_no_mutable_state():
     from pipeline.render import pyrender_patches
 

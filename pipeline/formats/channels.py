@@ -15,15 +15,15 @@ Colour (``rgb/``) and depth (``depth/``) are always written; a scene's ``outputs
 The last frame has no forward file and the first no backward one. Output names: ``normal``,
 ``normal_shading``, ``flow`` (both directions), ``flow_forward``, ``flow_backward``.
 
-While a render job runs, the renderer's triangle-index image of each frame (which triangle the
-rasteriser drew at each pixel centre) is kept in the hidden folder :data:`FACES_DIR` (24-bit RGB
-PNG of index + 1, 0 = no surface): the flow pass reads it for both frames of a pair, so flow is
-computed exactly from geometry, whatever order the frames were rendered in. It is removed when the
-job ends.
+While a render job with flow runs, the renderer's triangle-index image of each frame (which triangle
+the rasteriser drew at each pixel centre) is kept in the hidden folder :data:`FACES_DIR` (int32
+``.npy``, -1 = no surface): the flow pass reads it for both frames of a pair, so flow is computed
+exactly from geometry, whatever order the frames were rendered in. It is removed when the job ends.
 """
 from __future__ import annotations
 
 import difflib
+import io
 import struct
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
@@ -196,20 +196,29 @@ def encode_valid(valid: NDArray[np.bool_]) -> NDArray[np.uint8]:
 # --------------------------------------------------------------------------------------------- faces
 
 def write_faces(path: str | Path, faces: NDArray[np.integer]) -> Path:
-    """Triangle indices (H, W) (-1 = none, < 2^24) as a 24-bit RGB PNG of index + 1 (R = low byte), atomically."""
-    f = np.asarray(faces, dtype=np.int64) + 1
-    if f.ndim != 2 or f.min(initial=0) < 0 or f.max(initial=0) >= _FACE_LIMIT:
-        raise ValueError(f"faces: must be (H, W) indices in [-1, 2^24 - 1), got shape {f.shape}")
-    rgb = np.stack([f & 0xFF, (f >> 8) & 0xFF, (f >> 16) & 0xFF], axis=2).astype(np.uint8)
-    return atomic_write_bytes(path, encode_png(rgb))
+    """Triangle indices (H, W) (-1 = none) as a little-endian int32 ``.npy`` file, atomically.
+
+    Uncompressed: the file is written once per frame on the render loop's I/O thread and read back
+    by the flow pass, and the raw bytes cost no encoding (1.2 MB at VGA, removed with the job).
+    """
+    f = np.asarray(faces)
+    if f.ndim != 2 or not np.issubdtype(f.dtype, np.integer) or f.min(initial=0) < -1:
+        raise ValueError(f"faces: must be (H, W) integer indices >= -1, got shape {f.shape} {f.dtype}")
+    buf = io.BytesIO()
+    np.save(buf, np.ascontiguousarray(f, dtype="<i4"), allow_pickle=False)
+    return atomic_write_bytes(path, buf.getvalue())
 
 
 def read_faces(path: str | Path) -> NDArray[np.int32]:
     """The triangle-index image written by :func:`write_faces`: (H, W) int32, -1 = no surface."""
-    rgb = read_png(path).astype(np.int32)
-    if rgb.ndim != 3 or rgb.shape[2] != 3:
-        raise CamloopError("triangle-index image must be 8-bit RGB", file=str(path))
-    return (rgb[..., 0] | (rgb[..., 1] << 8) | (rgb[..., 2] << 16)) - 1
+    try:
+        faces = np.load(path, allow_pickle=False)
+    except (FileNotFoundError, ValueError, OSError) as err:
+        raise CamloopError(f"cannot read the triangle-index image ({type(err).__name__})", file=str(path)) from None
+    if faces.ndim != 2 or faces.dtype != np.dtype("<i4"):
+        raise CamloopError(f"triangle-index image must be (H, W) int32, got {faces.shape} {faces.dtype}",
+                           file=str(path))
+    return faces
 
 
 # --------------------------------------------------------------------------------------------- camera.json
@@ -306,7 +315,8 @@ def write_frame_channels(root: str | Path, i: int, images: Mapping[str, NDArray]
     root : the sequence folder.
     i : frame index.
     images : mapping
-        ``normal`` / ``normal_shading``: (H, W, 3) float unit normals (0 = no surface);
+        ``normal`` / ``normal_shading``: (H, W, 3) float unit normals (0 = no surface), or uint16
+        already encoded by :func:`encode_normals`'s rule;
         ``face``: (H, W) int triangle indices (-1 = none), kept in :data:`FACES_DIR` for the flow pass.
     channels : the sequence's channels; each per-frame one must be in ``images``.
     shape : (H, W).
@@ -327,12 +337,13 @@ def write_frame_channels(root: str | Path, i: int, images: Mapping[str, NDArray]
         if name == FACES_KEY:
             write_faces(faces_file(root, i), image)
         else:
-            atomic_write_bytes(root / frame_file(name, i), encode_png(encode_normals(image)))
+            raw = image if image.dtype == np.uint16 else encode_normals(image)
+            atomic_write_bytes(root / frame_file(name, i), encode_png(raw))
 
 
 def faces_file(root: str | Path, i: int) -> Path:
-    """The scratch triangle-index image of frame ``i``: ``root/.camloop-faces/000000.png``."""
-    return Path(root) / FACES_DIR / f"{int(i):06d}.png"
+    """The scratch triangle-index image of frame ``i``: ``root/.camloop-faces/000000.npy``."""
+    return Path(root) / FACES_DIR / f"{int(i):06d}.npy"
 
 
 def missing_channel_files(root: str | Path, channels: Iterable[str], n: int) -> list[str]:

@@ -6,11 +6,12 @@ order, by any worker, and may be resumed; flow needs two frames. So:
 1. every frame's render writes, beside its colour and depth, its normals and its triangle-index
    image (the triangle the rasteriser drew at each pixel centre: :class:`pipeline.render.faces.FaceView`)
    into the hidden scratch folder ``.camloop-faces/`` -- an integer image, so nothing is quantised;
-2. when every frame is on disk, the flow pass takes each pair (i, i + 1): forward flow of i and
-   backward flow of i + 1 come from the two triangle images, the two poses and the scene's
-   triangles, exactly (:func:`pipeline.render.surface.flow_between`); pairs whose four files exist
-   are skipped (a resumed pass), and every file is a function of the pair alone, so any order, any
-   number of threads and any interruption give the same bytes;
+2. each pair (i, i + 1) gets the forward flow of i and the backward flow of i + 1 from the two
+   triangle images, the two poses and the scene's triangles, exactly
+   (:func:`pipeline.render.surface.flow_between`): in one process as soon as both frames are
+   written, else (workers, a resumed job) when every frame is on disk (:class:`FlowPass`); pairs
+   whose four files exist are skipped, and every file is a function of the pair alone, so any
+   order, any number of threads and any interruption give the same bytes;
 3. the scratch folder is removed when the job ends.
 """
 from __future__ import annotations
@@ -19,6 +20,7 @@ import shutil
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -38,77 +40,102 @@ from pipeline.formats.channels import (
     write_flo,
 )
 from pipeline.formats.io import write_png
+from pipeline.formats.sequence import SequenceWriter
 from pipeline.geometry.camera import Intrinsics
 from pipeline.render.faces import SceneTriangles
 from pipeline.render.renderer import RenderResult
-from pipeline.render.surface import flow_between
+from pipeline.render.surface import encode_normal_image, flow_between
 from pipeline.scene import Scene
 
-__all__ = ["frame_channel_images", "write_flow", "remove_scratch"]
+__all__ = ["frame_channel_images", "FlowPass", "remove_scratch"]
 
 
 def frame_channel_images(result: RenderResult, channels: Sequence[str]) -> dict[str, NDArray] | None:
-    """The images of one rendered frame that ``SequenceWriter.write_frame(channels=...)`` takes; None for none."""
+    """The images of one rendered frame that ``SequenceWriter.write_frame(channels=...)`` takes; None for none.
+
+    Normals are encoded here (:func:`pipeline.render.surface.encode_normal_image`), the triangle image
+    is passed as it is for the flow pass.
+    """
     if not channels:
         return None
-    images: dict[str, NDArray] = {c: getattr(result, c) for c in channels if c in NORMAL_CHANNELS}
+    images: dict[str, NDArray] = {c: encode_normal_image(getattr(result, c)) for c in channels
+                                  if c in NORMAL_CHANNELS}
     if any(c in FLOW_CHANNELS for c in channels):
         images[FACES_KEY] = result.face
     return images
 
 
-def _pair_files(root: Path, channels: Sequence[str], i: int) -> list[tuple[str, int]]:
-    """The (channel, frame) flow outputs of pair (i, i + 1) that the sequence has."""
-    out = []
-    if FLOW_FORWARD in channels:
-        out.append((FLOW_FORWARD, i))
-    if FLOW_BACKWARD in channels:
-        out.append((FLOW_BACKWARD, i + 1))
-    return out
+class FlowPass:
+    """The flow of a sequence's frame pairs (module docstring, step 2).
 
-
-def _write_pair(root: Path, channels: Sequence[str], i: int, poses: NDArray[np.float64],
-                triangles: SceneTriangles, intrinsics: Intrinsics) -> None:
-    """Flow files of pair (i, i + 1) (module docstring, step 2); nothing when they all exist."""
-    todo = [(c, k) for c, k in _pair_files(root, channels, i)
-            if not ((root / frame_file(c, k)).is_file() and (root / valid_file(c, k)).is_file())]
-    if not todo:
-        return
-    faces = {k: read_faces(faces_file(root, k)) for k in (i, i + 1)}
-    for channel, k in todo:
-        j = i + 1 if k == i else i
-        flow, valid = flow_between(faces[k], poses[k], faces[j], poses[j], triangles, intrinsics)
-        write_png(root / valid_file(channel, k), encode_valid(valid))   # mask first: the .flo marks done
-        write_flo(root / frame_file(channel, k), flow)
-
-
-def write_flow(root: str | Path, channels: Sequence[str], intrinsics: Intrinsics, poses: NDArray[np.float64],
-               scene: Scene | SceneTriangles, threads: int = 1) -> None:
-    """The flow pass (module docstring, step 2) over a sequence folder whose frames are all on disk.
+    In one process, frames arrive in order: :meth:`write_frame` writes a frame and, while the next one
+    renders, computes the pair it completes from the triangle images in memory. :meth:`finish`
+    computes every pair still missing from the scratch images on disk (frames from an earlier run,
+    frames rendered by workers). Each pair's files are a function of that pair alone, so the split
+    between the two never changes a byte.
 
     Parameters
     ----------
-    root : the sequence folder (its ``.camloop-faces/`` holds every frame's triangle image).
-    channels : the sequence's channels; nothing to do without a flow channel.
+    root : the sequence folder.
+    channels : the sequence's channels; without a flow channel every method only writes frames.
     intrinsics : the camera of the images (distortion included).
     poses : (N, 4, 4) float64 ``T_world_cam``.
     scene : the scene (or its triangle table: the index the triangle images use).
-    threads : pairs computed at once (the kernels and the PNG encoder release the GIL).
     """
-    root = Path(root)
-    if not any(c in FLOW_CHANNELS for c in channels) or len(poses) < 2:
-        return
-    triangles = scene if isinstance(scene, SceneTriangles) else SceneTriangles.from_scene(scene)
 
-    def one(i: int) -> None:
-        _write_pair(root, channels, i, poses, triangles, intrinsics)
+    def __init__(self, root: str | Path, channels: Sequence[str], intrinsics: Intrinsics,
+                 poses: NDArray[np.float64], scene: Scene | SceneTriangles):
+        self.root = Path(root)
+        self.channels = tuple(channels)
+        self.enabled = any(c in FLOW_CHANNELS for c in self.channels) and len(poses) > 1
+        self.intrinsics = intrinsics
+        self.poses = np.asarray(poses, dtype=np.float64)
+        self._scene = scene
+        self._triangles: SceneTriangles | None = scene if isinstance(scene, SceneTriangles) else None
+        self._recent: dict[int, NDArray[np.int32]] = {}     # the last frames written, by index
 
-    if threads <= 1:
-        for i in range(len(poses) - 1):
-            one(i)
-        return
-    with ThreadPoolExecutor(max_workers=threads) as pool:
-        list(pool.map(one, range(len(poses) - 1)))
+    @property
+    def triangles(self) -> SceneTriangles:
+        if self._triangles is None:
+            self._triangles = SceneTriangles.from_scene(self._scene)
+        return self._triangles
+
+    def write_frame(self, writer: SequenceWriter, i: int, *args: Any, **kwargs: Any) -> None:
+        """``writer.write_frame(i, ...)``, then the pairs frame i completes with a frame in memory."""
+        writer.write_frame(i, *args, **kwargs)
+        if not self.enabled:
+            return
+        self._recent[i] = (kwargs.get("channels") or {})[FACES_KEY]
+        for first in (i - 1, i):
+            if first in self._recent and first + 1 in self._recent:
+                self._write_pair(first, self._recent)
+        self._recent = {k: v for k, v in self._recent.items() if k >= i - 1}
+
+    def finish(self, threads: int = 1) -> None:
+        """Every pair not yet on disk, from the scratch images (``threads`` pairs at once)."""
+        if not self.enabled:
+            return
+        pairs = range(len(self.poses) - 1)
+        if threads <= 1:
+            for i in pairs:
+                self._write_pair(i)
+            return
+        with ThreadPoolExecutor(max_workers=threads) as pool:   # the kernels and the encoder release the GIL
+            list(pool.map(self._write_pair, pairs))
+
+    def _write_pair(self, i: int, faces: dict[int, NDArray[np.int32]] | None = None) -> None:
+        """Flow files of pair (i, i + 1); nothing when they all exist."""
+        todo = [(c, k) for c, k in ((FLOW_FORWARD, i), (FLOW_BACKWARD, i + 1)) if c in self.channels
+                and not ((self.root / frame_file(c, k)).is_file() and (self.root / valid_file(c, k)).is_file())]
+        if not todo:
+            return
+        faces = faces if faces is not None else {k: read_faces(faces_file(self.root, k)) for k in (i, i + 1)}
+        for channel, k in todo:
+            j = i + 1 if k == i else i
+            flow, valid = flow_between(faces[k], self.poses[k], faces[j], self.poses[j], self.triangles,
+                                       self.intrinsics)
+            write_png(self.root / valid_file(channel, k), encode_valid(valid))   # mask first: the .flo marks done
+            write_flo(self.root / frame_file(channel, k), flow)
 
 
 def remove_scratch(root: str | Path) -> None:

@@ -45,7 +45,7 @@ from pipeline.formats.sequence import SequenceWriter
 from pipeline.geometry.camera import Intrinsics
 from pipeline.geometry.rig import DepthRig
 from pipeline.progress import progress_bar
-from pipeline.render.channels import frame_channel_images, remove_scratch, write_flow
+from pipeline.render.channels import FlowPass, frame_channel_images, remove_scratch
 from pipeline.render.options import RenderOptions
 from pipeline.render.renderer import DEFAULT_ZFAR, DEFAULT_ZNEAR, Renderer
 from pipeline.render.rig import ALIGNMENT, SensorModel
@@ -150,13 +150,14 @@ def render_sequence(scene_path: str | os.PathLike, out_dir: str | os.PathLike, o
     n = len(plan.trajectory)
     todo = [i for i in range(n) if not writer.frame_done(i)]
     bar = progress_bar(n, "render", progress, initial=n - len(todo))
+    flow = FlowPass(out, plan.channels, plan.intrinsics, plan.trajectory.T_world_cam, scene)
     if todo:
         if plan.options.workers == 1:
-            _render_in_process(plan, scene, writer, todo, bar)
+            _render_in_process(plan, scene, writer, todo, bar, flow)
         else:
             _render_in_workers(plan, todo, bar)
     bar.close()
-    write_flow(out, plan.channels, plan.intrinsics, plan.trajectory.T_world_cam, scene, threads=plan.options.workers)
+    flow.finish(threads=plan.options.workers)
     if plan.options.video:
         _write_video(out, writer, n, plan.trajectory)
     writer.finish(plan.trajectory.timestamps, plan.trajectory.T_world_cam, scene_file=plan.scene_path,
@@ -329,7 +330,8 @@ def _render_frame(renderer: Renderer, plan: RenderPlan, i: int) -> tuple[tuple, 
                                              "channels": frame_channel_images(result, plan.channels)}
 
 
-def _render_in_process(plan: RenderPlan, scene: Scene, writer: SequenceWriter, todo: Iterable[int], bar) -> None:
+def _render_in_process(plan: RenderPlan, scene: Scene, writer: SequenceWriter, todo: Iterable[int], bar,
+                       flow: FlowPass) -> None:
     from concurrent.futures import ThreadPoolExecutor
 
     # PNG encoding (zlib in OpenCV) releases the GIL: encode frame i on a thread while frame i + 1
@@ -338,7 +340,7 @@ def _render_in_process(plan: RenderPlan, scene: Scene, writer: SequenceWriter, t
     with _renderer(plan, scene) as renderer, ThreadPoolExecutor(max_workers=1) as io_pool:
         for i in todo:
             args, kwargs = _render_frame(renderer, plan, i)
-            pending.append(io_pool.submit(writer.write_frame, *args, **kwargs))
+            pending.append(io_pool.submit(flow.write_frame, writer, *args, **kwargs))
             if len(pending) > 1:
                 pending.pop(0).result()
                 bar.update(1)

@@ -26,15 +26,21 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from pipeline.formats.channels import FLOW_UNKNOWN, OCCLUSION_TOLERANCE
+from pipeline.formats.channels import FLOW_UNKNOWN, NORMAL_SCALE, OCCLUSION_TOLERANCE
 from pipeline.geometry.camera import Intrinsics
 from pipeline.geometry.conventions import pixel_rays
 from pipeline.geometry.distortion import coefficients8, distortion_fold_radius
 from pipeline.render.faces import SceneTriangles
-from pipeline.render.surface_kernels import as_int32_flat, flow_kernel, resolve_faces_kernel, shading_kernel
+from pipeline.render.surface_kernels import (
+    as_int32_flat,
+    encode_normals_kernel,
+    flow_kernel,
+    resolve_faces_kernel,
+    shading_kernel,
+)
 
 __all__ = ["camera_planes", "geometric_normals", "shading_normals", "resolve_faces", "flow_between",
-           "OCCLUSION_TOLERANCE"]
+           "encode_normal_image", "OCCLUSION_TOLERANCE"]
 
 _EDGE_EPS = 1e-9
 """Barycentric slack of :func:`resolve_faces`: a ray through a shared edge belongs to both triangles."""
@@ -148,3 +154,14 @@ def flow_between(faces_src: NDArray[np.integer], T_world_src: NDArray[np.float64
                 np.zeros(8) if k8 is None else np.asarray(k8), k8 is not None,
                 k8 is not None and any(k8[5:]), r_max * r_max, w, h, float(tolerance), FLOW_UNKNOWN, flow, valid)
     return flow.reshape(h, w, 2), valid.reshape(h, w)
+
+
+def encode_normal_image(normals: NDArray[np.floating]) -> NDArray[np.uint16]:
+    """(H, W, 3) normals -> the normal PNG's uint16 values: :func:`pipeline.formats.channels.encode_normals`'s
+    rule in one numba pass (the render loop encodes every frame)."""
+    n = np.ascontiguousarray(normals, dtype=np.float32)
+    if n.ndim != 3 or n.shape[2] != 3:
+        raise ValueError(f"normals: must be (H, W, 3), got shape {n.shape}")
+    out = np.empty(n.shape, dtype=np.uint16)
+    encode_normals_kernel(n.reshape(-1, 3), NORMAL_SCALE, out.reshape(-1, 3))
+    return out

@@ -15,7 +15,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["flow_kernel", "shading_kernel", "resolve_faces_kernel"]
+__all__ = ["flow_kernel", "shading_kernel", "resolve_faces_kernel", "encode_normals_kernel", "as_int32_flat"]
 
 
 @numba.njit(cache=True, inline="always")
@@ -184,3 +184,20 @@ def resolve_faces_kernel(wide, map_x, map_y, rays, R, origin, n_cam, off_cam, co
 def as_int32_flat(faces: np.ndarray) -> np.ndarray:
     """Contiguous (H W,) int32 view/copy of a face image."""
     return np.ascontiguousarray(faces, dtype=np.int32).reshape(-1)
+
+
+@numba.njit(cache=True, nogil=True)
+def encode_normals_kernel(normals, scale, out):
+    """``raw = rint((n + 1) * scale)`` per component of (H W, 3) float normals (clipped to [-1, 1]),
+    (0, 0, 0) where the normal is the zero vector; out (H W, 3) uint16. The rule of
+    :func:`pipeline.formats.channels.encode_normals`, in one pass."""
+    for p in range(normals.shape[0]):
+        x, y, z = float(normals[p, 0]), float(normals[p, 1]), float(normals[p, 2])
+        if x == 0.0 and y == 0.0 and z == 0.0:
+            out[p, 0] = 0
+            out[p, 1] = 0
+            out[p, 2] = 0
+            continue
+        out[p, 0] = np.uint16(np.rint((min(max(x, -1.0), 1.0) + 1.0) * scale))
+        out[p, 1] = np.uint16(np.rint((min(max(y, -1.0), 1.0) + 1.0) * scale))
+        out[p, 2] = np.uint16(np.rint((min(max(z, -1.0), 1.0) + 1.0) * scale))
