@@ -42,7 +42,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=60)
     args = parser.parse_args()
-    one_run((), 2)          # warm-up: numba kernels compiled and cached, shaders, imports
+    one_run(("normal", "normal_shading", "flow"), 3)     # warm-up: imports, numba kernels, shaders
     results = []
     for outputs in RUNS:
         wall, cpu = one_run(outputs, args.frames)

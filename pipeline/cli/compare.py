@@ -49,6 +49,13 @@ _TOLERANCE_OPTIONS = (
     ("--position-px", "position_px", "sample-position allowance for resampled (distorted) images, pixels"),
     ("--znear", "znear_m", "the renderer's near plane, m (24-bit depth-buffer term of the budget)"),
     ("--zfar", "zfar_m", "the renderer's far plane, m"),
+    ("--normal-median-deg", "normal_median_deg", "max per-frame median angle of normals beyond the encoding, deg"),
+    ("--normal-p99-deg", "normal_p99_deg", "max per-frame p99 angle of normals beyond the encoding, deg"),
+    ("--flow-epe-median-px", "flow_epe_median_px", "max per-frame median flow end-point error beyond float32, px"),
+    ("--flow-epe-p99-px", "flow_epe_p99_px", "max per-frame p99 flow end-point error beyond float32, px"),
+    ("--channel-wrong-max", "channel_wrong_max", "max fraction of normals (flow vectors) 0.1 deg (px) beyond budget"),
+    ("--flow-unknown-max", "flow_unknown_max", "max fraction of pixels whose flow is known in file or ray cast only"),
+    ("--flow-valid-min", "flow_valid_min", "min fraction of validity-mask pixels agreeing with ray-cast visibility"),
 )
 # Tolerances whose default (None) is read from the sequence.
 _FROM_SEQUENCE = {

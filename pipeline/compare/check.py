@@ -10,7 +10,8 @@ Per frame (:func:`~pipeline.compare.frame.compare_frame`)
        the pixels where only one sees a surface; edge pixels (centre on an edge) counted apart;
     3. best-fit sub-pixel displacement of the rendered image (names half-pixel and whole-pixel shifts);
     4. projected surface points: ``camera.project``, z-test against the depth PNG, residual of z;
-    5. with an RGB-D sensor, the aligned and raw depth (:mod:`pipeline.compare.sensor_check`).
+    5. with an RGB-D sensor, the aligned and raw depth (:mod:`pipeline.compare.sensor_check`);
+    6. the ground-truth channels (normals, flow and its masks: :mod:`pipeline.compare.channel_check`).
 Verdict (:mod:`pipeline.compare.verdict`)
     every check of :class:`~pipeline.compare.options.Tolerances` holds on every frame (and the pooled
     displacement is small).
@@ -30,6 +31,8 @@ import numpy as np
 import trimesh
 
 from pipeline.compare.causes import find_causes
+from pipeline.compare.channel_causes import channel_causes
+from pipeline.compare.channel_check import ChannelCheck, ChannelResults
 from pipeline.compare.figures import FrameMetrics, Planes, SequenceCheck, Settings
 from pipeline.compare.frame import FrameArrays, FrameContext, FramePicture, compare_frame
 from pipeline.compare.metrics import ShiftEstimate, combine_shift_estimates
@@ -40,6 +43,7 @@ from pipeline.compare.sensor_check import SensorCheck
 from pipeline.compare.summary import kind_summaries, summarize
 from pipeline.compare.verdict import CHECKS, SENSOR_CHECKS, Verdict, frame_checks, sequence_checks
 from pipeline.errors import CamloopError
+from pipeline.formats.channels import ChannelFiles
 from pipeline.formats.sequence import Sequence
 from pipeline.progress import progress_bar
 
@@ -79,12 +83,19 @@ def compare_sequence(seq_dir: str | Path, options: CompareOptions | None = None,
     run = _open(seq_dir, options)
     t_setup = time.perf_counter()
     frames, shifts, raw_shifts, kept = _compare_frames(run, options.progress)
+    channel_check, channels = _compare_channels(run, options.progress)
     t_frames = time.perf_counter()
 
     pooled = combine_shift_estimates(shifts)
     strict, checks, failed_kinds = _verdicts(run, frames, pooled, raw_shifts)
+    if channels is not None:
+        frames = _with_channels(frames, channels)
+        checks += channels.checks
+        failed_kinds += channels.failed
     agrees = not failed_kinds
     causes = find_causes(frames, pooled, strict, run.ctx, run.seq.T_world_cam, run.load_strict, run.mesh)
+    if channels is not None:
+        causes += channel_causes(channel_check, channels)
     if not agrees and run.picture_set:
         worst = strict.worst.get("iou", next(iter(strict.worst.values()), None))
         if worst is not None and worst not in kept:    # the worst failing frame always gets a picture
@@ -98,13 +109,16 @@ def compare_sequence(seq_dir: str | Path, options: CompareOptions | None = None,
                         failed_kinds)
     if run.sensor is not None:
         summary = dataclasses.replace(summary, kinds=kind_summaries(frames))
+    if channels is not None:
+        summary = dataclasses.replace(summary, channels=channels.summary)
     report = CompareReport(
         sequence=str(run.seq.root), scene=str(run.scene_path), agrees=agrees, checks=checks, causes=causes,
         frames=frames, summary=summary, tolerances=run.ctx.tolerances, options=options,
         settings=_settings(run, options, sorted(kept)),
         timings_s={"setup": t_setup - t_start, "frames": t_frames - t_setup,
                    "per_frame": (t_frames - t_setup) / len(frames), "causes_and_pictures_data": t_end - t_frames},
-        out_dir=run.out if options.write else None, pictures=pictures)
+        out_dir=run.out if options.write else None, pictures=pictures,
+        channel_pictures=_channel_pictures(channels))
     report.timings_s["total_before_writing"] = time.perf_counter() - t_start
     if options.write:
         write_report(report, run.out)
@@ -274,4 +288,34 @@ def _settings(run: _Run, options: CompareOptions, pictured: list[int]) -> Settin
         planes=Planes(znear_m=tol.znear_m, zfar_m=tol.zfar_m, from_=run.planes_from),
         back_faces=run.back_faces, notes=("back_faces_culled",) if run.ctx.ignore_back_faces else (),
         strict_depth="depth_gt/" if run.strict_kind == "gt" else "depth/",
-        sensor=None if run.sensor is None else run.sensor.settings())
+        sensor=None if run.sensor is None else run.sensor.settings(),
+        channels=ChannelFiles.from_camera(seq.root, len(seq), seq.camera).channels)
+
+
+# --------------------------------------------------------------------------------------------- channels
+
+def _compare_channels(run: _Run, progress: bool) -> tuple[ChannelCheck | None, ChannelResults | None]:
+    """The ground-truth channels of every frame (pipeline.compare.channel_check); (None, None) without."""
+    check = ChannelCheck(run.seq, run.ctx.caster, run.ctx.tolerances, run.scene_path)
+    if not check.channels:
+        return None, None
+    bar = progress_bar(len(run.seq), "channels", progress)
+    results = check.run(run.picture_set, bar)
+    bar.close()
+    return check, results
+
+
+def _with_channels(frames: list[FrameMetrics], channels: ChannelResults) -> list[FrameMetrics]:
+    """Each frame with its channels' figures; its verdict includes theirs."""
+    out = []
+    for f in frames:
+        mine = {c: by_frame[f.frame] for c, by_frame in channels.frames.items() if f.frame in by_frame}
+        out.append(dataclasses.replace(f, channels=mine or None, ok=f.ok and all(c.ok for c in mine.values())))
+    return out
+
+
+def _channel_pictures(channels: ChannelResults | None) -> dict[int, tuple[dict, dict]]:
+    """Pictured frame -> (channel arrays, channel figures)."""
+    if channels is None:
+        return {}
+    return {i: (arrays, {c: channels.frames[c][i].figures for c in arrays}) for i, arrays in channels.arrays.items()}

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 __all__ = [
     "FLATTEN", "OMIT_NONE", "figure_text",
@@ -182,9 +183,12 @@ class CheckedFigures:
 
 @dataclass(frozen=True)
 class FrameMetrics:
-    """One frame: the strict figures and checks, and with a sensor the aligned / raw depth's.
+    """One frame: the strict figures and checks, with a sensor the aligned / raw depth's, and the
+    ground-truth channels' (``channels``: channel -> its checked figures,
+    :mod:`pipeline.compare.channels`).
 
-    ``ok`` is the frame's verdict over every depth kind; :attr:`strict_ok` that of the strict checks.
+    ``ok`` is the frame's verdict over every depth kind and channel; :attr:`strict_ok` that of the
+    strict checks.
     """
 
     frame: int
@@ -194,6 +198,7 @@ class FrameMetrics:
     ok: bool
     aligned: CheckedFigures | None = field(default=None, metadata=OMIT_NONE)
     raw: CheckedFigures | None = field(default=None, metadata=OMIT_NONE)
+    channels: Mapping[str, CheckedFigures] | None = field(default=None, metadata=OMIT_NONE)
 
     @property
     def strict_ok(self) -> bool:
@@ -316,7 +321,8 @@ class MeasuredKindSummary:
 
 @dataclass(frozen=True)
 class Summary:
-    """The strict figures over the sequence; ``kinds`` per depth kind (gt / aligned / raw) with a sensor."""
+    """The strict figures over the sequence; ``kinds`` per depth kind (gt / aligned / raw) with a sensor;
+    ``channels`` per ground-truth channel (:class:`pipeline.compare.channel_check.ChannelSummary`)."""
 
     frames: int
     frames_ok: int
@@ -336,6 +342,7 @@ class Summary:
     failed_kinds: tuple[str, ...]
     kinds: Mapping[str, GtKindSummary | StrictKindSummary | MeasuredKindSummary] | None = field(
         default=None, metadata=OMIT_NONE)
+    channels: Mapping[str, Any] | None = field(default=None, metadata=OMIT_NONE)
 
 
 @dataclass(frozen=True)
@@ -363,7 +370,8 @@ class Settings:
     """What was compared and how (the resolved options; the options as given are ``CompareReport.options``).
 
     ``notes`` are tokens (``back_faces_culled``) that report.md spells out; ``depth_sampling`` names how
-    projected points read the PNG (``inverse_depth_bilinear``: 1/z over the 4 pixel centres around (u, v)).
+    projected points read the PNG (``inverse_depth_bilinear``: 1/z over the 4 pixel centres around (u, v));
+    ``channels`` the ground-truth channels compared.
     """
 
     backend: str
@@ -381,3 +389,4 @@ class Settings:
     strict_depth: str
     sensor: SensorSettings | None
     depth_sampling: str = "inverse_depth_bilinear"
+    channels: tuple[str, ...] = ()

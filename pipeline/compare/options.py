@@ -27,7 +27,7 @@ PLANES_FROM_MANIFEST = "manifest.json renderer"
 _FROM_SEQUENCE = ("znear_m", "zfar_m", "position_px")
 """Tolerances whose None means "from the sequence"."""
 _MAY_BE_ZERO = ("position_px",)
-_FRACTIONS = ("iou_min", "points_recall_min")
+_FRACTIONS = ("iou_min", "points_recall_min", "channel_wrong_max", "flow_unknown_max", "flow_valid_min")
 RESAMPLED_POSITION_PX = 0.5
 """Allowance of a camloop render with lens distortion: it resamples a wider pinhole render
 (docs/CONVENTIONS.md)."""
@@ -85,6 +85,21 @@ class Tolerances:
     spurious_max : float
         Largest fraction (of the analytic surface pixels) where the sensor depth sees a surface
         and the ray cast does not (edge band left out).
+    normal_median_deg, normal_p99_deg : float
+        Ground-truth normals (normal/, normal_shading/): largest per-frame median / p99 of the
+        angle to the ray cast's normal beyond the 16-bit encoding's 3e-5 rad (degrees; edge pixels
+        left out). Correct renders: 0.
+    flow_epe_median_px, flow_epe_p99_px : float
+        Optical flow: largest per-frame median / p99 end-point error beyond float32 storage (pixels,
+        edge pixels left out). Correct renders: 0.
+    channel_wrong_max : float
+        Largest per-frame fraction of compared pixels whose normal is more than 0.1 deg, or whose flow
+        more than 0.1 px, beyond its budget (a mistake confined to a few surfaces).
+    flow_unknown_max : float
+        Largest fraction of pixels whose flow is known in the file or the ray cast only (edges left out).
+    flow_valid_min : float
+        Smallest per-frame fraction of validity-mask pixels that agree with ray-cast visibility
+        (edge pixels and the other frame's occlusion-boundary band left out).
     """
 
     depth_median_mm: float = 0.05
@@ -105,6 +120,13 @@ class Tolerances:
     noise_p99_sigma: float = 4.0
     holes_unexplained_max: float = 0.02
     spurious_max: float = 0.01
+    normal_median_deg: float = 0.01
+    normal_p99_deg: float = 0.05
+    flow_epe_median_px: float = 0.01
+    flow_epe_p99_px: float = 0.05
+    channel_wrong_max: float = 0.001
+    flow_unknown_max: float = 0.001
+    flow_valid_min: float = 0.999
 
     def __post_init__(self) -> None:
         for f in fields(self):

@@ -57,6 +57,7 @@ class CompareReport:
     out_dir: Path | None = None
     pictures: list[FramePicture] = field(default_factory=list, repr=False)
     picture_files: dict[str, Any] = field(default_factory=dict)
+    channel_pictures: dict[int, tuple[dict, dict]] = field(default_factory=dict, repr=False)
 
     @property
     def verdict(self) -> str:
@@ -127,6 +128,7 @@ def write_report(report: CompareReport, out_dir: str | Path) -> Path:
     Path
         report.md.
     """
+    from pipeline.compare.channel_pictures import channels_figure, channels_picture_name
     from pipeline.compare.pictures import frame_figure, sequence_figure
 
     t0 = time.perf_counter()
@@ -139,8 +141,15 @@ def write_report(report: CompareReport, out_dir: str | Path) -> Path:
         name = frame_picture_name(pic.index)
         atomic_write_bytes(out / name, frame_figure(pic, tol))
         files["frames"][str(pic.index)] = name
-    for stale in out.glob("frame_*.png"):
-        if stale.name not in files["frames"].values():
+    if report.channel_pictures:
+        files["channels"] = {}
+    for i, (arrays, figures) in sorted(report.channel_pictures.items()):
+        name = channels_picture_name(i)
+        atomic_write_bytes(out / name, channels_figure(i, arrays, figures))
+        files["channels"][str(i)] = name
+    written = set(files["frames"].values()) | set(files.get("channels", {}).values())
+    for stale in [*out.glob("frame_*.png"), *out.glob("channels_*.png")]:
+        if stale.name not in written:
             stale.unlink()
     report.picture_files = files
     report.timings_s["pictures"] = time.perf_counter() - t0
@@ -159,12 +168,15 @@ def _num(x: Any, unit: str = "") -> str:
 
 def markdown(report: CompareReport) -> str:
     """report.md: verdict, checks, causes, summary figures, pictures, per-frame table."""
-    lines = _md_head(report) + _md_checks(report) + _md_summary(report) + _md_kinds(report)
+    lines = _md_head(report) + _md_checks(report) + _md_summary(report) + _md_kinds(report) + _md_channels(report)
     for note in report.settings.notes:
         lines += [f"Note: {NOTES.get(note, note)}.", ""]
     lines += ["## Over the sequence", "", "![per-frame figures](sequence.png)", ""]
+    channel_pictures = report.picture_files.get("channels", {})
     for i, name in report.picture_files.get("frames", {}).items():
         lines += [f"## Frame {i}", "", f"![frame {i}]({name})", ""]
+        if i in channel_pictures:
+            lines += [f"![frame {i}: ground-truth channels]({channel_pictures[i]})", ""]
     return "\n".join(lines + _md_frames(report)) + "\n"
 
 
@@ -228,6 +240,26 @@ def _md_kinds(report: CompareReport) -> list[str]:
         shown = ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in values if v is not None)
         lines.append(f"- {name}: {shown}")
     return lines + [""]
+
+
+def _md_channels(report: CompareReport) -> list[str]:
+    """The ground-truth channels over the sequence (pipeline.compare.channel_check)."""
+    channels = report.summary.channels or {}
+    if not channels:
+        return []
+    lines = ["## Ground-truth channels", "", "| channel | frames ok | median | worst p99 | lowest mask agreement |",
+             "|---|---|---|---|---|"]
+    for name, c in channels.items():
+        if c.median_deg is not None or c.p99_deg is not None:
+            med, p99, mask = figure_text(c.median_deg, ".5f", " deg"), figure_text(c.p99_deg, ".5f", " deg"), ""
+        else:
+            med, p99 = figure_text(c.epe_median_px, ".2e", " px"), figure_text(c.epe_p99_px, ".2e", " px")
+            mask = figure_text(c.mask_agreement_min, ".5f")
+        lines.append(f"| `{name}/` | {c.frames_ok} / {c.frames} | {med} | {p99} | {mask} |")
+    return lines + ["", "Normals: the angle to the ray cast's normal (the hit triangle's, facing the camera); flow: "
+                        "the end-point error against the ray-cast point projected into the other frame; masks: "
+                        "against ray-cast visibility. Edge pixels are left out (and, for masks, points whose "
+                        "projection lies nearer an occlusion boundary of the other frame than a pixel centre).", ""]
 
 
 def _md_frames(report: CompareReport) -> list[str]:

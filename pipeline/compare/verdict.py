@@ -64,8 +64,11 @@ SENSOR_CHECKS = {
 }
 
 KIND_LABELS = {"gt": "ground-truth depth (depth_gt/)", "aligned": "aligned depth (depth/)",
-               "raw": "raw sensor depth (depth_raw/)", "depth": None}
-"""Depth kinds: the strict checks run on gt (a sensor sequence) or depth (a plain one)."""
+               "raw": "raw sensor depth (depth_raw/)", "depth": None,
+               "normal": "normals (normal/)", "normal_shading": "shading normals (normal_shading/)",
+               "flow_forward": "forward flow (flow_forward/)", "flow_backward": "backward flow (flow_backward/)"}
+"""Depth kinds (the strict checks run on gt, a sensor sequence, or depth, a plain one) and the
+ground-truth channels (pipeline.compare.channel_check), as the check messages name them."""
 
 
 @dataclass(frozen=True)

@@ -157,8 +157,10 @@ def encode_flo(flow: NDArray[np.floating]) -> bytes:
     f = np.asarray(flow)
     if f.ndim != 3 or f.shape[2] != 2 or f.shape[0] == 0 or f.shape[1] == 0:
         raise ValueError(f"flow: must be (H, W, 2) with H, W >= 1, got shape {f.shape}")
-    header = struct.pack("<fii", _FLO_TAG, f.shape[1], f.shape[0])
-    return header + np.ascontiguousarray(f, dtype="<f4").tobytes()
+    out = bytearray(12 + 8 * f.shape[0] * f.shape[1])
+    struct.pack_into("<fii", out, 0, _FLO_TAG, f.shape[1], f.shape[0])
+    np.frombuffer(out, dtype="<f4", offset=12).reshape(f.shape)[...] = f      # one copy, no temporaries
+    return bytes(out)
 
 
 def write_flo(path: str | Path, flow: NDArray[np.floating]) -> Path:
@@ -338,7 +340,7 @@ def write_frame_channels(root: str | Path, i: int, images: Mapping[str, NDArray]
             write_faces(faces_file(root, i), image)
         else:
             raw = image if image.dtype == np.uint16 else encode_normals(image)
-            atomic_write_bytes(root / frame_file(name, i), encode_png(raw))
+            atomic_write_bytes(root / frame_file(name, i), encode_png(raw, unfiltered=True))
 
 
 def faces_file(root: str | Path, i: int) -> Path:

@@ -106,12 +106,16 @@ def sha256_file(path: str | os.PathLike, chunk_size: int = 1 << 20) -> str:
 # --------------------------------------------------------------------------------------------
 # PNG
 # --------------------------------------------------------------------------------------------
-def encode_png(array: np.ndarray) -> bytes:
+def encode_png(array: np.ndarray, unfiltered: bool = False) -> bytes:
     """PNG bytes of an image; deterministic (fixed zlib level, no metadata chunks).
 
     Parameters
     ----------
     array : (H, W, 3) uint8 or uint16 RGB, (H, W, 4) uint8 RGBA, (H, W) uint8 grey or (H, W) uint16 grey.
+    unfiltered : bool
+        No PNG row filters (libpng's adaptive filter choice is most of the encoding time): 2.5x faster
+        and about as small for piecewise-constant images (normals, masks). Colour and depth keep the
+        default, so their bytes stay as they are.
 
     Returns
     -------
@@ -131,7 +135,10 @@ def encode_png(array: np.ndarray) -> bytes:
         raise ValueError(f"array: expected (H, W), (H, W, 3) or (H, W, 4), got shape {array.shape}")
     if array.shape[0] == 0 or array.shape[1] == 0:
         raise ValueError(f"array: empty image, shape {array.shape}")
-    ok, buf = cv2.imencode(".png", np.ascontiguousarray(array), [cv2.IMWRITE_PNG_COMPRESSION, PNG_COMPRESSION])
+    params = [cv2.IMWRITE_PNG_COMPRESSION, PNG_COMPRESSION]
+    if unfiltered:
+        params += [cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_NONE]
+    ok, buf = cv2.imencode(".png", np.ascontiguousarray(array), params)
     if not ok:  # pragma: no cover - OpenCV reports failure only for unsupported input
         raise ValueError(f"array: OpenCV could not encode a PNG of shape {array.shape}")
     return buf.tobytes()

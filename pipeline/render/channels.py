@@ -39,12 +39,12 @@ from pipeline.formats.channels import (
     valid_file,
     write_flo,
 )
-from pipeline.formats.io import write_png
+from pipeline.formats.io import atomic_write_bytes, encode_png
 from pipeline.formats.sequence import SequenceWriter
 from pipeline.geometry.camera import Intrinsics
 from pipeline.render.faces import SceneTriangles
 from pipeline.render.renderer import RenderResult
-from pipeline.render.surface import encode_normal_image, flow_between
+from pipeline.render.surface import encode_normal_image, flow_between, surface_depth
 from pipeline.scene import Scene
 
 __all__ = ["frame_channel_images", "FlowPass", "remove_scratch"]
@@ -93,6 +93,7 @@ class FlowPass:
         self._scene = scene
         self._triangles: SceneTriangles | None = scene if isinstance(scene, SceneTriangles) else None
         self._recent: dict[int, NDArray[np.int32]] = {}     # the last frames written, by index
+        self._depths: dict[int, tuple[NDArray[np.int32], NDArray[np.float64]]] = {}
 
     @property
     def triangles(self) -> SceneTriangles:
@@ -123,6 +124,14 @@ class FlowPass:
         with ThreadPoolExecutor(max_workers=threads) as pool:   # the kernels and the encoder release the GIL
             list(pool.map(self._write_pair, pairs))
 
+    def _depth(self, k: int, faces: NDArray[np.int32]) -> NDArray[np.float64]:
+        """Frame k's exact surface depth (kept for the other pair frame k belongs to)."""
+        cached = self._depths.get(k)
+        if cached is None or cached[0] is not faces:
+            cached = (faces, surface_depth(faces, self.triangles, self.poses[k], self.intrinsics))
+            self._depths = {**{m: v for m, v in self._depths.items() if abs(m - k) <= 1}, k: cached}
+        return cached[1]
+
     def _write_pair(self, i: int, faces: dict[int, NDArray[np.int32]] | None = None) -> None:
         """Flow files of pair (i, i + 1); nothing when they all exist."""
         todo = [(c, k) for c, k in ((FLOW_FORWARD, i), (FLOW_BACKWARD, i + 1)) if c in self.channels
@@ -133,8 +142,9 @@ class FlowPass:
         for channel, k in todo:
             j = i + 1 if k == i else i
             flow, valid = flow_between(faces[k], self.poses[k], faces[j], self.poses[j], self.triangles,
-                                       self.intrinsics)
-            write_png(self.root / valid_file(channel, k), encode_valid(valid))   # mask first: the .flo marks done
+                                       self.intrinsics, z_src=self._depth(k, faces[k]))
+            # The mask first: the .flo marks the pair done.
+            atomic_write_bytes(self.root / valid_file(channel, k), encode_png(encode_valid(valid), unfiltered=True))
             write_flo(self.root / frame_file(channel, k), flow)
 
 

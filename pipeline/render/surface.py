@@ -37,9 +37,10 @@ from pipeline.render.surface_kernels import (
     flow_kernel,
     resolve_faces_kernel,
     shading_kernel,
+    surface_depth_kernel,
 )
 
-__all__ = ["camera_planes", "geometric_normals", "shading_normals", "resolve_faces", "flow_between",
+__all__ = ["camera_planes", "geometric_normals", "shading_normals", "resolve_faces", "surface_depth", "flow_between",
            "encode_normal_image", "OCCLUSION_TOLERANCE"]
 
 _EDGE_EPS = 1e-9
@@ -115,9 +116,22 @@ def resolve_faces(wide_faces: NDArray[np.integer], map_x: NDArray[np.floating], 
     return out.reshape(intrinsics.height, intrinsics.width)
 
 
+def surface_depth(faces: NDArray[np.integer], triangles: SceneTriangles, T_world_cam: NDArray[np.float64],
+                  intrinsics: Intrinsics) -> NDArray[np.float64]:
+    """(H, W) float64 z of each pixel's surface point: its ray on the plane of its triangle; 0 where none.
+
+    Exact (float64 on the triangle the rasteriser drew), unlike the 24-bit depth buffer.
+    """
+    n_cam, offset_cam, _ = camera_planes(triangles, np.asarray(T_world_cam, dtype=np.float64))
+    out = np.empty(faces.size)
+    surface_depth_kernel(as_int32_flat(faces), pixel_rays(intrinsics), n_cam, offset_cam, out)
+    return out.reshape(faces.shape)
+
+
 def flow_between(faces_src: NDArray[np.integer], T_world_src: NDArray[np.float64], faces_dst: NDArray[np.integer],
                  T_world_dst: NDArray[np.float64], triangles: SceneTriangles, intrinsics: Intrinsics,
-                 tolerance: float = OCCLUSION_TOLERANCE) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
+                 tolerance: float = OCCLUSION_TOLERANCE,
+                 z_src: NDArray[np.float64] | None = None) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
     """Optical flow from a source frame to a destination frame, and where it is valid (module docstring).
 
     Parameters
@@ -131,6 +145,8 @@ def flow_between(faces_src: NDArray[np.integer], T_world_src: NDArray[np.float64
         The camera of both frames (distortion applied when projecting).
     tolerance : float
         Relative depth margin of the occlusion test (:data:`OCCLUSION_TOLERANCE`).
+    z_src : (H, W) float64, optional
+        :func:`surface_depth` of the source, when already computed (a frame serves two pairs).
 
     Returns
     -------
@@ -141,15 +157,16 @@ def flow_between(faces_src: NDArray[np.integer], T_world_src: NDArray[np.float64
         The point is visible in the destination frame: in the image, in front, not occluded.
     """
     T_src, T_dst = np.asarray(T_world_src, dtype=np.float64), np.asarray(T_world_dst, dtype=np.float64)
-    n_src, off_src, _ = camera_planes(triangles, T_src)
+    if z_src is None:
+        z_src = surface_depth(faces_src, triangles, T_src, intrinsics)
     n_dst, off_dst, _ = camera_planes(triangles, T_dst)
     k8 = coefficients8(intrinsics.distortion)
     r_max = distortion_fold_radius(intrinsics.distortion)[0] if k8 is not None else math.inf
     h, w = intrinsics.height, intrinsics.width
     flow = np.empty((h * w, 2), dtype=np.float32)
     valid = np.empty(h * w, dtype=np.bool_)
-    flow_kernel(as_int32_flat(faces_src), pixel_rays(intrinsics), n_src, off_src, np.linalg.inv(T_dst) @ T_src,
-                as_int32_flat(faces_dst), n_dst, off_dst,
+    flow_kernel(np.ascontiguousarray(z_src, dtype=np.float64).reshape(-1), as_int32_flat(faces_src),
+                pixel_rays(intrinsics), np.linalg.inv(T_dst) @ T_src, as_int32_flat(faces_dst), n_dst, off_dst,
                 np.array([intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy, intrinsics.skew]),
                 np.zeros(8) if k8 is None else np.asarray(k8), k8 is not None,
                 k8 is not None and any(k8[5:]), r_max * r_max, w, h, float(tolerance), FLOW_UNKNOWN, flow, valid)

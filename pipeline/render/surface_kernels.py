@@ -15,7 +15,8 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["flow_kernel", "shading_kernel", "resolve_faces_kernel", "encode_normals_kernel", "as_int32_flat"]
+__all__ = ["surface_depth_kernel", "flow_kernel", "shading_kernel", "resolve_faces_kernel", "encode_normals_kernel",
+           "as_int32_flat"]
 
 
 @numba.njit(cache=True, inline="always")
@@ -46,58 +47,76 @@ def _barycentric(corners, f, px, py, pz):
 
 
 @numba.njit(cache=True, nogil=True)
-def flow_kernel(faces_src, rays, n_src, off_src, T_rel, faces_dst, n_dst, off_dst, cam, k8, distorted,
-                rational, r_max2, width, height, tolerance, unknown, flow, valid):
+def surface_depth_kernel(faces, rays, n_cam, off_cam, out):
+    """z of every pixel's surface point: its ray (unit z) on the plane of its triangle; 0 where none.
+
+    faces (H W,) int32; rays (H W, 3); n_cam (F, 3), off_cam (F,); out (H W,) float64.
+    """
+    for p in range(faces.shape[0]):
+        out[p] = 0.0
+        f = faces[p]
+        if f < 0:
+            continue
+        s = _plane_depth(n_cam, off_cam, f, rays[p, 0], rays[p, 1])
+        if s > 0.0 and s < math.inf:                  # False for NaN (a ray past the lens's fold)
+            out[p] = s
+
+
+@numba.njit(cache=True, nogil=True)
+def flow_kernel(z_src, faces_src, rays, T_rel, faces_dst, n_dst, off_dst, cam, k8, distorted, rational, r_max2,
+                width, height, tolerance, unknown, flow, valid):
     """Flow and validity of every source pixel (pipeline.render.surface.flow_between).
 
-    faces_* (H W,) int32; rays (H W, 3); n_* (F, 3), off_* (F,); T_rel (4, 4) = T_dst^-1 T_src;
+    z_src (H W,) the source's surface depth (surface_depth_kernel, 0 = none); faces_* (H W,) int32;
+    rays (H W, 3); T_rel (4, 4) = T_dst^-1 T_src; n_dst (F, 3), off_dst (F,) the destination's planes;
     cam (fx, fy, cx, cy, skew); k8 the 8 OpenCV coefficients; r_max2 the squared one-to-one radius;
     out: flow (H W, 2) float32, valid (H W,) bool.
     """
     fx, fy, cx, cy, skew = cam[0], cam[1], cam[2], cam[3], cam[4]
     k1, k2, p1, p2, k3, k4, k5, k6 = k8[0], k8[1], k8[2], k8[3], k8[4], k8[5], k8[6], k8[7]
-    for p in range(faces_src.shape[0]):
-        flow[p, 0] = unknown
-        flow[p, 1] = unknown
-        valid[p] = False
-        f = faces_src[p]
-        dx, dy = rays[p, 0], rays[p, 1]
-        if f < 0 or not (math.isfinite(dx) and math.isfinite(dy)):
-            continue
-        s = _plane_depth(n_src, off_src, f, dx, dy)
-        if not (s > 0.0 and math.isfinite(s)):
-            continue
-        X, Y, Z = s * dx, s * dy, s
-        qx = T_rel[0, 0] * X + T_rel[0, 1] * Y + T_rel[0, 2] * Z + T_rel[0, 3]
-        qy = T_rel[1, 0] * X + T_rel[1, 1] * Y + T_rel[1, 2] * Z + T_rel[1, 3]
-        qz = T_rel[2, 0] * X + T_rel[2, 1] * Y + T_rel[2, 2] * Z + T_rel[2, 3]
-        if not qz > 0.0:
-            continue
-        x, y = qx / qz, qy / qz
-        r2 = x * x + y * y
-        xd, yd = x, y
-        if distorted:
-            if not r2 < r_max2:
+    r00, r01, r02, t0 = T_rel[0, 0], T_rel[0, 1], T_rel[0, 2], T_rel[0, 3]
+    r10, r11, r12, t1 = T_rel[1, 0], T_rel[1, 1], T_rel[1, 2], T_rel[1, 3]
+    r20, r21, r22, t2 = T_rel[2, 0], T_rel[2, 1], T_rel[2, 2], T_rel[2, 3]
+    u_max, v_max = width - 0.5, height - 0.5
+    for row in range(height):
+        for col in range(width):
+            p = row * width + col
+            flow[p, 0] = unknown
+            flow[p, 1] = unknown
+            valid[p] = False
+            s = z_src[p]
+            if s == 0.0:
                 continue
-            g = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-            if rational:
-                g = g / (1.0 + r2 * (k4 + r2 * (k5 + r2 * k6)))
-            xy = x * y
-            xd = x * g + 2.0 * p1 * xy + p2 * (r2 + 2.0 * x * x)
-            yd = y * g + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * xy
-        u = fx * xd + skew * yd + cx
-        v = fy * yd + cy
-        flow[p, 0] = u - p % width
-        flow[p, 1] = v - p // width
-        if not (-0.5 <= u < width - 0.5 and -0.5 <= v < height - 0.5):
-            continue
-        q = int(math.floor(v + 0.5)) * width + int(math.floor(u + 0.5))
-        other = faces_dst[q]
-        if other < 0 or other == f:
-            valid[p] = True
-            continue
-        z_occ = _plane_depth(n_dst, off_dst, other, x, y)
-        valid[p] = not (0.0 < z_occ < qz * (1.0 - tolerance))
+            X, Y = s * rays[p, 0], s * rays[p, 1]
+            qz = r20 * X + r21 * Y + r22 * s + t2
+            if not qz > 0.0:
+                continue
+            inv = 1.0 / qz
+            x = (r00 * X + r01 * Y + r02 * s + t0) * inv
+            y = (r10 * X + r11 * Y + r12 * s + t1) * inv
+            xd, yd = x, y
+            if distorted:
+                r2 = x * x + y * y
+                if not r2 < r_max2:
+                    continue
+                g = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+                if rational:
+                    g = g / (1.0 + r2 * (k4 + r2 * (k5 + r2 * k6)))
+                xy = x * y
+                xd = x * g + 2.0 * p1 * xy + p2 * (r2 + 2.0 * x * x)
+                yd = y * g + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * xy
+            u = fx * xd + skew * yd + cx
+            v = fy * yd + cy
+            flow[p, 0] = u - col
+            flow[p, 1] = v - row
+            if not (-0.5 <= u < u_max and -0.5 <= v < v_max):
+                continue
+            other = faces_dst[int(v + 0.5) * width + int(u + 0.5)]     # u, v >= -0.5: int() is floor here
+            if other < 0 or other == faces_src[p]:
+                valid[p] = True
+                continue
+            z_occ = _plane_depth(n_dst, off_dst, other, x, y)
+            valid[p] = not (0.0 < z_occ < qz * (1.0 - tolerance))
 
 
 @numba.njit(cache=True, nogil=True)
@@ -186,6 +205,16 @@ def as_int32_flat(faces: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(faces, dtype=np.int32).reshape(-1)
 
 
+@numba.njit(cache=True, inline="always")
+def _round_half_even(v):
+    """rint for v >= 0 (numpy's rule), without a libm call."""
+    r = math.floor(v)
+    d = v - r
+    if d > 0.5 or (d == 0.5 and r % 2.0 == 1.0):
+        r += 1.0
+    return r
+
+
 @numba.njit(cache=True, nogil=True)
 def encode_normals_kernel(normals, scale, out):
     """``raw = rint((n + 1) * scale)`` per component of (H W, 3) float normals (clipped to [-1, 1]),
@@ -198,6 +227,6 @@ def encode_normals_kernel(normals, scale, out):
             out[p, 1] = 0
             out[p, 2] = 0
             continue
-        out[p, 0] = np.uint16(np.rint((min(max(x, -1.0), 1.0) + 1.0) * scale))
-        out[p, 1] = np.uint16(np.rint((min(max(y, -1.0), 1.0) + 1.0) * scale))
-        out[p, 2] = np.uint16(np.rint((min(max(z, -1.0), 1.0) + 1.0) * scale))
+        out[p, 0] = np.uint16(_round_half_even((min(max(x, -1.0), 1.0) + 1.0) * scale))
+        out[p, 1] = np.uint16(_round_half_even((min(max(y, -1.0), 1.0) + 1.0) * scale))
+        out[p, 2] = np.uint16(_round_half_even((min(max(z, -1.0), 1.0) + 1.0) * scale))
