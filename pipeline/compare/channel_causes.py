@@ -48,7 +48,7 @@ def _normal_causes(check: ChannelCheck, channel: str, i: int) -> list[Cause]:
     _, face = check.cast(i)
     truth = check.normal_oracle(i, channel)
     normals, surface = check.files.load_normals(channel, i)
-    tol, eps = check.tol, check.tol.edge_eps_px
+    tol, eps = check.tol, check.edge_eps_px
     observed, _ = normal_figures(check.caster, T, face, truth, normals, surface, eps)
     # The winding side: where the truth was turned toward the camera, turn it back.
     hit = face >= 0
@@ -83,7 +83,7 @@ def _flow_causes(check: ChannelCheck, channel: str, i: int) -> list[Cause]:
     T = check.seq.T_world_cam[i]
     _, face = check.cast(i)
     file_flow, file_valid = check.files.load_flow(channel, i)
-    tol, eps = check.tol, check.tol.edge_eps_px
+    tol, eps = check.tol, check.edge_eps_px
     j = flow_target(channel, i, len(check.seq))
     truth = check.flow_oracle(i, j, channel)
     observed, _ = flow_figures(check.caster, T, face, truth, file_flow, file_valid, eps)

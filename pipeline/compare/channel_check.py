@@ -141,6 +141,12 @@ class ChannelCheck:
             self._corners, self._corner_normals = triangles.corners, triangles.corner_normals
         self._cast: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
+    @property
+    def edge_eps_px(self) -> float:
+        """Jitter of the edge test: ``edge_eps_px``, widened to ``position_px`` for a resampled (distorted)
+        render, as for depth: at a silhouette a lens pixel may take the triangle of a render pixel beside it."""
+        return max(self.tol.edge_eps_px, self.tol.position_px or 0.0)
+
     def occlusion_tolerance(self, channel: str) -> float:
         value = self.files.blocks.get(channel, {}).get("occlusion_tolerance", OCCLUSION_TOLERANCE)
         return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else OCCLUSION_TOLERANCE
@@ -169,7 +175,7 @@ class ChannelCheck:
         """One channel of frame i against the ray cast; None when the frame has no such file (flow ends)."""
         T = self.seq.T_world_cam[i]
         _, face = self.cast(i)
-        eps = self.tol.edge_eps_px
+        eps = self.edge_eps_px
         if channel in FLOW_CHANNELS:
             j = flow_target(channel, i, len(self.seq))
             if j is None:

@@ -18,7 +18,8 @@ validity
     the point meets nothing nearer than ``z (1 - occlusion_tolerance)`` (camera.json's margin).
 
 Pixels whose centre lies within ``edge_eps_px`` of a triangle edge (a jittered ray meets another
-triangle) are edge pixels, counted and left out, as is the depth check's edge band; for the masks,
+triangle; ``position_px`` for a resampled, distorted render, as for depth) are edge pixels, counted
+and left out, as is the depth check's edge band; for the masks,
 so are points whose projection lies closer to an occlusion boundary of the other frame than to the
 nearest pixel centre: there the depth test of the masks' rule (against the surface seen at the
 nearest pixel centre), done with ray-cast data, decides otherwise than exact visibility.

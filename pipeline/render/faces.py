@@ -57,6 +57,19 @@ def _part_table(part: trimesh.Trimesh, T_world_mesh: NDArray[np.float64]) -> tup
     return corners, vertex_n[faces]
 
 
+def _part_neighbours(part: trimesh.Trimesh) -> NDArray[np.int64]:
+    """(F, 3) the triangles sharing an edge with each triangle of a part (its own indices), -1 padded."""
+    out = np.full((len(part.faces), 3), -1, dtype=np.int64)
+    pairs = np.asarray(part.face_adjacency, dtype=np.int64).reshape(-1, 2)
+    pairs = np.concatenate([pairs, pairs[:, ::-1]])
+    pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+    start = np.searchsorted(pairs[:, 0], pairs[:, 0], side="left")
+    slot = np.arange(len(pairs)) - start
+    keep = slot < 3                                   # non-manifold edges: the first three neighbours
+    out[pairs[keep, 0], slot[keep]] = pairs[keep, 1]
+    return out
+
+
 @dataclass(frozen=True, eq=False)
 class SceneTriangles:
     """Every triangle of a scene in the world, indexed like the face-ID pass and ``Scene.world_mesh()``.
@@ -73,6 +86,8 @@ class SceneTriangles:
         Unit shading normals at a, b, c (the vertex normals pyrender lights with), world frame.
     mesh_first_face : (M + 1,) int64
         Index of each scene mesh's first triangle (and F at the end).
+    neighbours : (F, 3) int64
+        The triangles sharing an edge with each one (within its part), -1 where there are fewer.
     """
 
     corners: NDArray[np.float64]
@@ -80,24 +95,28 @@ class SceneTriangles:
     offsets: NDArray[np.float64]
     corner_normals: NDArray[np.float64]
     mesh_first_face: NDArray[np.int64]
+    neighbours: NDArray[np.int64]
 
     @classmethod
     def from_scene(cls, scene: Scene) -> SceneTriangles:
         """The triangle table of a loaded scene (meshes, then each mesh's parts, in order)."""
-        corners, shading, first = [], [], [0]
+        corners, shading, neighbours, first, offset = [], [], [], [0], 0
         for mesh in scene.meshes:
             for part in mesh.parts:
                 c, n = _part_table(part, mesh.T_world_mesh)
                 corners.append(c)
                 shading.append(n)
+                nb = _part_neighbours(part)
+                neighbours.append(np.where(nb >= 0, nb + offset, -1))
+                offset += len(part.faces)
             first.append(first[-1] + sum(len(p.faces) for p in mesh.parts))
         corner_arr = np.concatenate(corners)
         if len(corner_arr) > MAX_FACES:
             raise ValueError(f"scene: at most {MAX_FACES} triangles for the surface channels, got {len(corner_arr)}")
         normals = _unit_rows(np.cross(corner_arr[:, 1] - corner_arr[:, 0], corner_arr[:, 2] - corner_arr[:, 0]))
         offsets = np.einsum("ij,ij->i", normals, corner_arr[:, 0])
-        return cls(corners=corner_arr, normals=normals, offsets=offsets,
-                   corner_normals=np.concatenate(shading), mesh_first_face=np.asarray(first, dtype=np.int64))
+        return cls(corners=corner_arr, normals=normals, offsets=offsets, corner_normals=np.concatenate(shading),
+                   mesh_first_face=np.asarray(first, dtype=np.int64), neighbours=np.concatenate(neighbours))
 
     def __len__(self) -> int:
         return len(self.normals)

@@ -101,9 +101,10 @@ def resolve_faces(wide_faces: NDArray[np.integer], map_x: NDArray[np.floating], 
     """(H, W) int32 faces of a distorted camera from the faces of its wider pinhole render.
 
     Nearest-neighbour resampling would give a pixel near a triangle edge the triangle of the nearest
-    render pixel; instead each pixel takes, among the four render pixels around its source position
-    (``map_x, map_y``, :class:`pipeline.render.lens.LensResampler`), the nearest triangle its own ray
-    meets inside (the rasteriser's rule at that ray), and the nearest one's only when none does.
+    render pixel; instead each pixel takes, among the triangles of the 3 x 3 render pixels around its
+    source position (``map_x, map_y``, :class:`pipeline.render.lens.LensResampler`) and, where those
+    miss it or a nearer surface is beside it, their edge neighbours, the nearest triangle its own ray
+    meets inside (the rasteriser's rule at that ray); the nearest render pixel's when none does.
     """
     T = np.asarray(T_world_cam, dtype=np.float64)
     n_cam, offset_cam, _ = camera_planes(triangles, T)
@@ -112,7 +113,7 @@ def resolve_faces(wide_faces: NDArray[np.integer], map_x: NDArray[np.floating], 
                          np.ascontiguousarray(map_x, dtype=np.float64).reshape(-1),
                          np.ascontiguousarray(map_y, dtype=np.float64).reshape(-1), pixel_rays(intrinsics),
                          np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]), n_cam, offset_cam,
-                         triangles.corners, _EDGE_EPS, out)
+                         triangles.corners, triangles.neighbours, _EDGE_EPS, out)
     return out.reshape(intrinsics.height, intrinsics.width)
 
 

@@ -160,42 +160,69 @@ def shading_kernel(faces, rays, R, origin, n_cam, off_cam, facing, corners, corn
         out[p, 2] = nz * scale
 
 
+@numba.njit(cache=True, inline="always")
+def _contains(corners, n_cam, off_cam, R, origin, f, dx, dy, edge_eps):
+    """(z, True) when the ray (dx, dy, 1) meets triangle f inside (barycentrics >= -edge_eps), else (z, False);
+    z the ray's depth on f's plane (inf when parallel or behind)."""
+    s = _plane_depth(n_cam, off_cam, f, dx, dy)
+    if not (s > 0.0 and s < math.inf):
+        return math.inf, False
+    px = origin[0] + s * (R[0, 0] * dx + R[0, 1] * dy + R[0, 2])
+    py = origin[1] + s * (R[1, 0] * dx + R[1, 1] * dy + R[1, 2])
+    pz = origin[2] + s * (R[2, 0] * dx + R[2, 1] * dy + R[2, 2])
+    beta, gamma = _barycentric(corners, f, px, py, pz)
+    return s, beta >= -edge_eps and gamma >= -edge_eps and beta + gamma <= 1.0 + edge_eps
+
+
 @numba.njit(cache=True, nogil=True)
-def resolve_faces_kernel(wide, map_x, map_y, rays, R, origin, n_cam, off_cam, corners, edge_eps, out):
+def resolve_faces_kernel(wide, map_x, map_y, rays, R, origin, n_cam, off_cam, corners, neighbours, edge_eps,
+                         out):
     """The triangle each distorted pixel's own ray meets, from the faces of a wider pinhole render.
 
     wide (H_r, W_r) int32 faces of the render; map_x, map_y (H W,) its source positions; rays
-    (H W, 3) the distorted camera's rays. Candidates: the four render pixels around the source
-    position; among those whose triangle contains the ray's point (barycentrics >= -edge_eps), the
-    nearest; none: the nearest render pixel's face (as nearest-neighbour resampling). out (H W,) int32.
+    (H W, 3) the distorted camera's rays; neighbours (F, 3) edge-adjacent triangles. Candidates: the
+    distinct faces of the 3 x 3 render pixels around the nearest one; the nearest candidate whose
+    triangle contains the ray's point wins. When none does, or a candidate's plane lies nearer along
+    the ray than the winner (a surface of triangles smaller than a render pixel), the neighbours of
+    those candidates are tried too. Nothing found: the nearest render pixel's face (as
+    nearest-neighbour resampling). out (H W,) int32.
     """
     hr, wr = wide.shape
+    cand = np.empty(9, dtype=np.int64)
+    cand_s = np.empty(9)
     for p in range(map_x.shape[0]):
         mx, my = map_x[p], map_y[p]
         out[p] = -1
-        if not (-0.5 <= mx < wr - 0.5 and -0.5 <= my < hr - 0.5):
-            continue
-        out[p] = wide[int(math.floor(my + 0.5)), int(math.floor(mx + 0.5))]
         dx, dy = rays[p, 0], rays[p, 1]
-        if not (math.isfinite(dx) and math.isfinite(dy)):
-            out[p] = -1
+        if not (-0.5 <= mx < wr - 0.5 and -0.5 <= my < hr - 0.5) or not (math.isfinite(dx) and math.isfinite(dy)):
             continue
-        x0, y0 = int(math.floor(mx)), int(math.floor(my))
+        xn, yn = int(math.floor(mx + 0.5)), int(math.floor(my + 0.5))
+        out[p] = wide[yn, xn]
+        n = 0
+        for k in range(9):
+            f = wide[min(max(yn - 1 + k // 3, 0), hr - 1), min(max(xn - 1 + k % 3, 0), wr - 1)]
+            seen = f < 0
+            for m in range(n):
+                seen = seen or cand[m] == f
+            if not seen:
+                cand[n] = f
+                n += 1
         best, best_s = -1, math.inf
-        for k in range(4):
-            xi, yi = min(max(x0 + k % 2, 0), wr - 1), min(max(y0 + k // 2, 0), hr - 1)
-            f = wide[yi, xi]
-            if f < 0:
+        for m in range(n):
+            s, inside = _contains(corners, n_cam, off_cam, R, origin, cand[m], dx, dy, edge_eps)
+            cand_s[m] = s
+            if inside and s < best_s:
+                best, best_s = cand[m], s
+        for m in range(n):
+            if best >= 0 and not cand_s[m] < best_s * (1.0 - 1e-3):
                 continue
-            s = _plane_depth(n_cam, off_cam, f, dx, dy)
-            if not (s > 0.0 and s < best_s):
-                continue
-            px = origin[0] + s * (R[0, 0] * dx + R[0, 1] * dy + R[0, 2])
-            py = origin[1] + s * (R[1, 0] * dx + R[1, 1] * dy + R[1, 2])
-            pz = origin[2] + s * (R[2, 0] * dx + R[2, 1] * dy + R[2, 2])
-            beta, gamma = _barycentric(corners, f, px, py, pz)
-            if beta >= -edge_eps and gamma >= -edge_eps and beta + gamma <= 1.0 + edge_eps:
-                best, best_s = f, s
+            for j in range(3):
+                g = neighbours[cand[m], j]
+                if g < 0:
+                    continue
+                s, inside = _contains(corners, n_cam, off_cam, R, origin, g, dx, dy, edge_eps)
+                if inside and s < best_s:
+                    best, best_s = g, s
         if best >= 0:
             out[p] = best
 
