@@ -20,7 +20,7 @@ from dataclasses import replace
 import numpy as np
 
 from pipeline.compare.channel_check import ChannelCheck, ChannelResults
-from pipeline.compare.channels import flow_figures, normal_figures
+from pipeline.compare.channels import flow_figures, normal_figures, rows_times
 from pipeline.compare.figures import Cause, figure_text
 from pipeline.formats.channels import FLOW_BACKWARD, FLOW_CHANNELS, FLOW_FORWARD, flow_target
 
@@ -54,11 +54,12 @@ def _normal_causes(check: ChannelCheck, channel: str, i: int) -> list[Cause]:
     hit = face >= 0
     d = check.caster.dirs_cam.reshape(face.shape + (3,))
     n_wind = np.zeros_like(truth)
-    n_wind[hit] = check.caster.face_normals[face[hit]] @ R
+    n_wind[hit] = rows_times(check.caster.face_normals[face[hit]], R)
     away = np.einsum("hwk,hwk->hw", n_wind, d) > 0
     winding = np.where(away[..., None], -truth, truth)
     hypotheses = (
-        ("normals_world_frame", truth @ R.T, f"{channel}/ holds world-frame normals (R n), not camera-frame ones"),
+        ("normals_world_frame", rows_times(truth, R.T),
+         f"{channel}/ holds world-frame normals (R n), not camera-frame ones"),
         ("normals_opengl_axes", truth * _GL_AXES,
          f"{channel}/ holds normals in OpenGL camera axes (y and z negated), not OpenCV's"),
         ("normals_not_flipped", winding,

@@ -40,7 +40,7 @@ from pipeline.geometry.distortion import distortion_fold_radius
 
 __all__ = ["NormalFigures", "FlowFigures", "NormalArrays", "FlowArrays", "normal_oracle", "normal_figures",
            "FlowOracle", "flow_oracle", "flow_figures", "normal_checks", "flow_checks", "NORMAL_BUDGET_RAD",
-           "WRONG_NORMAL_DEG", "WRONG_FLOW_PX", "angle_between"]
+           "WRONG_NORMAL_DEG", "WRONG_FLOW_PX", "angle_between", "rows_times"]
 
 NORMAL_BUDGET_RAD = 3e-5
 """Largest angle between a unit normal and its 16-bit encoding: sqrt(3) * 0.5 / 32767.5 = 2.6e-5 rad."""
@@ -130,6 +130,18 @@ class FlowArrays:
     mask_classes: np.ndarray
 
 
+def rows_times(v: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """``v @ M`` for (N, 3) rows and a (3, 3) matrix, elementwise: BLAS threads gain nothing on a
+    (N, 3) x (3, 3) product and fight the renderer's and the other processes' threads for the cores."""
+    v = np.asarray(v, dtype=np.float64)
+    out = np.empty(v.shape[:-1] + (3,))
+    for k in range(3):
+        np.multiply(v[..., 0], M[0, k], out=out[..., k])
+        out[..., k] += v[..., 1] * M[1, k]
+        out[..., k] += v[..., 2] * M[2, k]
+    return out
+
+
 def _stats(values: np.ndarray) -> tuple[float | None, float | None, float | None]:
     if values.size == 0:
         return None, None, None
@@ -167,12 +179,12 @@ def normal_oracle(caster: DepthCaster, T_world_cam: Any, face: np.ndarray, z: np
     f = face.reshape(-1)
     hit = np.flatnonzero(f >= 0)
     d = caster.dirs_cam[hit]
-    n_geo = caster.face_normals[f[hit]] @ R
+    n_geo = rows_times(caster.face_normals[f[hit]], R)
     n_geo /= np.linalg.norm(n_geo, axis=1, keepdims=True)
     n_geo *= np.where(np.einsum("ij,ij->i", n_geo, d) > 0, -1.0, 1.0)[:, None]
     n = n_geo
     if corners is not None:
-        p = T[:3, 3] + (z.reshape(-1)[hit, None] * d) @ R.T
+        p = T[:3, 3] + rows_times(z.reshape(-1)[hit, None] * d, R.T)
         a, b, c = (corners[f[hit], k] for k in range(3))
         v0, v1, v2 = b - a, c - a, p - a
         d00, d01, d11 = (np.einsum("ij,ij->i", x, y) for x, y in ((v0, v0), (v0, v1), (v1, v1)))
@@ -180,7 +192,7 @@ def normal_oracle(caster: DepthCaster, T_world_cam: Any, face: np.ndarray, z: np
         den = d00 * d11 - d01 * d01
         beta, gamma = (d11 * d20 - d01 * d21) / den, (d00 * d21 - d01 * d20) / den
         cn = corner_normals[f[hit]]
-        n = ((1 - beta - gamma)[:, None] * cn[:, 0] + beta[:, None] * cn[:, 1] + gamma[:, None] * cn[:, 2]) @ R
+        n = rows_times((1 - beta - gamma)[:, None] * cn[:, 0] + beta[:, None] * cn[:, 1] + gamma[:, None] * cn[:, 2], R)
         n /= np.linalg.norm(n, axis=1, keepdims=True)
         n *= np.where(np.einsum("ij,ij->i", n, n_geo) < 0, -1.0, 1.0)[:, None]
     out = np.zeros((f.size, 3))
@@ -264,7 +276,7 @@ def flow_oracle(caster: DepthCaster, T_src: Any, z_src: np.ndarray, face_src: np
     hit = np.flatnonzero(face_src.reshape(-1) >= 0)
     p = z_src.reshape(-1)[hit, None] * caster.dirs_cam[hit]
     T_rel = np.linalg.inv(T_dst) @ T_src
-    q = p @ T_rel[:3, :3].T + T_rel[:3, 3]
+    q = rows_times(p, T_rel[:3, :3].T) + T_rel[:3, 3]
     front = q[:, 2] > 0
     if intr.distortion is not None:
         r_max = distortion_fold_radius(intr.distortion)[0]

@@ -60,8 +60,15 @@ def camera_planes(triangles: SceneTriangles, T_world_cam: NDArray[np.float64]) -
         +1 where ``n_cam`` faces the camera (``offset_cam < 0``), -1 where it must be flipped.
     """
     R, o = T_world_cam[:3, :3], T_world_cam[:3, 3]
-    n_cam = triangles.normals @ R
-    offset_cam = triangles.offsets - triangles.normals @ o
+    nx, ny, nz = triangles.normals[:, 0], triangles.normals[:, 1], triangles.normals[:, 2]
+    # Elementwise, not BLAS: a (F, 3) x (3, 3) product gains nothing from threads, which the
+    # rasteriser needs.
+    n_cam = np.empty((len(nx), 3))
+    for k in range(3):
+        np.multiply(nx, R[0, k], out=n_cam[:, k])
+        n_cam[:, k] += ny * R[1, k]
+        n_cam[:, k] += nz * R[2, k]
+    offset_cam = triangles.offsets - (nx * o[0] + ny * o[1] + nz * o[2])
     return n_cam, offset_cam, np.where(offset_cam > 0, -1.0, 1.0)
 
 
