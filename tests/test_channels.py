@@ -218,3 +218,15 @@ def test_interrupted_and_two_worker_runs_give_the_same_bytes(tmp_path, monkeypat
 
     render_sequence(scene, tmp_path / "resumed", video=False, resume=True)
     assert tree_digest(tmp_path / "resumed") == tree_digest(reference)
+
+
+def test_a_scene_the_face_pass_cannot_name_is_refused_before_anything_is_written(tmp_path, monkeypatch):
+    from pipeline.render import channels as render_channels
+    from pipeline.render.job import render_sequence
+
+    scene = make_scene(tmp_path, outputs=["normal"])
+    monkeypatch.setattr(render_channels, "MAX_FACES", 100)      # the small room has more triangles
+    with pytest.raises(CamloopError) as err:
+        render_sequence(scene, tmp_path / "seq", video=False)
+    assert err.value.field == "outputs" and "at most 100 triangles" in err.value.message
+    assert not (tmp_path / "seq").exists()

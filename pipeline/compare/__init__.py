@@ -12,6 +12,9 @@
     causes        the named causes (half pixel, axis flip, ray distance, ...)
     summary       the figures over the sequence
     figures       the result types (frozen dataclasses)
+    channels      the ground-truth channels against the ray cast: normals, flow, validity masks
+    channel_check the channels over a sequence (checks, summary); channel_causes: their named causes
+    channel_pictures  the channels' pictures (normals as RGB, flow in the Middlebury colour coding)
     check         compare_sequence: the steps above over a sequence folder
     pictures      matplotlib figures (per frame and over the sequence)
     report        CompareReport, its one serialiser (report.json), report.md and the PNGs in SEQ_DIR/compare/

@@ -1,1 +1,2 @@
-"""Rendering: pyrender + OSMesa frames, lens resampling, the depth-sensor rig and noise, the render job."""
+"""Rendering: pyrender + OSMesa frames, lens resampling, the depth-sensor rig and noise, the ground-truth
+channels (face-ID pass, normals, optical flow), the render job."""

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from pipeline.errors import CamloopError
 from pipeline.formats.channels import (
     FACES_DIR,
     FACES_KEY,
@@ -42,12 +43,23 @@ from pipeline.formats.channels import (
 from pipeline.formats.io import atomic_write_bytes, encode_png
 from pipeline.formats.sequence import SequenceWriter
 from pipeline.geometry.camera import Intrinsics
-from pipeline.render.faces import SceneTriangles
+from pipeline.render.faces import MAX_FACES, SceneTriangles
 from pipeline.render.renderer import RenderResult
 from pipeline.render.surface import encode_normal_image, flow_between, surface_depth
 from pipeline.scene import Scene
 
-__all__ = ["frame_channel_images", "FlowPass", "remove_scratch"]
+__all__ = ["check_channels", "frame_channel_images", "FlowPass", "remove_scratch"]
+
+
+def check_channels(scene: Scene, channels: Sequence[str], file: str) -> None:
+    """Refuse channels the scene cannot have (before anything is written): more triangles than the
+    face-ID pass's 24 bits can name."""
+    if not channels:
+        return
+    faces = sum(len(part.faces) for mesh in scene.meshes for part in mesh.parts)
+    if faces > MAX_FACES:
+        raise CamloopError(f"the ground-truth channels ({', '.join(channels)}) need at most {MAX_FACES} triangles, "
+                           f"the scene has {faces}", file=file, field="outputs")
 
 
 def frame_channel_images(result: RenderResult, channels: Sequence[str]) -> dict[str, NDArray] | None:

@@ -45,7 +45,7 @@ from pipeline.formats.sequence import SequenceWriter
 from pipeline.geometry.camera import Intrinsics
 from pipeline.geometry.rig import DepthRig
 from pipeline.progress import progress_bar
-from pipeline.render.channels import FlowPass, frame_channel_images, remove_scratch
+from pipeline.render.channels import FlowPass, check_channels, frame_channel_images, remove_scratch
 from pipeline.render.options import RenderOptions
 from pipeline.render.renderer import DEFAULT_ZFAR, DEFAULT_ZNEAR, Renderer
 from pipeline.render.rig import ALIGNMENT, SensorModel
@@ -117,6 +117,7 @@ def plan_render(scene_path: str | os.PathLike, out_dir: str | os.PathLike, optio
     trajectory = _trajectory(scene, options, scene_path.name)
     _check_lenses(scene, intrinsics, scene_path.name)
     sensor = _sensor(scene, intrinsics, options.seed)
+    check_channels(scene, options.channels(scene.outputs), scene_path.name)
     job = {
         **options.recorded(),
         "scene_sha256": hashlib.sha256(scene_path.read_bytes()).hexdigest(),
