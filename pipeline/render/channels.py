@@ -129,6 +129,7 @@ class FlowPass:
         if not self.enabled:
             return
         pairs = range(len(self.poses) - 1)
+        _ = self.triangles              # built once, before any thread needs it
         if threads <= 1:
             for i in pairs:
                 self._write_pair(i)
