@@ -41,6 +41,9 @@ def add_render_options(parser: argparse.ArgumentParser, *, per_sequence: bool = 
     parser.add_argument("--allow-missing-textures", action="store_true",
                         help="render the parts whose texture is missing or does not decode with their material "
                              "colour instead of refusing the scene (recorded in manifest.json)")
+    parser.add_argument("--outputs", type=_output_list, metavar="LIST",
+                        help="optional ground-truth channels, comma-separated: normal, normal_shading, flow, "
+                             "flow_forward, flow_backward; '' for none (default: the scene's outputs: key)")
     group = parser.add_mutually_exclusive_group()
     group.add_argument("--overwrite", action="store_true", help="replace an existing sequence folder")
     group.add_argument("--resume", action="store_true", help="finish an interrupted job in the folder")
@@ -54,6 +57,11 @@ def workers_arg(text: str) -> int | None:
         return int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"must be a number or auto, got {text!r}") from None
+
+
+def _output_list(text: str) -> tuple[str, ...]:
+    """``normal,flow`` -> ("normal", "flow"); blanks ignored, so "" is the empty list."""
+    return tuple(name.strip() for name in text.split(",") if name.strip())
 
 
 def register(sub: argparse._SubParsersAction) -> None:

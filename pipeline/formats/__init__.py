@@ -5,6 +5,7 @@
     nerfstudio  transforms.json (OpenGL camera axes, corner-origin principal point), splatfacto's point cloud
     replica     the Replica-style export of a sequence (NICE-SLAM, SplaTAM)
     sequence    the RGB-D sequence folder of docs/CONVENTIONS.md: SequenceWriter, read_sequence
+    channels    the optional ground-truth channels: normal PNGs, Middlebury .flo flow, validity masks
     versions    the package versions a manifest records (and a Ray cluster must share)
     ply         point clouds and meshes as PLY
     video       fly-through mp4 / GIF: colour beside colour-mapped depth

@@ -45,7 +45,7 @@ from pipeline.jobs.interrupts import check_interrupt
 from pipeline.jobs.lock import FolderLock, check_unlocked
 from pipeline.progress import progress_bar
 from pipeline.render.frames import frame_executor, frame_tasks, receive
-from pipeline.render.job import JOB_FILE, RenderPlan, _load, finish_sequence, plan_render, start_sequence
+from pipeline.render.job import JOB_FILE, RenderPlan, _load, _writer, finish_sequence, plan_render, start_sequence
 from pipeline.render.options import RenderOptions
 from pipeline.scene import Scene
 from pipeline.scene.dataset import DatasetItem, DatasetSpec, load_dataset
@@ -266,8 +266,7 @@ def _open_item(item: _Item) -> list[int]:
     folder.mkdir(parents=True, exist_ok=True)
     item.lock = FolderLock(folder).acquire()
     start_sequence(item.plan, item.scene)
-    item.writer = SequenceWriter(folder, item.plan.intrinsics, depth_rig=item.plan.depth_rig,
-                                 camera_extra=item.plan.camera_extra)
+    item.writer = _writer(item.plan)
     return [i for i in range(len(item.plan.trajectory)) if not item.writer.frame_done(i)]
 
 

@@ -8,10 +8,12 @@ restarted elsewhere) renders the same bytes again. A worker (:class:`FrameWorker
 keeps the renderer of the sequence it rendered last -- tasks come in sequence order, so a worker
 switches sequence only at the boundaries.
 
-The worker encodes the PNGs itself (the costly part after rasterising, and it runs in parallel there)
-and either writes them into the sequence folder (``task.write``: same machine or shared storage) or
-returns their bytes in :class:`FrameResult` for the driver to write atomically
-(:meth:`pipeline.formats.sequence.SequenceWriter.write_encoded`), so a cluster needs no shared storage.
+The worker encodes the PNGs itself (the costly part after rasterising, and it runs in parallel there),
+and the files of the frame's ground-truth channels (:mod:`pipeline.render.channels`: normals, the
+triangle image the driver's flow pass reads), and either writes them into the sequence folder
+(``task.write``: same machine or shared storage) or returns their bytes in :class:`FrameResult` for
+the driver to write atomically (:meth:`pipeline.formats.sequence.SequenceWriter.write_encoded`), so a
+cluster needs no shared storage.
 
 The scene reaches a worker in one of two ways: loaded from the plan's scene file (a local worker, same
 file system), or as the pickled :class:`pipeline.scene.Scene` the driver put into Ray's object store
@@ -30,6 +32,7 @@ import numpy as np
 
 from pipeline.errors import CamloopError
 from pipeline.jobs.executors import Executor, InlineExecutor, LocalExecutor, RayExecutor, available_cores
+from pipeline.render.channels import frame_channel_images
 
 if TYPE_CHECKING:
     from pipeline.formats.sequence import SequenceWriter
@@ -114,7 +117,8 @@ class FrameWorker:
             self._open(task)
         result = self._renderer.render(task.pose, frame=task.frame)
         files = self._writer.encode_frame(task.frame, result.color, result.depth, depth_gt=result.depth_gt,
-                                          depth_raw=result.depth_raw)
+                                          depth_raw=result.depth_raw,
+                                          channels=frame_channel_images(result, task.plan.channels))
         if task.write:
             self._writer.write_encoded(files)
             return FrameResult(task.job, task.frame)
@@ -143,7 +147,7 @@ class FrameWorker:
 
 def _renderer_key(task: FrameTask) -> tuple:
     """What a renderer is made of: the scene (its file and how it was loaded, or the shared copy), the
-    camera, the culling and the sensor but for its noise seed."""
+    camera, the culling, the sensor but for its noise seed, and the channels."""
     plan = task.plan
     if task.scene is None:
         scene = ("file", str(plan.scene_path), str(plan.options.root),
@@ -152,7 +156,7 @@ def _renderer_key(task: FrameTask) -> tuple:
         scene = ("shared", task.scene.hex())
     sensor = None if plan.sensor is None else dataclasses.replace(plan.sensor, seed=0)
     # Pickled: the same content gives the same bytes (SensorModel compares by identity, a rig holds arrays).
-    return scene, pickle.dumps((plan.intrinsics, plan.options.cull_back_faces, sensor))
+    return scene, pickle.dumps((plan.intrinsics, plan.options.cull_back_faces, sensor, plan.channels))
 
 
 def _task_scene(task: FrameTask) -> Any:

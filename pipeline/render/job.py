@@ -23,6 +23,11 @@ resample), a ``depth_sensor`` (depth rendered from its own pose ``T_world_cam @ 
 intrinsics, written to depth_raw/, aligned into colour for depth/), ``noise`` (seeded per frame from
 ``(seed, frame index)``, so resumed and parallel runs match). Then depth_gt/ holds the exact depth of the
 colour camera. A plain scene renders without a sensor, unchanged.
+
+Optional ground-truth channels (``--outputs``, else the scene's ``outputs:``) are written with each
+frame, by whichever process renders it (normals, and the frame's triangle-index image in a hidden
+scratch folder); once every frame is on disk the flow pass computes the flow of each pair of frames
+from those images (:mod:`pipeline.render.channels`), before the metadata.
 """
 from __future__ import annotations
 
@@ -37,8 +42,9 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.checks import check_image_size
+from pipeline.checks import available_cores, check_image_size
 from pipeline.errors import CamloopError
+from pipeline.formats.channels import channel_files
 from pipeline.formats.io import atomic_write_text, read_json_object
 from pipeline.formats.nerfstudio import POINT_CLOUD_FILE, sample_surface_points
 from pipeline.formats.sequence import (
@@ -56,6 +62,7 @@ from pipeline.jobs.executors import ray_connection
 from pipeline.jobs.interrupts import check_interrupt
 from pipeline.jobs.lock import check_unlocked
 from pipeline.progress import progress_bar
+from pipeline.render.channels import FlowPass, check_channels, frame_channel_images, remove_scratch
 from pipeline.render.frames import local_workers
 from pipeline.render.job_record import job_difference, job_record
 from pipeline.render.options import RenderOptions
@@ -89,6 +96,8 @@ class RenderPlan:
         None: the plain renderer (pinhole camera, no depth sensor, no noise).
     camera_extra : dict or None
         The camera.json blocks that describe the sensor.
+    channels : tuple of str
+        The optional channels (``--outputs``, else the scene's ``outputs:``; pipeline.render.channels).
     """
 
     scene_path: Path
@@ -99,6 +108,7 @@ class RenderPlan:
     job: dict
     sensor: SensorModel | None = None
     camera_extra: dict | None = None
+    channels: tuple[str, ...] = ()
 
     @property
     def depth_rig(self) -> DepthRig | None:
@@ -131,11 +141,13 @@ def plan_render(scene_path: str | os.PathLike, out_dir: str | os.PathLike, optio
     trajectory = _trajectory(scene, options, str(scene_path))
     _check_lenses(scene, intrinsics, str(scene_path))
     sensor = _sensor(scene, intrinsics, options.seed)
+    channels = options.channels(scene.outputs)
+    check_channels(scene, channels, str(scene_path))
     job = job_record(scene, options, trajectory, intrinsics)
     out_dir = ownership.output_folder(out_dir)
     check_unlocked(out_dir)
     plan = RenderPlan(scene_path.resolve(), out_dir, options, intrinsics, trajectory, job, sensor=sensor,
-                      camera_extra=_camera_extra(scene, sensor))
+                      camera_extra=_camera_extra(scene, sensor), channels=channels)
     if check_out:
         _check_out_dir(plan, scene)
     return plan, scene
@@ -161,13 +173,14 @@ def render_sequence(scene_path: str | os.PathLike, out_dir: str | os.PathLike, o
         n = len(plan.trajectory)
         todo = [i for i in range(n) if not writer.frame_done(i)]
         bar = progress_bar(n, "render", progress, initial=n - len(todo))
+        flow = _flow_pass(plan, scene)
         if todo:
             if plan.options.ray is None and local_workers(plan.options, len(todo)) == 1:
-                _render_in_process(plan, scene, writer, todo, bar)
+                _render_in_process(plan, scene, writer, todo, bar, flow)
             else:
                 _render_in_workers(plan, scene, todo, bar)
         bar.close()
-        finish_sequence(plan, scene, writer)
+        finish_sequence(plan, scene, writer, flow)
     return out
 
 
@@ -177,11 +190,15 @@ def start_sequence(plan: RenderPlan, scene: Scene) -> None:
     _start_job(plan, _check_out_dir(plan, scene))
 
 
-def finish_sequence(plan: RenderPlan, scene: Scene, writer: SequenceWriter | None = None) -> None:
-    """Every frame is on disk: write the video, the scene's point cloud and the metadata (manifest.json
-    last), then remove the job file, which marks the sequence finished."""
+def finish_sequence(plan: RenderPlan, scene: Scene, writer: SequenceWriter | None = None,
+                    flow: FlowPass | None = None) -> None:
+    """Every frame is on disk: compute the flow still missing (from the triangle images, on the cores
+    here), write the video, the scene's point cloud and the metadata (manifest.json last), remove the
+    scratch images, then the job file, which marks the sequence finished."""
     writer = _writer(plan) if writer is None else writer
+    flow = _flow_pass(plan, scene) if flow is None else flow
     n = len(plan.trajectory)
+    flow.finish(threads=min(local_workers(plan.options, n), available_cores()))   # Ray's workers are not here
     if plan.options.video:
         _write_video(plan.out_dir, writer, n, plan.trajectory)
     cloud = sample_surface_points([(p, m.T_world_mesh) for m in scene.meshes for p in m.parts],
@@ -189,7 +206,12 @@ def finish_sequence(plan: RenderPlan, scene: Scene, writer: SequenceWriter | Non
     writer.finish(plan.trajectory.timestamps, plan.trajectory.T_world_cam, scene_file=plan.scene_path,
                   scene_text=plan.scene_path.read_text(), seed=plan.options.seed, extra=_manifest_extra(plan),
                   point_cloud=cloud)
+    remove_scratch(plan.out_dir)
     (plan.out_dir / JOB_FILE).unlink()
+
+
+def _flow_pass(plan: RenderPlan, scene: Scene) -> FlowPass:
+    return FlowPass(plan.out_dir, plan.channels, plan.intrinsics, plan.trajectory.T_world_cam, scene)
 
 
 def _manifest_extra(plan: RenderPlan) -> dict[str, Any]:
@@ -374,13 +396,15 @@ def _noise_block(noise: NoiseSpec, seed: int) -> dict:
 # -------------------------------------------------------------------------------------------- rendering
 
 def _job_files(plan: RenderPlan) -> set[str]:
-    """Every file the job writes, relative to the sequence folder."""
+    """Every file the job writes, relative to the sequence folder (the channels' scratch images too)."""
     folders = [RGB_DIR, DEPTH_DIR]
     if plan.sensor is not None and plan.sensor.measures_extra_depth:
         folders.append(DEPTH_GT_DIR)
     if plan.sensor is not None and plan.sensor.rig is not None:
         folders.append(DEPTH_RAW_DIR)
-    files = {f"{folder}/{i:06d}.png" for folder in folders for i in range(len(plan.trajectory))}
+    n = len(plan.trajectory)
+    files = {f"{folder}/{i:06d}.png" for folder in folders for i in range(n)}
+    files |= set(channel_files(plan.channels, n, scratch=True))   # the scratch too: a stopped job leaves it
     return files | set(METADATA_FILES) | {JOB_FILE} | ({VIDEO_NAME} if plan.options.video else set())
 
 
@@ -397,20 +421,24 @@ def _start_job(plan: RenderPlan, record: ownership.Record | None) -> None:
 
 
 def _writer(plan: RenderPlan) -> SequenceWriter:
-    return SequenceWriter(plan.out_dir, plan.intrinsics, depth_rig=plan.depth_rig, camera_extra=plan.camera_extra)
+    return SequenceWriter(plan.out_dir, plan.intrinsics, depth_rig=plan.depth_rig, camera_extra=plan.camera_extra,
+                          channels=plan.channels)
 
 
 def _renderer(plan: RenderPlan, scene: Scene) -> Renderer:
-    return Renderer(scene, plan.intrinsics, cull_back_faces=plan.options.cull_back_faces, sensor=plan.sensor)
+    return Renderer(scene, plan.intrinsics, cull_back_faces=plan.options.cull_back_faces, sensor=plan.sensor,
+                    outputs=plan.channels)
 
 
 def _render_frame(renderer: Renderer, plan: RenderPlan, i: int) -> tuple[tuple, dict]:
     """Frame i rendered, as the arguments of ``writer.write_frame``: ``(args, kwargs)``."""
     result = renderer.render(plan.trajectory.T_world_cam[i], frame=i)
-    return (i, result.color, result.depth), {"depth_gt": result.depth_gt, "depth_raw": result.depth_raw}
+    return (i, result.color, result.depth), {"depth_gt": result.depth_gt, "depth_raw": result.depth_raw,
+                                             "channels": frame_channel_images(result, plan.channels)}
 
 
-def _render_in_process(plan: RenderPlan, scene: Scene, writer: SequenceWriter, todo: Iterable[int], bar) -> None:
+def _render_in_process(plan: RenderPlan, scene: Scene, writer: SequenceWriter, todo: Iterable[int], bar,
+                       flow: FlowPass) -> None:
     from concurrent.futures import ThreadPoolExecutor
 
     # PNG encoding (zlib in OpenCV) releases the GIL: encode frame i on a thread while frame i + 1
@@ -420,7 +448,7 @@ def _render_in_process(plan: RenderPlan, scene: Scene, writer: SequenceWriter, t
         for i in todo:
             check_interrupt()
             args, kwargs = _render_frame(renderer, plan, i)
-            pending.append(io_pool.submit(writer.write_frame, *args, **kwargs))
+            pending.append(io_pool.submit(flow.write_frame, writer, *args, **kwargs))
             if len(pending) > 1:
                 pending.pop(0).result()
                 bar.update(1)

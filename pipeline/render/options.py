@@ -18,6 +18,7 @@ from typing import Any
 
 from pipeline.checks import MAX_IMAGE_SIDE, available_cores
 from pipeline.errors import CamloopError
+from pipeline.formats.channels import channels_from_outputs
 
 __all__ = ["RenderOptions", "MAX_FRAMES", "MAX_SIDE"]
 
@@ -62,6 +63,11 @@ class RenderOptions:
     allow_missing_textures : bool
         Render the parts whose texture is missing or does not decode with their material colour
         instead of refusing the scene (recorded: it changes the frames).
+    outputs : tuple of str or None
+        The optional ground-truth channels (:data:`pipeline.formats.channels.OUTPUT_NAMES`: normal,
+        normal_shading, flow, flow_forward, flow_backward), replacing the scene's ``outputs:``;
+        ``()`` for none. None (default): the scene's. Recorded in the manifest only when given, so a
+        render without it writes the same manifest as before the option existed.
     workers : int or None
         Render processes (>= 1), one OSMesa context each; None: one per core available (with ``ray``:
         one Ray actor per CPU of the cluster). Locally the job uses at most the cores available
@@ -85,6 +91,7 @@ class RenderOptions:
     video: bool = True
     cull_back_faces: bool = False
     allow_missing_textures: bool = _when_set(False)
+    outputs: tuple[str, ...] | None = _when_set(None)
     workers: int | None = _how(1)
     ray: str | None = _how(None)
     shared_storage: bool = _how(False)
@@ -122,6 +129,8 @@ class RenderOptions:
             raise CamloopError("choose one of --overwrite and --resume", field="--resume")
         if self.root is not None:
             self._set("root", Path(self.root))
+        if self.outputs is not None:
+            self._set("outputs", _outputs(self.outputs))
 
     def _set(self, name: str, value: Any) -> None:
         object.__setattr__(self, name, value)
@@ -147,12 +156,30 @@ class RenderOptions:
 
     def recorded(self) -> dict[str, Any]:
         """The options that shape the output, as given (JSON-ready): what manifest.json records."""
-        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
-                if f.metadata.get("recorded", True) is True
-                or (f.metadata.get("recorded") == "when set" and getattr(self, f.name) != f.default)}
+        out = {}
+        for f in dataclasses.fields(self):
+            recorded, value = f.metadata.get("recorded", True), getattr(self, f.name)
+            if recorded is True or (recorded == "when set" and value != f.default):
+                out[f.name] = list(value) if isinstance(value, tuple) else value
+        return out
+
+    def channels(self, scene_outputs: tuple[str, ...]) -> tuple[str, ...]:
+        """The channels to write: ``outputs`` when given, else the scene's (``Scene.outputs``)."""
+        return scene_outputs if self.outputs is None else channels_from_outputs(self.outputs)
 
 
 def _integer(name: str, value: Any) -> int:
     if isinstance(value, bool) or not isinstance(value, Integral):
         raise CamloopError(f"must be an integer, got {value!r}", field=_flag(name))
     return int(value)
+
+
+def _outputs(value: Any) -> tuple[str, ...]:
+    """A list of output names, checked (unknown or repeated names name --outputs)."""
+    if isinstance(value, str) or not isinstance(value, (list, tuple)):
+        raise CamloopError(f"must be a list of output names, got {value!r}", field="--outputs")
+    try:
+        channels_from_outputs(value)
+    except ValueError as err:
+        raise CamloopError(str(err), field="--outputs") from None
+    return tuple(value)

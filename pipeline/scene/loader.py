@@ -36,6 +36,7 @@ import trimesh
 
 from pipeline.checks import format_literal
 from pipeline.errors import CamloopError
+from pipeline.formats.channels import channels_from_outputs
 from pipeline.geometry.camera import Intrinsics
 from pipeline.geometry.rig import DepthRig
 from pipeline.scene.mesh_files import RecordingResolver, held_image_problems, reference_problems
@@ -142,6 +143,9 @@ class Scene:
         Every file the scene was read from, absolute: the scene file, each mesh file and each file a
         mesh referred to (buffers, materials, textures; one that was missing too). Empty for
         :meth:`from_meshes`.
+    outputs : tuple of str
+        The optional ground-truth channels the ``outputs:`` key asks for
+        (:data:`pipeline.formats.channels.CHANNELS`), ``()`` without it.
     """
 
     meshes: list[SceneMesh]
@@ -156,6 +160,7 @@ class Scene:
     depth_sensor: DepthSensorSpec | None = None
     noise: NoiseSpec = field(default_factory=NoiseSpec)
     source_files: tuple[Path, ...] = ()
+    outputs: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if not isinstance(self.camera, Intrinsics):
@@ -172,6 +177,10 @@ class Scene:
             raise ValueError("meshes: must be SceneMesh objects (use Scene.from_meshes for trimeshes)")
         self.lights = list(self.lights)
         self.source_files = tuple(Path(p) for p in self.source_files)
+        try:
+            self.outputs = channels_from_outputs(self.outputs)
+        except ValueError as err:
+            raise ValueError(f"outputs: {err}") from None
         self.background = _colour(self.background, "background", (3, 4), pad_alpha=True)
         self.ambient = _colour(self.ambient, "ambient", (3,))
 
@@ -427,4 +436,4 @@ def load_scene(path: str | Path, root: str | Path | None = None, *, allow_missin
     return Scene(path=path.resolve(), meshes=meshes, camera=spec.camera, trajectory=spec.trajectory,
                  lights=list(spec.lights), background=spec.background, ambient=spec.ambient, raw=raw,
                  depth_rig=spec.depth_rig, depth_sensor=spec.depth_sensor, noise=spec.noise,
-                 source_files=tuple(dict.fromkeys(sources)))
+                 source_files=tuple(dict.fromkeys(sources)), outputs=spec.outputs)

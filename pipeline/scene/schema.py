@@ -36,6 +36,7 @@ from pipeline.geometry.transforms import check_rigid_transform, transform_from
 from pipeline.render.lens import check_distortion_folds
 from pipeline.scene.presets import DEPTH_SENSOR_PRESETS, NOISE_PRESETS
 from pipeline.scene.schema_errors import error_from_validation, first_message, key_error, unknown_key_error
+from pipeline.scene.schema_outputs import Outputs
 from pipeline.scene.schema_types import (
     RGB,
     RGBA,
@@ -646,6 +647,7 @@ class _SceneFile(_Section):
     ambient: RGB = list(DEFAULT_AMBIENT)
     depth_sensor: _DepthSensor | None = None
     noise: _Noise | None = None
+    outputs: Outputs | None = None
     description: Str | None = None
 
 
@@ -675,4 +677,5 @@ def validate_scene_file(data: dict[str, Any], file: str | None = None) -> SceneF
         depth_rig=depth_rig,
         depth_sensor=depth_sensor,
         noise=NoiseSpec() if model.noise is None else model.noise.spec(),
+        outputs=tuple(model.outputs or ()),
     )
