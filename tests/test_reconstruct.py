@@ -621,7 +621,7 @@ def test_skipping_blocks_by_depth_tiles_changes_no_voxel(box_views, monkeypatch)
             vol = TSDFVolume.dense(-2 * BOX_HALF, 2 * BOX_HALF, h, empty_is_free=empty_is_free)
             for T, f in zip(poses[::4], frames[::4]):
                 vol.integrate(f.depth, intr, T, f.color)
-            results.append((vol.tsdf, vol.weight, vol.color))
+            results.append((vol.tsdf, vol.weight, vol.color, vol.free))
     for culled, full in zip(results[:2], results[2:]):
         for a, b in zip(culled, full):
             np.testing.assert_array_equal(a, b)

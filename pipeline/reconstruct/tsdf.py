@@ -17,10 +17,21 @@ Integration (per frame, per voxel, projective)
     bleed onto the surface behind it). The depth ``d`` is interpolated bilinearly, in inverse depth
     (1/z is affine in (u, v) over a plane, so planes come out exact), between the four nearest pixels
     when all four are valid and within half a truncation of one another (a smooth surface); otherwise
-    the nearest pixel's depth is used (edges, holes). With ``empty_is_free`` a pixel of depth 0 (a
-    renderer's "nothing hit") counts as free space along its whole ray; without it (a real sensor's
-    "no reading") it says nothing. Without that evidence, voxels just outside a silhouette are only
-    ever seen from behind the object and grow thin fins there.
+    the nearest pixel's depth is used (edges, holes).
+Free rays
+    With ``empty_is_free`` a pixel of depth 0 (a renderer's "nothing hit") is a free ray; without it
+    (a real sensor's "no reading") it says nothing. Without that evidence, voxels just outside a
+    silhouette are only ever seen from behind the object and grow thin fins there. A free ray proves
+    its voxels empty but not how far they are from a surface: next to a silhouette one may lie a
+    fraction of a voxel from it. So it is not averaged in as a sample (as "+1" it pulled the surfaces
+    in by ~0.02-0.04 voxel on close-range scans, tests/test_tsdf_bias.py); it gives a lower bound on
+    the voxel's distance: ``r Z / (f sqrt(1 + x^2 + y^2))``, ``r`` the pixels from the voxel's
+    projection to the nearest non-empty pixel less half a pixel (an exact distance transform of the
+    frame, bilinear), i.e. the distance to the nearest ray that may hold a surface. The volume keeps
+    the largest bound over frames (uint8, steps of 1/254 of the truncation, rounded down) and
+    extraction uses ``max(tsdf, bound)``: where the depth samples already agree with the bound nothing
+    changes, where they do not (a fin of "behind the surface" samples outside a silhouette) the bound
+    wins, and a voxel only free rays saw is positive.
 Extraction
     scikit-image's marching cubes (Lewiner) at level 0, run slab by slab (bounded memory), with a mask
     of the cells whose eight corners were all observed (weight > 0) so unobserved space makes no
@@ -39,6 +50,7 @@ import math
 from functools import lru_cache
 from typing import Any
 
+import cv2
 import numba
 import numpy as np
 import trimesh
@@ -58,12 +70,14 @@ DEFAULT_TRUNCATION_VOXELS = 4.0
 DEFAULT_BLOCK_SIZE = 8
 # Stand-in for infinity inside the kernels: fastmath lets LLVM assume no infinities ever occur.
 _FAR = 1e30
+_FREE_STEPS = 254  # free-space bound codes: 0 = no free ray, 1 + floor(bound * 254) for a bound in [0, 1]
 _SLAB_VOXELS = 1 << 24  # marching-cubes slab budget (voxels); ~100 MB of temporaries
 
 
-def tsdf_bytes_per_voxel(color: bool) -> int:
-    """Bytes per allocated voxel: tsdf + weight float32, plus RGB + colour weight float32 with colour."""
-    return 8 + (16 if color else 0)
+def tsdf_bytes_per_voxel(color: bool, free: bool = False) -> int:
+    """Bytes per allocated voxel: tsdf + weight float32, RGB + colour weight float32 with colour, and
+    the uint8 free-space bound with ``free`` (empty pixels are free rays)."""
+    return 8 + (16 if color else 0) + (1 if free else 0)
 
 
 @lru_cache(maxsize=8)
@@ -101,6 +115,20 @@ def _lookup_images(depth: np.ndarray, min_depth: float, max_depth: float) -> tup
     inv = code.copy()
     np.divide(np.float32(1), depth, out=inv, where=valid)
     return z, inv
+
+
+def _free_distance(depth: np.ndarray) -> np.ndarray:
+    """(H, W) float32: pixels from each pixel centre to the nearest non-empty pixel's (0 on those).
+
+    Exact Euclidean distance transform (OpenCV's precise mask); every pixel that is not 0 (a surface,
+    or a reading outside the depth range) counts as possibly near a surface.
+    """
+    empty = (depth == 0).astype(np.uint8)
+    if not empty.any():
+        return np.zeros(depth.shape, np.float32)
+    if empty.all():
+        return np.full(depth.shape, np.float32(1e9))
+    return cv2.distanceTransform(empty, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
 
 
 @numba.njit(cache=True, fastmath=True, inline="always")
@@ -174,10 +202,27 @@ def _smooth_inverse_depth(inv_depth, u, v, interp_gap):
     return (q00 * (1.0 - fu) + q01 * fu) * (1.0 - fv) + (q10 * (1.0 - fu) + q11 * fu) * fv
 
 
+@numba.njit(cache=True, fastmath=True, inline="always")
+def _bilinear_clamped(image, u, v):
+    """Bilinear value of ``image`` at pixel position (u, v), clamped to the image."""
+    height, width = image.shape
+    u = min(max(u, 0.0), width - 1.0)
+    v = min(max(v, 0.0), height - 1.0)
+    u0 = min(int(u), width - 2) if width > 1 else 0
+    v0 = min(int(v), height - 2) if height > 1 else 0
+    u1 = min(u0 + 1, width - 1)
+    v1 = min(v0 + 1, height - 1)
+    fu = u - u0
+    fv = v - v0
+    top = image[v0, u0] * (1.0 - fu) + image[v0, u1] * fu
+    bottom = image[v1, u0] * (1.0 - fu) + image[v1, u1] * fu
+    return top * (1.0 - fv) + bottom * fv
+
+
 @numba.njit(parallel=True, cache=True, fastmath=True, nogil=True)
-def _integrate(tsdf, weight, color, color_weight, blocks, h, R, t, cam, dist, has_dist, bounds,
+def _integrate(tsdf, weight, color, color_weight, free, blocks, h, R, t, cam, dist, has_dist, bounds,
                depth, inv_depth, tile_max, tile_empty, rgb, use_rgb, trunc, zfar, max_weight, interp_gap,
-               empty_is_free):
+               empty_is_free, free_px, free_scale):
     """One frame into every block (parallel over blocks); R, t are T_cam_world's rotation/translation.
 
     ``depth, inv_depth`` are :func:`_lookup_images` of the frame; inverse depth is what gets interpolated
@@ -249,14 +294,22 @@ def _integrate(tsdf, weight, color, color_weight, blocks, h, R, t, cam, dist, ha
                     if iu >= width or iv >= height:
                         continue
                     d = depth[iv, iu]
-                    if d > 0.0:
-                        dz = d - Zc
-                        if dz < -band:
-                            continue  # hidden behind the surface, even after interpolation
-                    elif d == 0.0 and empty_is_free:
-                        dz = _FAR  # an empty pixel: free space all along the ray
-                    else:
+                    if d == 0.0 and empty_is_free:
+                        # A free ray: the voxel is at least as far from any surface as from the rays of
+                        # the nearest non-empty pixel. Kept as a bound (max over frames), never averaged
+                        # in as a sample: an average with "+1" would pull surfaces in at silhouettes.
+                        r = _bilinear_clamped(free_px, u, v) - 0.5
+                        # r pixels at depth Zc, perpendicular to this ray (cos of its angle to the axis)
+                        bound = min(1.0, max(r, 0.0) * Zc * free_scale / math.sqrt(1.0 + x * x + y * y))
+                        code = np.uint8(1 + int(bound * _FREE_STEPS))
+                        if code > free[m, i, j, k]:
+                            free[m, i, j, k] = code
                         continue
+                    if not d > 0.0:
+                        continue
+                    dz = d - Zc
+                    if dz < -band:
+                        continue  # hidden behind the surface, even after interpolation
                     if dz > band:
                         value = 1.0
                         sdf = _FAR
@@ -389,6 +442,8 @@ class TSDFVolume:
         else:
             self.color = np.zeros((1, 1, 1, 1, 3), np.float32)
             self.color_weight = np.zeros((1, 1, 1, 1), np.float32)
+        # Free-space bounds (codes of _FREE_STEPS), only where empty pixels mean free rays.
+        self.free = np.zeros((m, B, B, B) if self.empty_is_free else (1, 1, 1, 1), np.uint8)
         self.frames_integrated = 0
 
     # -- construction helpers
@@ -406,9 +461,10 @@ class TSDFVolume:
         return cls(h, blocks, **kwargs)
 
     @staticmethod
-    def estimate_bytes(n_blocks: int, block_size: int = DEFAULT_BLOCK_SIZE, color: bool = True) -> int:
+    def estimate_bytes(n_blocks: int, block_size: int = DEFAULT_BLOCK_SIZE, color: bool = True,
+                       free: bool = False) -> int:
         """Bytes the volume arrays of ``n_blocks`` blocks take (to check before allocating)."""
-        return int(n_blocks) * block_size ** 3 * tsdf_bytes_per_voxel(color)
+        return int(n_blocks) * block_size ** 3 * tsdf_bytes_per_voxel(color, free)
 
     @property
     def n_voxels(self) -> int:
@@ -416,7 +472,7 @@ class TSDFVolume:
 
     @property
     def nbytes(self) -> int:
-        n = self.tsdf.nbytes + self.weight.nbytes
+        n = self.tsdf.nbytes + self.weight.nbytes + (self.free.nbytes if self.empty_is_free else 0)
         return n + (self.color.nbytes + self.color_weight.nbytes if self.has_color else 0)
 
     # -- integration
@@ -466,9 +522,11 @@ class TSDFVolume:
             dist[:len(intrinsics.distortion)] = intrinsics.distortion
         gap = 0.5 * self.truncation if self.interpolate_depth else 0.0
         bounds = _normalized_bounds(intrinsics)
-        _integrate(self.tsdf, self.weight, self.color, self.color_weight, self.blocks, self.voxel_size, R, t,
+        free_px = _free_distance(depth) if self.empty_is_free else np.zeros((1, 1), np.float32)
+        free_scale = 1.0 / (max(intrinsics.fx, intrinsics.fy) * self.truncation)
+        _integrate(self.tsdf, self.weight, self.color, self.color_weight, self.free, self.blocks, self.voxel_size, R, t,
                    cam, dist, intrinsics.distortion is not None, bounds, z, inv, tile_max, tile_empty, rgb,
-                   use_rgb, self.truncation, zfar, self.max_weight, gap, self.empty_is_free)
+                   use_rgb, self.truncation, zfar, self.max_weight, gap, self.empty_is_free, free_px, free_scale)
         self.frames_integrated += 1
 
     # -- lookups
@@ -482,7 +540,8 @@ class TSDFVolume:
         return np.where(ok, pos, -1)
 
     def values_at(self, ijk: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
-        """(tsdf, weight) at lattice voxels ``ijk`` (M, 3); unallocated voxels give (1, 0)."""
+        """(tsdf, weight) at lattice voxels ``ijk`` (M, 3): the field marching cubes sees (the fused tsdf
+        raised to its free-space bound) and the weight of the depth samples; unallocated voxels give (1, 0)."""
         ijk = np.asarray(ijk, dtype=np.int64).reshape(-1, 3)
         B = self.block_size
         ids = self._block_ids(ijk // B)
@@ -491,9 +550,27 @@ class TSDFVolume:
         tsdf = np.ones(ijk.shape[0], np.float32)
         weight = np.zeros(ijk.shape[0], np.float32)
         sel = (ids[ok], local[ok, 0], local[ok, 1], local[ok, 2])
-        tsdf[ok] = self.tsdf[sel]
+        tsdf[ok], _ = self._field(self.tsdf[sel], self.weight[sel], self.free[sel] if self.empty_is_free else None, 0.0)
         weight[ok] = self.weight[sel]
         return tsdf, weight
+
+    @staticmethod
+    def _field(tsdf: np.ndarray, weight: np.ndarray, free: np.ndarray | None,
+               min_weight: float) -> tuple[np.ndarray, np.ndarray]:
+        """(field, observed): the fused tsdf raised to its free-space bound, and where either exists.
+
+        ``tsdf, weight`` any shape float32, ``free`` the same shape uint8 codes or None.
+        """
+        hit = weight > min_weight
+        field = np.where(hit, tsdf, np.float32(1))
+        if free is None:
+            return field, hit
+        bounded = free > 0
+        bound = (free.astype(np.float32) - 1) / np.float32(_FREE_STEPS)
+        # Where only free rays passed the voxel lies outside every surface: > 0 even at a bound of 0.
+        only_free = np.maximum(bound, np.float32(1 / _FREE_STEPS))
+        field = np.where(bounded, np.where(hit, np.maximum(field, bound), only_free), field)
+        return field, hit | bounded
 
     def _colors_at(self, g: np.ndarray) -> np.ndarray:
         """Trilinear colour at lattice-index coordinates ``g`` (voxel i's centre at i), over coloured voxels."""
@@ -563,8 +640,9 @@ class TSDFVolume:
                 Y = ((blk[:, 1] - y0) * B)[:, None] + ar[None]
                 Z = ((blk[:, 2] - z0) * B)[:, None] + ar[None]
                 index = (X[:, :, None, None], Y[:, None, :, None], Z[:, None, None, :])
-                vol[index] = self.tsdf[ids][:, layers]
-                seen[index] = self.weight[ids][:, layers] > min_weight
+                free = self.free[ids][:, layers] if self.empty_is_free else None
+                vol[index], seen[index] = self._field(self.tsdf[ids][:, layers], self.weight[ids][:, layers], free,
+                                                      min_weight)
             cells = _cell_mask(seen)
             if not cells.any():
                 continue
