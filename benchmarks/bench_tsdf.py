@@ -179,7 +179,7 @@ def main() -> None:
           f"{intr.width}x{intr.height}; {os.cpu_count()} CPUs")
     length = 1.1
     origin = np.full(3, -length / 2)
-    dist = SurfaceDistance(mesh, spacing=0.001)
+    dist = SurfaceDistance(mesh)
     for res in args.resolutions:
         h = length / res
         trunc = args.truncation_voxels * h

@@ -326,7 +326,7 @@ def test_surface_distance_equals_brute_force_point_triangle_distance():
     rng = np.random.default_rng(8)
     near = mesh.sample(150, seed=1) + rng.normal(0, 0.02, (150, 3))
     far = mesh.sample(40, seed=2) + rng.normal(0, 0.3, (40, 3))
-    distance = SurfaceDistance(mesh, spacing=0.02)
+    distance = SurfaceDistance(mesh)
     tri = mesh.triangles
 
     def brute(points):
@@ -543,7 +543,7 @@ def test_real_mesh_reconstructs_with_99_percent_of_vertices_within_two_voxels(tm
     R[:3, 3] = (0.017, 0.0, -0.11)
     source.apply_transform(R)
     # Accuracy: reconstructed vertices near the source surface.
-    acc = SurfaceDistance(source, h)(mesh.vertices)
+    acc = SurfaceDistance(source)(mesh.vertices)
     assert np.mean(acc < 2 * h) > 0.99
     # Completeness over the source vertices some camera saw (trimesh/embree ray casting decides).
     from pipeline.formats.sequence import read_sequence
@@ -558,7 +558,7 @@ def test_real_mesh_reconstructs_with_99_percent_of_vertices_within_two_voxels(tm
         first = np.full(len(dirs), np.inf)
         first[ray_idx] = np.linalg.norm(locs - T[:3, 3], axis=1)
         seen |= first > dist - 1e-4
-    comp = SurfaceDistance(mesh, h)(source.vertices[seen])
+    comp = SurfaceDistance(mesh)(source.vertices[seen])
     assert seen.mean() > 0.5 and np.mean(comp < 2 * h) > 0.99
 
 

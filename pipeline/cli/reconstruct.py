@@ -49,8 +49,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                         help="also write voxel_cubes.ply (a mesh of the voxels)")
     parser.add_argument("--obj", action="store_true", default=d.obj, help="also write mesh.obj")
     parser.add_argument("--layout", choices=LAYOUTS, default=d.layout,
-                        help=f"TSDF storage: a dense box, sparse blocks near the surface, or auto: dense while it "
-                             f"needs at most 2 GiB and a quarter of the free memory (default: {d.layout})")
+                        help=f"TSDF storage: a dense box, sparse blocks near the surface, or auto: the sparse "
+                             f"blocks unless the dense box has fewer (default: {d.layout})")
     free = parser.add_mutually_exclusive_group()
     free.add_argument("--empty-is-free", dest="empty_is_free", action="store_true", default=d.empty_is_free,
                       help="depth 0 means a free ray (default for camloop-rendered sequences)")

@@ -11,12 +11,9 @@ Figures (the usual multi-view stereo ones: DTU, Tanks and Temples; Knapitsch et 
     precision / recall / F-score at tau: the fractions of accuracy / completeness distances < tau and
                    their harmonic mean (tau defaults to 2 voxels).
 Point-to-surface distance
-    :class:`SurfaceDistance`: a scipy cKDTree over dense area-uniform surface samples (plus every
-    face centroid and every vertex) finds candidate triangles; the exact
-    point-triangle distance to the candidates' faces (Ericson's "Real-Time Collision Detection"
-    5.1.5, a compiled loop) is the answer.
-    It never underestimates, and it is exact whenever the closest triangle is among the candidates
-    (the test suite checks it against trimesh's exact but slow ``proximity.closest_point``).
+    :class:`SurfaceDistance`: the exact point-triangle distance (Ericson's "Real-Time Collision
+    Detection" 5.1.5) to the closest triangle, found through a bounding-volume hierarchy
+    (:mod:`.bvh`); the test suite checks it against trimesh's exact but slow per-triangle loop.
 Depth agreement
     The reconstructed mesh re-rendered from the sequence's poses (pipeline.render.renderer) against the frames'
     depth, with the figures of the compare tool (pipeline.compare.metrics): median / p99 |dz| where
@@ -38,10 +35,14 @@ from scipy.spatial import cKDTree
 from pipeline.geometry.camera import Intrinsics, project
 from pipeline.geometry.transforms import invert_transform
 
+from .bvh import TriangleBVH
 from .metrics import DepthFigures, DepthFrameFigures, DepthSummary, DistanceFigures, SurfaceFigures
+from .voxels import pack_keys
 
 __all__ = [
     "SurfaceDistance",
+    "evaluation_bytes",
+    "nearest_binned_distance",
     "sample_surface",
     "visible_from_frames",
     "distance_figures",
@@ -78,114 +79,136 @@ def sample_surface(mesh: trimesh.Trimesh, count: int, seed: int = 0) -> tuple[np
     return points, face.astype(np.int64)
 
 
-@numba.njit(cache=True, fastmath=False, inline="always")
-def _point_triangle_d2(px, py, pz, tri):
-    """Squared distance from p to triangle tri (3, 3): Ericson, Real-Time Collision Detection, 5.1.5."""
-    ax, ay, az = tri[0, 0], tri[0, 1], tri[0, 2]
-    abx, aby, abz = tri[1, 0] - ax, tri[1, 1] - ay, tri[1, 2] - az
-    acx, acy, acz = tri[2, 0] - ax, tri[2, 1] - ay, tri[2, 2] - az
-    apx, apy, apz = px - ax, py - ay, pz - az
-    d1 = abx * apx + aby * apy + abz * apz
-    d2 = acx * apx + acy * apy + acz * apz
-    if d1 <= 0.0 and d2 <= 0.0:  # vertex region A
-        return apx * apx + apy * apy + apz * apz
-    bpx, bpy, bpz = px - tri[1, 0], py - tri[1, 1], pz - tri[1, 2]
-    d3 = abx * bpx + aby * bpy + abz * bpz
-    d4 = acx * bpx + acy * bpy + acz * bpz
-    if d3 >= 0.0 and d4 <= d3:  # vertex region B
-        return bpx * bpx + bpy * bpy + bpz * bpz
-    vc = d1 * d4 - d3 * d2
-    if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:  # edge AB
-        v = d1 / (d1 - d3) if d1 != d3 else 0.0  # (zero-length edge: A is the point)
-        qx, qy, qz = ax + v * abx, ay + v * aby, az + v * abz
-        return (px - qx) ** 2 + (py - qy) ** 2 + (pz - qz) ** 2
-    cpx, cpy, cpz = px - tri[2, 0], py - tri[2, 1], pz - tri[2, 2]
-    d5 = abx * cpx + aby * cpy + abz * cpz
-    d6 = acx * cpx + acy * cpy + acz * cpz
-    if d6 >= 0.0 and d5 <= d6:  # vertex region C
-        return cpx * cpx + cpy * cpy + cpz * cpz
-    vb = d5 * d2 - d1 * d6
-    if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:  # edge AC
-        w = d2 / (d2 - d6) if d2 != d6 else 0.0
-        qx, qy, qz = ax + w * acx, ay + w * acy, az + w * acz
-        return (px - qx) ** 2 + (py - qy) ** 2 + (pz - qz) ** 2
-    va = d3 * d6 - d5 * d4
-    if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:  # edge BC
-        den = (d4 - d3) + (d5 - d6)
-        w = (d4 - d3) / den if den != 0.0 else 0.0
-        qx = tri[1, 0] + w * (tri[2, 0] - tri[1, 0])
-        qy = tri[1, 1] + w * (tri[2, 1] - tri[1, 1])
-        qz = tri[1, 2] + w * (tri[2, 2] - tri[1, 2])
-        return (px - qx) ** 2 + (py - qy) ** 2 + (pz - qz) ** 2
-    denom = va + vb + vc
-    if denom == 0.0:  # degenerate (zero-area) triangle: its vertex A is as good as any
-        return apx * apx + apy * apy + apz * apz
-    v = vb / denom
-    w = vc / denom
-    qx, qy, qz = ax + abx * v + acx * w, ay + aby * v + acy * w, az + abz * v + acz * w
-    return (px - qx) ** 2 + (py - qy) ** 2 + (pz - qz) ** 2
+# Working bytes per element of the evaluation's parts (counted generously: arrays and their temporaries).
+_SAMPLE_BYTES = 200  # a source sample: position, normal, face, visibility, its completeness distance
+_QUERY_BYTES = 96  # a distance query: point, Morton code and order, distance, face, closest point
+_SOURCE_TRIANGLE_BYTES = 400  # the source mesh, its trimesh caches and its (split) hierarchy
+_RAY_BYTES = 160  # a pixel of a re-rendered frame: directions, hits, depth and figures
+_KDTREE_BYTES = 64  # a point of a cKDTree (data copy, index, nodes)
+
+
+def evaluation_bytes(n_points: float, n_mesh_vertices: float, intrinsics: Intrinsics, n_source_triangles: float,
+                     n_samples: float, n_queries: float) -> float:
+    """Bytes the evaluation holds at its peak, besides the products themselves.
+
+    Parameters
+    ----------
+    n_points : float
+        Cloud points (= occupied voxels): the KD-trees of the cloud and of the voxel centres.
+    n_mesh_vertices : float
+        Of the TSDF mesh (0 without one; ~2 faces per vertex): its distance hierarchy.
+    intrinsics : Intrinsics
+        The frames' camera (one re-rendered frame at a time).
+    n_source_triangles, n_samples, n_queries : float
+        The source mesh, its surface samples, and the reconstructed points measured per product.
+    """
+    mesh = TriangleBVH.estimate_bytes(n_mesh_vertices, 2 * n_mesh_vertices) if n_mesh_vertices else 0
+    return (2 * n_points * (_KDTREE_BYTES + 24) + mesh + n_source_triangles * _SOURCE_TRIANGLE_BYTES
+            + n_samples * _SAMPLE_BYTES + n_queries * _QUERY_BYTES + intrinsics.width * intrinsics.height * _RAY_BYTES)
+
+
+@numba.njit(cache=True, inline="always")
+def _find(keys, key):
+    """Row of ``key`` in the sorted ``keys``, -1 when absent."""
+    lo, hi = 0, keys.shape[0]
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if keys[mid] < key:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo if lo < keys.shape[0] and keys[lo] == key else -1
 
 
 @numba.njit(parallel=True, cache=True, nogil=True)
-def _min_distance_to_candidates(points, candidates, triangles):
-    """min over each row's candidate faces of the point-triangle distance: (N,) float64."""
-    n, k = candidates.shape
-    out = np.empty(n)
-    for i in numba.prange(n):
+def _nearest_binned(queries, keys, points, h, offset, max_shell, out):
+    """Distance from each query to the nearest point, points binned one per voxel (sorted ``keys`` =
+    packed lattice index - ``offset``), searching shells of voxels outwards: after shell r every
+    point not yet seen lies at least r h away, so the search stops once the best is within that.
+    Queries with nothing within ``max_shell`` shells get inf."""
+    bias = 1 << 20
+    for i in numba.prange(queries.shape[0]):
+        qx, qy, qz = queries[i, 0], queries[i, 1], queries[i, 2]
+        cx = int(math.floor(qx / h)) - offset[0]
+        cy = int(math.floor(qy / h)) - offset[1]
+        cz = int(math.floor(qz / h)) - offset[2]
         best = np.inf
-        for j in range(k):
-            d2 = _point_triangle_d2(points[i, 0], points[i, 1], points[i, 2], triangles[candidates[i, j]])
-            if d2 < best:
-                best = d2
-        out[i] = math.sqrt(best)
+        for r in range(max_shell + 1):
+            for dx in range(-r, r + 1):
+                for dy in range(-r, r + 1):
+                    edge = dx == -r or dx == r or dy == -r or dy == r
+                    step = 1 if edge else 2 * r  # inside the shell's faces only z = +-r is on it
+                    for dz in range(-r, r + 1, max(step, 1)):
+                        a, b, c = cx + dx + bias, cy + dy + bias, cz + dz + bias
+                        if a < 0 or b < 0 or c < 0 or a >= 2 * bias or b >= 2 * bias or c >= 2 * bias:
+                            continue
+                        row = _find(keys, (a << 42) | (b << 21) | c)
+                        if row >= 0:
+                            d2 = (points[row, 0] - qx) ** 2 + (points[row, 1] - qy) ** 2 + (points[row, 2] - qz) ** 2
+                            best = min(best, d2)
+            if best <= (r * h) ** 2:
+                break
+        out[i] = math.sqrt(best) if best <= ((max_shell) * h) ** 2 else np.inf
+
+
+def nearest_binned_distance(queries: ArrayLike, ijk: ArrayLike, points: ArrayLike, voxel_size: float,
+                            max_shell: int = 4) -> np.ndarray:
+    """Exact distance from each query to the nearest of ``points``, one point per lattice voxel.
+
+    Parameters
+    ----------
+    queries : (N, 3) float
+    ijk : (M, 3) int
+        Lattice voxel of each point (docs/CONVENTIONS.md lattice), sorted by packed key
+        (:func:`~.voxels.pack_keys` order, as :class:`~.voxels.PointAccumulator` keeps them); unique.
+    points : (M, 3) float
+        Each inside its voxel (a voxel's mean point or its centre).
+    voxel_size : float
+    max_shell : int
+        Voxel shells searched around each query; queries with nothing that close go to a KD-tree.
+
+    Returns
+    -------
+    (N,) float64
+    """
+    queries = np.ascontiguousarray(queries, dtype=np.float64).reshape(-1, 3)
+    ijk = np.asarray(ijk, dtype=np.int64).reshape(-1, 3)
+    points = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
+    out = np.full(queries.shape[0], np.inf)
+    if points.shape[0] == 0 or queries.shape[0] == 0:
+        return out
+    offset = ijk.min(axis=0)
+    keys = pack_keys(ijk - offset)
+    if keys.size > 1 and np.any(np.diff(keys) <= 0):
+        raise ValueError("ijk: must be unique and sorted by packed key")
+    _nearest_binned(queries, keys, points, float(voxel_size), offset, int(max_shell), out)
+    far = np.flatnonzero(~np.isfinite(out))
+    if far.size:
+        out[far] = cKDTree(points).query(queries[far], workers=-1)[0]
     return out
 
 
 class SurfaceDistance:
-    """Unsigned distance from points to a triangle mesh (KD-tree candidates + exact triangle distance).
+    """Exact distance from points to a triangle mesh (:class:`~.bvh.TriangleBVH`).
 
     Parameters
     ----------
     mesh : trimesh.Trimesh
-    spacing : float
-        Target distance between surface samples (metres); samples = area / spacing^2, capped.
-    k : int
-        Candidate samples per query (their faces are tested exactly).
-    max_samples : int
-        Cap on the number of random samples.
-    seed : int
+        At least one triangle.
     """
 
-    def __init__(self, mesh: trimesh.Trimesh, spacing: float, k: int = 16, max_samples: int = 2_000_000,
-                 seed: int = 0):
-        if not spacing > 0:
-            raise ValueError(f"spacing: must be > 0, got {spacing}")
-        self.triangles = np.ascontiguousarray(mesh.triangles, dtype=np.float64)
-        if self.triangles.shape[0] == 0:
+    def __init__(self, mesh: trimesh.Trimesh) -> None:
+        if len(mesh.faces) == 0:
             raise ValueError("mesh: has no triangles")
-        n = int(min(max_samples, max(1000, float(mesh.area) / spacing ** 2)))
-        pts, faces = sample_surface(mesh, n, seed)
-        vf = np.asarray(mesh.faces, dtype=np.int64)
-        # Every face's centroid, and every vertex once tagged with one face that uses it.
-        vert_face = np.full(len(mesh.vertices), -1, np.int64)
-        vert_face[vf.ravel()] = np.repeat(np.arange(vf.shape[0]), 3)
-        used = vert_face >= 0
-        self.samples = np.concatenate([pts, self.triangles.mean(axis=1), np.asarray(mesh.vertices)[used]])
-        self.sample_face = np.concatenate([faces, np.arange(vf.shape[0]), vert_face[used]])
-        self.tree = cKDTree(self.samples)
-        self.k = int(min(k, self.samples.shape[0]))
+        self.bvh = TriangleBVH(mesh.vertices, mesh.faces)
 
-    def __call__(self, points: ArrayLike, chunk: int = 1 << 17) -> np.ndarray:
+    def __call__(self, points: ArrayLike) -> np.ndarray:
         """Distances (N,) float64 from ``points`` (N, 3) to the surface."""
-        points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        out = np.empty(points.shape[0])
-        for start in range(0, points.shape[0], chunk):
-            q = points[start:start + chunk]
-            _, idx = self.tree.query(q, k=self.k, workers=-1)
-            idx = idx.reshape(q.shape[0], self.k)
-            cand = np.ascontiguousarray(self.sample_face[idx], dtype=np.int64)
-            out[start:start + chunk] = _min_distance_to_candidates(np.ascontiguousarray(q), cand, self.triangles)
-        return out
+        return self.bvh.query(points)[0]
+
+    def signed(self, points: ArrayLike) -> np.ndarray:
+        """(N,) float64 distances, negative behind the closest triangle (against its winding)."""
+        return self.bvh.signed_distance(points)
 
 
 def visible_from_frames(points: ArrayLike, normals: ArrayLike | None, T_world_cam: ArrayLike,
@@ -289,7 +312,9 @@ def rerender_depth_figures(mesh: trimesh.Trimesh, intrinsics: Intrinsics, T_worl
                            depth_frames: Iterable[np.ndarray], frame_ids: Iterable[int]) -> DepthFigures:
     """Re-render ``mesh`` from the given poses and compare its depth with the frames' depth.
 
-    Uses :class:`pipeline.render.Renderer` and the compare tool's figures
+    The mesh's depth is ray cast through every pixel centre (:class:`pipeline.compare.raycast.DepthCaster`,
+    what a rasteriser samples too, without drawing millions of triangles in software) and compared
+    with the compare tool's figures
     (:func:`pipeline.compare.metrics.depth_statistics`, :func:`~pipeline.compare.metrics.silhouette_statistics`)
     with the original frame as the reference.
 
@@ -298,7 +323,6 @@ def rerender_depth_figures(mesh: trimesh.Trimesh, intrinsics: Intrinsics, T_worl
     mesh : trimesh.Trimesh
         World metres.
     intrinsics : Intrinsics
-        Pinhole (the renderer draws no distortion or skew).
     T_world_cam : (F, 4, 4) float
     depth_frames : iterable of (H, W) float
         The frames' depth, in the order of ``T_world_cam``.
@@ -312,16 +336,16 @@ def rerender_depth_figures(mesh: trimesh.Trimesh, intrinsics: Intrinsics, T_worl
         frames of the per-frame median and p99, mean IoU, worst IoU).
     """
     from pipeline.compare.metrics import depth_statistics, silhouette_statistics
-    from pipeline.render.renderer import Renderer
+    from pipeline.compare.raycast import DepthCaster
 
     per_frame = []
-    with Renderer([mesh], intrinsics) as renderer:
-        for i, T, depth in zip(frame_ids, np.asarray(T_world_cam), depth_frames):
-            z_mesh = renderer.render_depth(T)
-            ds = depth_statistics(depth, z_mesh)
-            ss = silhouette_statistics(depth, z_mesh)
-            per_frame.append(DepthFrameFigures(frame=int(i), median_mm=ds.median_mm, p99_mm=ds.p99_mm,
-                                               iou=ss.iou_all, both_pixels=ds.count))
+    caster = DepthCaster(mesh, intrinsics)
+    for i, T, depth in zip(frame_ids, np.asarray(T_world_cam), depth_frames):
+        z_mesh = caster.cast(T)
+        ds = depth_statistics(depth, z_mesh)
+        ss = silhouette_statistics(depth, z_mesh)
+        per_frame.append(DepthFrameFigures(frame=int(i), median_mm=ds.median_mm, p99_mm=ds.p99_mm,
+                                           iou=ss.iou_all, both_pixels=ds.count))
     ious = [f.iou for f in per_frame]
     summary = DepthSummary(frames=len(per_frame),
                            median_mm=_median_or_none([f.median_mm for f in per_frame if f.median_mm is not None]),

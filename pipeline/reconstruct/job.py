@@ -39,6 +39,7 @@ from .voxels import (
     carve_free_space,
     estimate_normals,
     occupancy_from_points,
+    occupied_centres,
     save_voxels,
     voxel_cubes_mesh,
 )
@@ -133,25 +134,37 @@ def run_plan(plan: ReconstructPlan, progress: bool = False) -> Reconstruction:
     normals_s = _write_cloud(plan, fusion.cloud, out, files)
     grid, free_space_s = _write_voxels(plan, fusion.cloud, out, files, progress)
     mesh, marching_cubes_s = _write_mesh(plan, fusion.volume, out, files)
+    sizes = _sizes(plan, fusion, grid, mesh)
+    fusion = replace(fusion, volume=None)  # the TSDF is not needed past its mesh (MemoryEstimate's phases)
 
     evaluation, evaluation_s = None, None
     if plan.scene_path is not None:
         from .scoring import evaluate_products
 
         t0 = time.perf_counter()
-        evaluation, picture = evaluate_products(plan, mesh, fusion.cloud.points, grid)
+        evaluation, picture = evaluate_products(plan, mesh, fusion.cloud, grid)
         if picture is not None:
             atomic_write_bytes(out / "error.png", picture)
             files["picture"] = "error.png"
         evaluation_s = time.perf_counter() - t0
     metrics = ReconstructionMetrics(
-        sequence=str(plan.seq.root), options=plan.options, settings=_settings(plan),
-        sizes=_sizes(plan, fusion, grid, mesh), memory_estimate_gb=plan.estimate, files=files,
+        sequence=str(plan.seq.root), options=plan.options, settings=_settings(plan), sizes=sizes,
+        memory_estimate_gb=plan.estimate, files=files,
         evaluation=evaluation, evaluation_skipped=plan.evaluation_skipped if evaluation is None else None,
         timings_s=Timings(fusion_s=fusion.seconds, tsdf_integration_s=fusion.tsdf_seconds, normals_s=normals_s,
-                          free_space_s=free_space_s, marching_cubes_s=marching_cubes_s, evaluation_s=evaluation_s))
+                          free_space_s=free_space_s, marching_cubes_s=marching_cubes_s, evaluation_s=evaluation_s),
+        peak_memory_gb=peak_memory_bytes() / GB)
     write_metrics(out / "metrics.json", metrics)
     return Reconstruction(out_dir=out, metrics=metrics)
+
+
+def peak_memory_bytes() -> int:
+    """The process's peak resident memory so far (``getrusage`` ``ru_maxrss``; kilobytes on Linux)."""
+    import resource
+    import sys
+
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return int(peak) if sys.platform == "darwin" else int(peak) * 1024
 
 
 def _new_volume(plan: ReconstructPlan) -> TSDFVolume | None:
@@ -228,7 +241,7 @@ def _write_voxels(plan: ReconstructPlan, cloud: Cloud, out: Path, files: dict[st
                                  shape=plan.grid_shape)
     free_space_s = _carve(plan, grid, progress) if plan.options.free_space else None
     save_voxels(out / "voxels.npz", grid)
-    write_ply(out / "voxel_centres.ply", grid.centres(), grid.colors)
+    write_ply(out / "voxel_centres.ply", occupied_centres(grid, cloud.ijk), grid.colors)
     files.update(voxels="voxels.npz", voxel_centres="voxel_centres.ply")
     if plan.options.cubes:
         cubes = voxel_cubes_mesh(grid)

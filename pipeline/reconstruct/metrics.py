@@ -50,9 +50,9 @@ SKIP_NO_SCENE_FILE = "no_scene_file"
 SKIP_SCENE_FILE_MISSING = "scene_file_missing"
 SKIP_NO_SURFACE = "no_surface"
 SKIP_NOT_PINHOLE = "camera_not_pinhole"
-DISTANCE_METHOD = "kdtree_candidates_exact_point_triangle"
-"""Point-to-surface distance: cKDTree candidates over dense surface samples, then the exact
-point-triangle distance to their faces (:class:`pipeline.reconstruct.evaluate.SurfaceDistance`)."""
+DISTANCE_METHOD = "bvh_exact_point_triangle"
+"""Point-to-surface distance: the exact point-triangle distance to the closest triangle, found through
+a bounding-volume hierarchy (:class:`pipeline.reconstruct.evaluate.SurfaceDistance`)."""
 
 
 def optional() -> Any:
@@ -206,18 +206,25 @@ def _gigabytes() -> Any:
 
 @dataclass(frozen=True)
 class MemoryEstimate:
-    """Bytes the planned grids need, and the memory available (written to metrics.json in GB)."""
+    """Bytes each planned part needs, and the memory available (written to metrics.json in GB).
+
+    ``frame``, ``voxel_grid`` and ``cloud`` live through the whole job; the TSDF until its mesh is
+    extracted, the evaluation's structures (source samples, distance hierarchies, rays) after that.
+    """
 
     voxel_grid: float = _gigabytes()
     tsdf: float = _gigabytes()
     cloud: float = _gigabytes()
     frame: float = _gigabytes()
+    mesh: float = _gigabytes()
+    evaluation: float = _gigabytes()
     available: float | None = field(default=None, metadata={"divide_by": GB, "omit_none": True})
 
     @property
     def needed(self) -> float:
-        """Bytes of every planned part together."""
-        return self.voxel_grid + self.tsdf + self.cloud + self.frame
+        """Bytes at the job's peak: the parts that live throughout, plus the larger of the two phases
+        (TSDF + mesh while extracting, mesh + evaluation after)."""
+        return self.voxel_grid + self.cloud + self.frame + self.mesh + max(self.tsdf, self.evaluation)
 
     def parts(self) -> list[tuple[str, float]]:
         """(name, bytes) of each planned part, in field order (``voxel grid``, ``tsdf``, ...)."""
@@ -248,6 +255,7 @@ class ReconstructionMetrics:
     files: dict[str, str]
     evaluation: Evaluation | None
     timings_s: Timings
+    peak_memory_gb: float | None = optional()
     evaluation_skipped: str | None = optional()
 
 

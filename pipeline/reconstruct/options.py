@@ -22,7 +22,7 @@ __all__ = ["METHODS", "LAYOUTS", "ReconstructOptions"]
 METHODS = ("tsdf", "voxels", "points")
 """tsdf: cloud + voxels + TSDF mesh; voxels: cloud + voxels; points: cloud only."""
 LAYOUTS = ("auto", "dense", "sparse")
-"""TSDF storage: a dense box, sparse blocks near the surface, or dense while it is small enough."""
+"""TSDF storage: a dense box, sparse blocks near the surface, or whichever has fewer blocks (auto)."""
 DEFAULT_TAU_VOXELS = 2.0
 """Default F-score threshold in voxels."""
 
@@ -102,7 +102,7 @@ class ReconstructOptions:
     cubes, obj : bool
         Also write voxel_cubes.ply / mesh.obj.
     layout : {"auto", "dense", "sparse"}
-        TSDF storage (auto: dense while it takes <= 2 GiB and a quarter of the free memory).
+        TSDF storage (auto: the sparse blocks unless the dense box has fewer).
     empty_is_free : bool or None
         Depth 0 = free ray for the TSDF; None = True for camloop-rendered sequences, else False.
     """

@@ -1,9 +1,9 @@
 """Planning a reconstruction: everything that can be wrong is found here, before anything is written.
 
 The sequence (empty, unreadable), the output folder, the scene to evaluate against, the depth (all
-zero or out of range in every frame used) and the memory the grids would need: two scans of the depth
-frames size the occupancy grid, the TSDF (dense box or sparse blocks) and the cloud, and a job that
-needs more than the memory available is refused with the estimate in GB.
+zero or out of range in every frame used) and the memory the job would need: one scan of the depth
+frames sizes the occupancy grid, the TSDF (dense box or sparse blocks), the cloud, the mesh and the
+evaluation, and a job that needs more than the memory available is refused with the estimate in GB.
 """
 from __future__ import annotations
 
@@ -21,18 +21,24 @@ from pipeline.geometry.camera import Intrinsics
 from pipeline.progress import progress_bar
 
 from .backproject import backproject_frames
+from .evaluate import evaluation_bytes
+from .extract import marching_cubes_slab_bytes
 from .metrics import GB, SKIP_NO_SCENE_FILE, SKIP_NOT_REQUESTED, SKIP_SCENE_FILE_MISSING, MemoryEstimate
 from .options import ReconstructOptions
-from .tsdf import DEFAULT_BLOCK_SIZE, blocks_near_points, tsdf_bytes_per_voxel
+from .scoring import MAX_ACCURACY_POINTS, MAX_SOURCE_SAMPLES
+from .tsdf import DEFAULT_BLOCK_SIZE, TSDFVolume, blocks_near_points
 from .voxels import grid_bytes, pack_keys, unpack_keys
 
 __all__ = ["OUT_NAME", "DepthExtent", "ReconstructPlan", "plan_reconstruction", "available_memory_bytes"]
 
 OUT_NAME = "reconstruction"
-_DENSE_BUDGET = 2 << 30  # a dense TSDF up to 2 GiB (and a quarter of the free memory); sparse blocks above
 _ACC_BYTES_PER_ROW = 160  # PointAccumulator row (88 B) + np.unique / bincount temporaries
 _PIXEL_BYTES = 96  # per-pixel working set of one frame (depth, colour, points, keys)
 _KEY_BATCH = 16  # frames of block keys merged per np.unique
+# Mesh size from the blocks near the surface: a surface crossing a block of B^3 voxels makes about
+# B^2 vertices; blocks lie ~2-3 deep along it, so one vertex per B^2 of each block (observed: 0.4-0.5).
+_MESH_VERTICES_PER_BLOCK_FACE = 1.0
+_MESH_BYTES_PER_VERTEX = 24 + 4 + 2 * 24 + 16  # float64 xyz, RGBA, ~2 int64 faces, skimage's float32 copies
 
 
 def available_memory_bytes() -> int:
@@ -142,24 +148,19 @@ def plan_reconstruction(seq_dir: str | os.PathLike, options: ReconstructOptions,
     if empty_is_free is None:
         # camloop renders write 0 where nothing was hit (a free ray); other sources write 0 for "no reading".
         empty_is_free = bool(seq.manifest and seq.manifest.get("format") == FORMAT_NAME)
-    scene_path, skipped = _scene_to_evaluate(seq, options)
-    extent = scan_depth_extent(seq, frames, options, progress)
-
-    h = options.voxel_size
+    scene_path, skipped, source_triangles = _scene_to_evaluate(seq, options)
     avail = available_memory_bytes() if memory_limit is None else int(memory_limit)
-    grid_offset = np.floor(extent.lo / h).astype(np.int64)
-    shape_f = np.floor(extent.hi / h) - grid_offset + 1
-    grid_shape = tuple(int(s) for s in shape_f) if np.all(shape_f < 2 ** 40) else tuple(shape_f)
-    estimate = MemoryEstimate(frame=float(seq.intrinsics.width * seq.intrinsics.height * _PIXEL_BYTES))
-    if options.method != "points":
-        estimate = replace(estimate, voxel_grid=float(grid_bytes(shape_f, options.free_space)))
+    extent, blocks = scan_frames(seq, frames, options, avail, progress)
+    h = options.voxel_size
+    grid_offset, shape_f = _grid_box(extent.lo, extent.hi, h)
+    grid_shape = tuple(int(s) for s in shape_f)
+    tsdf_layout, estimate = _size_products(seq, options, extent, blocks, empty_is_free, source_triangles)
     _refuse_if_too_big(estimate, avail, h, seq)
-    tsdf_layout, tsdf_blocks, estimate = _size_tsdf_and_cloud(seq, frames, options, extent, estimate, avail,
-                                                              progress)
     return ReconstructPlan(options=options, seq=seq, frames=frames, out_dir=out, overwrite=overwrite,
                            empty_is_free=empty_is_free, scene_path=scene_path, evaluation_skipped=skipped,
                            extent=extent, grid_offset=grid_offset, grid_shape=grid_shape, tsdf_layout=tsdf_layout,
-                           tsdf_blocks=tsdf_blocks, estimate=replace(estimate, available=float(avail)))
+                           tsdf_blocks=blocks if tsdf_layout == "sparse" else None,
+                           estimate=replace(estimate, available=float(avail)))
 
 
 def _read_input(seq_dir: Any, intrinsics: Path | Intrinsics | None) -> Sequence:
@@ -195,10 +196,11 @@ def _output_folder(seq: Sequence, out_dir: Any, overwrite: bool) -> Path:
     return out
 
 
-def _scene_to_evaluate(seq: Sequence, options: ReconstructOptions) -> tuple[Path | None, str | None]:
-    """(scene file, None), or (None, reason code) when there is nothing to evaluate against."""
+def _scene_to_evaluate(seq: Sequence, options: ReconstructOptions) -> tuple[Path | None, str | None, int]:
+    """(scene file, None, its triangle count), or (None, reason code, 0) when there is nothing to
+    evaluate against."""
     if not options.evaluate:
-        return None, SKIP_NOT_REQUESTED
+        return None, SKIP_NOT_REQUESTED, 0
     if options.scene is not None:
         scene_path = options.scene
         if not scene_path.is_file():
@@ -206,11 +208,11 @@ def _scene_to_evaluate(seq: Sequence, options: ReconstructOptions) -> tuple[Path
     elif seq.scene_file is not None and Path(seq.scene_file).is_file():
         scene_path = Path(seq.scene_file)
     else:
-        return None, SKIP_NO_SCENE_FILE if seq.scene_file is None else SKIP_SCENE_FILE_MISSING
+        return None, SKIP_NO_SCENE_FILE if seq.scene_file is None else SKIP_SCENE_FILE_MISSING, 0
     from pipeline.scene import load_scene
 
-    load_scene(scene_path)  # fail now (CamloopError naming the key), not after writing
-    return scene_path, None
+    scene = load_scene(scene_path)  # fail now (CamloopError naming the key), not after writing
+    return scene_path, None, sum(len(m.mesh.faces) for m in scene.meshes)
 
 
 def _frame_points(seq: Sequence, i: int, options: ReconstructOptions) -> np.ndarray:
@@ -219,77 +221,83 @@ def _frame_points(seq: Sequence, i: int, options: ReconstructOptions) -> np.ndar
                               max_depth=options.max_depth_m).points
 
 
-def scan_depth_extent(seq: Sequence, frames: np.ndarray, options: ReconstructOptions,
-                      progress: bool = False) -> DepthExtent:
-    """Scan 1: the extent of the valid depth (bounds the occupancy grid and a dense TSDF).
+def _grid_box(lo: np.ndarray, hi: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """(offset (3,) int64, shape (3,) float64) of the occupancy grid of the points in [lo, hi]."""
+    offset = np.floor(lo / h)
+    return offset.astype(np.int64), np.floor(hi / h) - offset + 1
 
-    Raises CamloopError when no frame used has valid depth.
+
+def scan_frames(seq: Sequence, frames: np.ndarray, options: ReconstructOptions, avail: float,
+                progress: bool = False) -> tuple[DepthExtent, np.ndarray]:
+    """One pass over the depth frames: the extent of the valid depth (bounds the occupancy grid and a
+    dense TSDF) and the (M, 3) int64 TSDF blocks within the truncation band of any valid point (sorted
+    by key: the sparse layout's blocks; they size the cloud and the mesh).
+
+    The occupancy grid of the extent so far is checked against ``avail`` after every frame (the extent
+    only grows), so a voxel far too small is refused before its blocks are listed. Raises
+    CamloopError when no frame used has valid depth.
     """
+    h, trunc, B = options.voxel_size, options.truncation_m, DEFAULT_BLOCK_SIZE
+    pad = trunc + h
     lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
     n_valid = 0
+    keys = np.zeros(0, np.int64)
+    pending: list[np.ndarray] = []
     bar = progress_bar(len(frames), "scan", progress, leave=False)
-    for i in frames:
+    for n, i in enumerate(frames):
         pts = _frame_points(seq, i, options)
         bar.update()
         if pts.shape[0]:
             n_valid += pts.shape[0]
             lo = np.minimum(lo, pts.min(axis=0))
             hi = np.maximum(hi, pts.max(axis=0))
+            if options.method != "points":
+                grid = MemoryEstimate(voxel_grid=float(grid_bytes(_grid_box(lo, hi, h)[1], options.free_space)))
+                _refuse_if_too_big(grid, avail, h, seq)
+            _check_lattice(lo - pad, hi + pad, B * h, h)
+            pending.append(pack_keys(blocks_near_points(pts, h, trunc, B)))
+        if len(pending) >= _KEY_BATCH or (pending and n == len(frames) - 1):
+            keys = np.unique(np.concatenate([keys] + pending))
+            pending = []
     bar.close()
     if n_valid == 0:
         rng = f"({options.min_depth:g}, {options.max_depth_m:g}] m"
         raise CamloopError(f"all depth is zero or outside the depth range {rng} in the {len(frames)} frames used; "
                            f"nothing to reconstruct", file=str(seq.root))
-    return DepthExtent(lo=lo, hi=hi, valid_points=n_valid)
+    return DepthExtent(lo=lo, hi=hi, valid_points=n_valid), unpack_keys(keys)
 
 
-def _size_tsdf_and_cloud(seq: Sequence, frames: np.ndarray, options: ReconstructOptions, extent: DepthExtent,
-                         estimate: MemoryEstimate, avail: int,
-                         progress: bool) -> tuple[str | None, np.ndarray | None, MemoryEstimate]:
-    """(TSDF layout, sparse blocks or None, estimate with the TSDF and cloud); refuses what does not fit."""
-    h, trunc, B = options.voxel_size, options.truncation_m, DEFAULT_BLOCK_SIZE
-    pad = trunc + h
-    side = B * h
-    block_bytes = B ** 3 * tsdf_bytes_per_voxel(color=True)
-    dense_blocks = float(np.prod(np.floor((extent.hi + pad) / side) - np.floor((extent.lo - pad) / side) + 1))
-    dense_bytes = dense_blocks * block_bytes
-    too_big_for_dense = dense_bytes > min(_DENSE_BUDGET, avail / 4)
-    is_tsdf = options.method == "tsdf"
-    sparse = is_tsdf and (options.layout == "sparse" or (options.layout == "auto" and too_big_for_dense))
-    if is_tsdf and options.layout == "dense":
-        estimate = replace(estimate, tsdf=dense_bytes)
-        _refuse_if_too_big(estimate, avail, h, seq)
-    _check_lattice(extent.lo - pad, extent.hi + pad, side, h)
-    blocks = scan_blocks(seq, frames, options, progress)
-    estimate = replace(estimate, cloud=float(blocks.shape[0]) * B * B * _ACC_BYTES_PER_ROW)
-    layout, tsdf_blocks = None, None
-    if sparse:
-        layout, tsdf_blocks = "sparse", blocks
-        estimate = replace(estimate, tsdf=float(blocks.shape[0]) * block_bytes)
-    elif is_tsdf:
-        layout = "dense"
-        estimate = replace(estimate, tsdf=dense_bytes)
-    _refuse_if_too_big(estimate, avail, h, seq)
-    return layout, tsdf_blocks, estimate
+def _size_products(seq: Sequence, options: ReconstructOptions, extent: DepthExtent, blocks: np.ndarray,
+                   empty_is_free: bool, source_triangles: int) -> tuple[str | None, MemoryEstimate]:
+    """(TSDF layout, the memory estimate of every product and of the evaluation).
 
-
-def scan_blocks(seq: Sequence, frames: np.ndarray, options: ReconstructOptions, progress: bool = False) -> np.ndarray:
-    """Scan 2: (M, 3) int64 TSDF blocks within the truncation band of any valid depth point (sorted by key).
-
-    They are the sparse layout's blocks and size the cloud.
+    ``auto`` takes the sparse blocks whenever they are fewer than the dense box's: integration visits
+    every allocated block in view, so fewer blocks is less work as well as less memory (the two
+    layouts give the same mesh).
     """
-    h, trunc = options.voxel_size, options.truncation_m
-    keys = np.zeros(0, np.int64)
-    bar = progress_bar(len(frames), "blocks", progress, leave=False)
-    pending = []
-    for n, i in enumerate(frames):
-        pending.append(pack_keys(blocks_near_points(_frame_points(seq, i, options), h, trunc, DEFAULT_BLOCK_SIZE)))
-        bar.update()
-        if len(pending) >= _KEY_BATCH or n == len(frames) - 1:
-            keys = np.unique(np.concatenate([keys] + pending))
-            pending = []
-    bar.close()
-    return unpack_keys(keys)
+    h, trunc, B = options.voxel_size, options.truncation_m, DEFAULT_BLOCK_SIZE
+    pad, side = trunc + h, B * h
+    n_dense = float(np.prod(np.floor((extent.hi + pad) / side) - np.floor((extent.lo - pad) / side) + 1))
+    n_sparse = float(blocks.shape[0])
+    estimate = MemoryEstimate(frame=float(seq.intrinsics.width * seq.intrinsics.height * _PIXEL_BYTES),
+                              cloud=n_sparse * B * B * _ACC_BYTES_PER_ROW)
+    if options.method != "points":
+        grid_shape = _grid_box(extent.lo, extent.hi, h)[1]
+        estimate = replace(estimate, voxel_grid=float(grid_bytes(grid_shape, options.free_space)))
+    layout, mesh_vertices = None, 0.0
+    if options.method == "tsdf":
+        layout = options.layout
+        if layout == "auto":
+            layout = "sparse" if n_sparse < n_dense else "dense"
+        n_blocks = n_sparse if layout == "sparse" else n_dense
+        mesh_vertices = n_sparse * B * B * _MESH_VERTICES_PER_BLOCK_FACE
+        estimate = replace(estimate, tsdf=n_blocks * TSDFVolume.estimate_bytes(1, B, True, empty_is_free),
+                           mesh=mesh_vertices * _MESH_BYTES_PER_VERTEX + marching_cubes_slab_bytes())
+    if source_triangles:
+        estimate = replace(estimate, evaluation=float(evaluation_bytes(
+            n_sparse * B * B, mesh_vertices, seq.intrinsics, source_triangles, MAX_SOURCE_SAMPLES,
+            MAX_ACCURACY_POINTS)))
+    return layout, estimate
 
 
 def _check_lattice(lo: np.ndarray, hi: np.ndarray, side: float, h: float) -> None:

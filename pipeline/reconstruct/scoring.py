@@ -8,15 +8,16 @@ re-rendered from up to 12 poses, and the best product is drawn in error.png.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import trimesh
-from scipy.spatial import cKDTree
 
 from .evaluate import (
     PointErrors,
     SurfaceDistance,
     error_picture,
+    nearest_binned_distance,
     reconstruction_metrics,
     rerender_depth_figures,
     sample_surface,
@@ -31,16 +32,19 @@ from .metrics import (
     SourceFigures,
     SurfaceFigures,
 )
-from .plan import ReconstructPlan
-from .voxels import VoxelGrid
+from .voxels import VoxelGrid, occupied_centres
 
-__all__ = ["evaluate_products"]
+if TYPE_CHECKING:
+    from .job import Cloud
+    from .plan import ReconstructPlan
+
+__all__ = ["evaluate_products", "MAX_SOURCE_SAMPLES", "MAX_ACCURACY_POINTS"]
 
 _MAX_VISIBILITY_FRAMES = 100
 _MAX_RERENDER_FRAMES = 12
 _MIN_SOURCE_SAMPLES = 20_000
-_MAX_SOURCE_SAMPLES = 500_000
-_MAX_ACCURACY_POINTS = 1_000_000  # reconstructed points measured (a fixed random subset beyond this)
+MAX_SOURCE_SAMPLES = 500_000
+MAX_ACCURACY_POINTS = 250_000  # reconstructed points measured per product (a fixed random subset beyond)
 _PICTURE_MAX_WIDTH = 800
 
 
@@ -89,7 +93,7 @@ class ErrorView:
     source_error: np.ndarray
 
 
-def evaluate_products(plan: ReconstructPlan, mesh: trimesh.Trimesh | None, cloud_points: np.ndarray,
+def evaluate_products(plan: ReconstructPlan, mesh: trimesh.Trimesh | None, cloud: Cloud,
                       grid: VoxelGrid | None) -> tuple[Evaluation, bytes | None]:
     """Accuracy / completeness / F-score of each product, re-rendered depth, and the error picture.
 
@@ -99,8 +103,10 @@ def evaluate_products(plan: ReconstructPlan, mesh: trimesh.Trimesh | None, cloud
         With a ``scene_path``.
     mesh : trimesh.Trimesh or None
         The TSDF mesh (method tsdf).
-    cloud_points : (N, 3) float64
+    cloud : Cloud
+        The fused cloud (one point per occupied voxel, sorted by lattice key).
     grid : VoxelGrid or None
+        The occupancy grid, whose occupied voxels are the cloud's (method tsdf or voxels).
 
     Returns
     -------
@@ -116,10 +122,11 @@ def evaluate_products(plan: ReconstructPlan, mesh: trimesh.Trimesh | None, cloud
         figures.update(_mesh_depth(plan, mesh))
     elif mesh is not None:
         figures.update(mesh=None, mesh_skipped=SKIP_NO_SURFACE)
-    for name, pts in (("cloud", cloud_points), ("voxels", grid.centres() if grid is not None else None)):
+    centres = occupied_centres(grid, cloud.ijk) if grid is not None else None
+    for name, pts in (("cloud", cloud.points), ("voxels", centres)):
         if pts is None or len(pts) == 0:
             continue
-        figures[name], points_view = _point_figures(plan, pts, source)
+        figures[name], points_view = _point_figures(plan, pts, cloud.ijk, source)
         view = view or points_view
     evaluation = Evaluation(scene_file=str(plan.scene_path), source=source.figures, **figures)
     picture = _picture(plan, mesh, source, view, evaluation.best()) if view is not None else None
@@ -135,25 +142,23 @@ def _source(plan: ReconstructPlan, mesh: trimesh.Trimesh) -> Source:
     """Sample the source surface and find what the frames saw of it."""
     seq, h, opts = plan.seq, plan.voxel_size, plan.options
     spacing = h / 2
-    n_samples = int(min(_MAX_SOURCE_SAMPLES, max(_MIN_SOURCE_SAMPLES, mesh.area / spacing ** 2)))
+    n_samples = int(min(MAX_SOURCE_SAMPLES, max(_MIN_SOURCE_SAMPLES, mesh.area / spacing ** 2)))
     samples, sample_faces = sample_surface(mesh, n_samples, seed=0)
-    sample_normals = np.asarray(mesh.face_normals)[sample_faces]
     vis_frames = _frames_spread(plan.frames, _MAX_VISIBILITY_FRAMES)
-    T_vis = seq.T_world_cam[vis_frames]
     vis_tol = h
-    depth_range = dict(min_depth=opts.min_depth, max_depth=opts.max_depth_m)
-    seen = visible_from_frames(samples, sample_normals, T_vis, (seq.load_depth(i) for i in vis_frames),
-                               seq.intrinsics, vis_tol, **depth_range)
-    seen_vertices = visible_from_frames(mesh.vertices, mesh.vertex_normals, T_vis,
-                                        (seq.load_depth(i) for i in vis_frames), seq.intrinsics, vis_tol,
-                                        **depth_range)
+    # samples and vertices in one pass over the frames (each depth frame read once)
+    points = np.concatenate([samples, mesh.vertices])
+    normals = np.concatenate([np.asarray(mesh.face_normals)[sample_faces], mesh.vertex_normals])
+    seen_all = visible_from_frames(points, normals, seq.T_world_cam[vis_frames],
+                                   (seq.load_depth(i) for i in vis_frames), seq.intrinsics, vis_tol,
+                                   min_depth=opts.min_depth, max_depth=opts.max_depth_m)
+    seen, seen_vertices = seen_all[:n_samples], seen_all[n_samples:]
     figures = SourceFigures(triangles=int(len(mesh.faces)), area_m2=float(mesh.area), samples=n_samples,
                             samples_seen=int(seen.sum()), vertices=int(len(mesh.vertices)),
                             vertices_seen=int(seen_vertices.sum()), visibility_frames=int(len(vis_frames)),
                             visibility_tolerance_m=vis_tol)
-    # SurfaceDistance's candidate samples at voxel spacing: one per voxel area is plenty
     return Source(mesh=mesh, samples=samples, seen=seen, seen_vertices=seen_vertices,
-                  distance=SurfaceDistance(mesh, h), figures=figures)
+                  distance=SurfaceDistance(mesh), figures=figures)
 
 
 def _subsample(points: np.ndarray, n: int) -> np.ndarray:
@@ -173,9 +178,9 @@ def _source_error(source: Source, completeness: np.ndarray) -> np.ndarray:
 
 def _mesh_figures(plan: ReconstructPlan, mesh: trimesh.Trimesh, source: Source) -> tuple[MeshFigures, ErrorView]:
     tau = plan.options.tau_m
-    acc_points = _subsample(mesh.vertices, _MAX_ACCURACY_POINTS)
+    acc_points = _subsample(mesh.vertices, MAX_ACCURACY_POINTS)
     acc = source.distance(acc_points)
-    to_mesh = SurfaceDistance(mesh, plan.voxel_size)
+    to_mesh = SurfaceDistance(mesh)
     comp = to_mesh(source.samples[source.seen])
     vert_dist = to_mesh(source.mesh.vertices[source.seen_vertices])
     within = float(np.mean(vert_dist < tau)) if vert_dist.size else None
@@ -193,11 +198,13 @@ def _mesh_depth(plan: ReconstructPlan, mesh: trimesh.Trimesh) -> dict[str, Depth
                                                  ids)}
 
 
-def _point_figures(plan: ReconstructPlan, points: np.ndarray, source: Source) -> tuple[SurfaceFigures, ErrorView]:
-    """Figures of a point product (cloud or voxel centres); completeness by nearest point."""
-    acc_points = _subsample(points, _MAX_ACCURACY_POINTS)
+def _point_figures(plan: ReconstructPlan, points: np.ndarray, ijk: np.ndarray,
+                   source: Source) -> tuple[SurfaceFigures, ErrorView]:
+    """Figures of a point product (cloud or voxel centres, one per voxel ``ijk``); completeness by
+    nearest point."""
+    acc_points = _subsample(points, MAX_ACCURACY_POINTS)
     acc = source.distance(acc_points)
-    comp, _ = cKDTree(points).query(source.samples[source.seen], workers=-1)
+    comp = nearest_binned_distance(source.samples[source.seen], ijk, points, plan.voxel_size)
     figures = reconstruction_metrics(acc, comp, plan.options.tau_m)
     return figures, ErrorView(points=acc_points, error=acc, source_error=_source_error(source, comp))
 

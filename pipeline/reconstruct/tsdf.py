@@ -33,9 +33,7 @@ Free rays
     changes, where they do not (a fin of "behind the surface" samples outside a silhouette) the bound
     wins, and a voxel only free rays saw is positive.
 Extraction
-    scikit-image's marching cubes (Lewiner) at level 0, run slab by slab (bounded memory), with a mask
-    of the cells whose eight corners were all observed (weight > 0) so unobserved space makes no
-    surface. Vertex colours are the trilinear interpolation of the colour field.
+    :mod:`.extract`: marching cubes slab by slab over the observed cells, trilinear vertex colours.
 
 Why numba: each frame touches every voxel of the volume (16.8 M at 256^3, 134 M at 512^3) with a
 projection, a depth lookup and a read-modify-write. Vectorised numpy needs a dozen full-slab
@@ -55,7 +53,6 @@ import numba
 import numpy as np
 import trimesh
 from numpy.typing import ArrayLike
-from skimage.measure import marching_cubes
 
 from pipeline.geometry.camera import Intrinsics
 from pipeline.geometry.conventions import pixel_rays
@@ -70,14 +67,14 @@ DEFAULT_TRUNCATION_VOXELS = 4.0
 DEFAULT_BLOCK_SIZE = 8
 # Stand-in for infinity inside the kernels: fastmath lets LLVM assume no infinities ever occur.
 _FAR = 1e30
+_MAX_WEIGHT = 65535.0  # weights are uint16 counts: beyond this many frames a voxel keeps a moving average
 _FREE_STEPS = 254  # free-space bound codes: 0 = no free ray, 1 + floor(bound * 254) for a bound in [0, 1]
-_SLAB_VOXELS = 1 << 24  # marching-cubes slab budget (voxels); ~100 MB of temporaries
 
 
 def tsdf_bytes_per_voxel(color: bool, free: bool = False) -> int:
-    """Bytes per allocated voxel: tsdf + weight float32, RGB + colour weight float32 with colour, and
-    the uint8 free-space bound with ``free`` (empty pixels are free rays)."""
-    return 8 + (16 if color else 0) + (1 if free else 0)
+    """Bytes per allocated voxel: tsdf float32 + weight uint16, RGB uint8 + colour weight uint16 with
+    colour, and the uint8 free-space bound with ``free`` (empty pixels are free rays)."""
+    return 6 + (5 if color else 0) + (1 if free else 0)
 
 
 @lru_cache(maxsize=8)
@@ -323,14 +320,15 @@ def _integrate(tsdf, weight, color, color_weight, free, blocks, h, R, t, cam, di
                         if sdf < -trunc:
                             continue
                         value = sdf * inv_trunc if sdf < trunc else 1.0
-                    w = weight[m, i, j, k]
+                    w = np.float32(weight[m, i, j, k])
                     tsdf[m, i, j, k] = (tsdf[m, i, j, k] * w + value) / (w + 1.0)
-                    weight[m, i, j, k] = min(w + 1.0, max_weight)
+                    weight[m, i, j, k] = np.uint16(min(w + 1.0, max_weight))
                     if use_rgb and sdf < trunc:
-                        cw = color_weight[m, i, j, k]
+                        cw = np.float32(color_weight[m, i, j, k])
                         for c in range(3):
-                            color[m, i, j, k, c] = (color[m, i, j, k, c] * cw + rgb[iv, iu, c]) / (cw + 1.0)
-                        color_weight[m, i, j, k] = min(cw + 1.0, max_weight)
+                            mean = (np.float32(color[m, i, j, k, c]) * cw + rgb[iv, iu, c]) / (cw + 1.0)
+                            color[m, i, j, k, c] = np.uint8(min(mean + 0.5, 255.0))  # rounded
+                        color_weight[m, i, j, k] = np.uint16(min(cw + 1.0, max_weight))
 
 
 def blocks_near_points(points: ArrayLike, voxel_size: float, truncation: float,
@@ -395,7 +393,8 @@ class TSDFVolume:
     color : bool
         Keep a colour field.
     max_weight : float
-        Cap of the per-voxel weight (KinectFusion's W_max; inf = plain average over all frames).
+        Cap of the per-voxel weight (KinectFusion's W_max; inf = plain average over all frames, up to
+        65535 frames).
     block_size : int
         Voxels per block edge.
     interpolate_depth : bool
@@ -420,7 +419,7 @@ class TSDFVolume:
         if int(block_size) < 2:
             raise ValueError(f"block_size: must be >= 2, got {block_size}")
         self.truncation = truncation
-        self.max_weight = min(float(max_weight), _FAR)  # finite for the fastmath kernel
+        self.max_weight = min(float(max_weight), _MAX_WEIGHT)  # the uint16 weights' range
         self.block_size = B = int(block_size)
         self.interpolate_depth = bool(interpolate_depth)
         self.empty_is_free = bool(empty_is_free)
@@ -433,15 +432,14 @@ class TSDFVolume:
         self.blocks = np.ascontiguousarray(blocks[order])
         m = self.blocks.shape[0]
         # np.zeros is lazily committed by the OS, so untouched blocks cost no RAM until integrated.
+        # Integer weights (counts up to _MAX_WEIGHT) and a rounded 8-bit colour mean: half the bytes of
+        # float32 fields, so the volume grows with the surface at 12 bytes per voxel.
         self.tsdf = np.zeros((m, B, B, B), np.float32)
-        self.weight = np.zeros((m, B, B, B), np.float32)
+        self.weight = np.zeros((m, B, B, B), np.uint16)
         self.has_color = bool(color)
-        if self.has_color:
-            self.color = np.zeros((m, B, B, B, 3), np.float32)
-            self.color_weight = np.zeros((m, B, B, B), np.float32)
-        else:
-            self.color = np.zeros((1, 1, 1, 1, 3), np.float32)
-            self.color_weight = np.zeros((1, 1, 1, 1), np.float32)
+        shape = (m, B, B, B) if self.has_color else (1, 1, 1, 1)
+        self.color = np.zeros(shape + (3,), np.uint8)
+        self.color_weight = np.zeros(shape, np.uint16)
         # Free-space bounds (codes of _FREE_STEPS), only where empty pixels mean free rays.
         self.free = np.zeros((m, B, B, B) if self.empty_is_free else (1, 1, 1, 1), np.uint8)
         self.frames_integrated = 0
@@ -559,7 +557,7 @@ class TSDFVolume:
                min_weight: float) -> tuple[np.ndarray, np.ndarray]:
         """(field, observed): the fused tsdf raised to its free-space bound, and where either exists.
 
-        ``tsdf, weight`` any shape float32, ``free`` the same shape uint8 codes or None.
+        ``tsdf`` any shape float32, ``weight`` the same shape uint16, ``free`` uint8 codes or None.
         """
         hit = weight > min_weight
         field = np.where(hit, tsdf, np.float32(1))
@@ -571,29 +569,6 @@ class TSDFVolume:
         only_free = np.maximum(bound, np.float32(1 / _FREE_STEPS))
         field = np.where(bounded, np.where(hit, np.maximum(field, bound), only_free), field)
         return field, hit | bounded
-
-    def _colors_at(self, g: np.ndarray) -> np.ndarray:
-        """Trilinear colour at lattice-index coordinates ``g`` (voxel i's centre at i), over coloured voxels."""
-        base = np.floor(g).astype(np.int64)
-        frac = g - base
-        B = self.block_size
-        acc = np.zeros((g.shape[0], 3))
-        wsum = np.zeros(g.shape[0])
-        for corner in np.ndindex(2, 2, 2):
-            c = base + corner
-            w = np.prod(np.where(corner, frac, 1.0 - frac), axis=1)
-            ids = self._block_ids(c // B)
-            local = c % B
-            ok = ids >= 0
-            sel = (ids[ok], local[ok, 0], local[ok, 1], local[ok, 2])
-            has = np.zeros(g.shape[0])
-            has[ok] = self.color_weight[sel] > 0
-            col = np.zeros((g.shape[0], 3))
-            col[ok] = self.color[sel]
-            acc += (w * has)[:, None] * col
-            wsum += w * has
-        out = acc / np.maximum(wsum, 1e-12)[:, None]
-        return np.clip(np.rint(out), 0, 255).astype(np.uint8)
 
     # -- extraction
     def extract_mesh(self, min_weight: float = 0.0) -> trimesh.Trimesh:
@@ -610,96 +585,6 @@ class TSDFVolume:
             World metres, faces oriented outward (towards free space), vertex colours when the
             volume has colour. Empty when nothing was observed or no surface crosses the band.
         """
-        B = self.block_size
-        if self.blocks.shape[0] == 0:
-            return _empty_mesh()
-        bx = self.blocks[:, 0]
-        b_lo = self.blocks.min(axis=0)
-        b_hi = self.blocks.max(axis=0)
-        cross = (b_hi[1] - b_lo[1] + 1) * (b_hi[2] - b_lo[2] + 1) * B * B
-        step = max(1, int(_SLAB_VOXELS // max(1, cross * B)))
-        verts_all, faces_all = [], []
-        n_verts = 0
-        boundaries = []
-        for x0 in range(int(b_lo[0]), int(b_hi[0]) + 1, step):
-            x1 = x0 + step  # slab blocks x0 .. x1 - 1, plus the first voxel layer of block x1
-            in_slab = np.flatnonzero((bx >= x0) & (bx <= x1))
-            if in_slab.size == 0:
-                continue
-            sub = self.blocks[in_slab]
-            y0, z0 = sub[:, 1].min(), sub[:, 2].min()
-            shape = ((x1 - x0) * B + 1, (sub[:, 1].max() - y0 + 1) * B, (sub[:, 2].max() - z0 + 1) * B)
-            vol = np.ones(shape, np.float32)
-            seen = np.zeros(shape, bool)
-            ar = np.arange(B)
-            for ids, layers in ((in_slab[sub[:, 0] < x1], slice(None)), (in_slab[sub[:, 0] == x1], slice(0, 1))):
-                if ids.size == 0:
-                    continue
-                blk = self.blocks[ids]
-                X = ((blk[:, 0] - x0) * B)[:, None] + ar[None, layers]
-                Y = ((blk[:, 1] - y0) * B)[:, None] + ar[None]
-                Z = ((blk[:, 2] - z0) * B)[:, None] + ar[None]
-                index = (X[:, :, None, None], Y[:, None, :, None], Z[:, None, None, :])
-                free = self.free[ids][:, layers] if self.empty_is_free else None
-                vol[index], seen[index] = self._field(self.tsdf[ids][:, layers], self.weight[ids][:, layers], free,
-                                                      min_weight)
-            cells = _cell_mask(seen)
-            if not cells.any():
-                continue
-            try:
-                # tsdf > 0 in front (outside); skimage's "descent" winding then makes the faces point outward.
-                v, f, _, _ = marching_cubes(vol, 0.0, mask=cells, gradient_direction="descent")
-            except (RuntimeError, ValueError):  # no crossing inside the observed cells
-                continue
-            v = v.astype(np.float64) + (x0 * B, y0 * B, z0 * B)
-            verts_all.append(v)
-            faces_all.append(f.astype(np.int64) + n_verts)
-            n_verts += v.shape[0]
-            boundaries.append(x1 * B)
-        if not verts_all:
-            return _empty_mesh()
-        verts = np.concatenate(verts_all)
-        faces = np.concatenate(faces_all)
-        verts, faces = _merge_slab_seams(verts, faces, np.asarray(boundaries, np.float64))
-        colors = self._colors_at(verts) if self.has_color and self.color_weight.any() else None
-        mesh = trimesh.Trimesh((verts + 0.5) * self.voxel_size, faces, vertex_colors=colors, process=False)
-        return mesh
+        from .extract import extract_mesh
 
-
-def _empty_mesh() -> trimesh.Trimesh:
-    return trimesh.Trimesh(np.zeros((0, 3)), np.zeros((0, 3), np.int64), process=False)
-
-
-def _cell_mask(seen: np.ndarray) -> np.ndarray:
-    """Cells (indexed by their max corner, as skimage's mask is) whose 8 corners are all observed."""
-    cells = seen.copy()
-    for axis in range(3):
-        lo = [slice(None)] * 3
-        hi = [slice(None)] * 3
-        lo[axis] = slice(None, -1)
-        hi[axis] = slice(1, None)
-        shifted = np.zeros_like(cells)
-        shifted[tuple(hi)] = cells[tuple(lo)] & cells[tuple(hi)]
-        cells = shifted
-    return cells
-
-
-def _merge_slab_seams(verts: np.ndarray, faces: np.ndarray, planes: np.ndarray):
-    """Weld the vertices two slabs both produced on their shared x plane (bit-identical positions)."""
-    if planes.size == 0 or faces.size == 0:
-        return verts, _drop_degenerate(faces)
-    on_seam = np.flatnonzero(np.isin(verts[:, 0], planes))
-    remap = np.arange(verts.shape[0])
-    if on_seam.size:
-        _, first, inverse = np.unique(verts[on_seam], axis=0, return_index=True, return_inverse=True)
-        remap[on_seam] = on_seam[first][inverse.ravel()]
-    faces = _drop_degenerate(remap[faces])
-    used = np.zeros(verts.shape[0], bool)
-    used[faces.ravel()] = True
-    new_index = np.cumsum(used) - 1
-    return verts[used], new_index[faces]
-
-
-def _drop_degenerate(faces: np.ndarray) -> np.ndarray:
-    keep = (faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 0] != faces[:, 2])
-    return faces[keep]
+        return extract_mesh(self, min_weight)

@@ -45,6 +45,7 @@ __all__ = [
     "VoxelGrid",
     "grid_bytes",
     "occupancy_from_points",
+    "occupied_centres",
     "carve_free_space",
     "voxel_cubes_mesh",
     "save_voxels",
@@ -288,6 +289,16 @@ class VoxelGrid:
         """(M, 3) float64 world centres of the voxels of ``mask`` (default: occupied)."""
         ijk = np.argwhere(self.occupancy if mask is None else mask)
         return (ijk + self.offset + 0.5) * self.voxel_size
+
+
+def occupied_centres(grid: VoxelGrid, ijk: np.ndarray) -> np.ndarray:
+    """:meth:`VoxelGrid.centres` of a grid made by :func:`occupancy_from_points` from the unique,
+    key-sorted lattice voxels ``ijk`` (M, 3): the same rows in the same order, without a pass over the
+    dense grid (unless some of ``ijk`` fall outside it)."""
+    ijk = np.asarray(ijk, dtype=np.int64).reshape(-1, 3)
+    if ijk.size and (np.any(ijk.min(axis=0) < grid.offset) or np.any(ijk.max(axis=0) >= grid.offset + grid.shape)):
+        return grid.centres()
+    return (ijk + 0.5) * grid.voxel_size
 
 
 def grid_bytes(shape: ArrayLike, free: bool = False) -> int:

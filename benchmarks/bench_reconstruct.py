@@ -1,0 +1,120 @@
+"""`camloop reconstruct` (the whole command) against Open3D's integrate + extract of the same frames.
+
+camloop: ``python -m pipeline reconstruct SEQ --voxel V`` as a subprocess, wall time from start to exit:
+reading and planning, fusion (cloud, voxels, TSDF), marching cubes, writing every product, and the
+evaluation against the source scene; its metrics.json gives each step's share and the peak memory.
+Open3D (the peer): ``ScalableTSDFVolume`` (voxel hashing, the layout a room needs at these voxel sizes)
+with the same voxel size and truncation (4 voxels), RGB8 colour, integrating the same frames (depth
+and colour PNGs decoded before the clock starts) and extracting the triangle mesh: integrate +
+extract only, no files written and nothing measured. Each side runs ``--repeat`` times; the best is
+kept (other processes share the machine; the load average is printed).
+
+Run (Open3D is not a camloop dependency; benchmarks/run makes .venv-bench with it):
+
+    benchmarks/run bench_reconstruct.py                       # default room, 60 VGA frames, 4 mm
+    ... --seq DIR --voxel 0.01 --repeat 3
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def load_average() -> str:
+    return " ".join(f"{x:.1f}" for x in os.getloadavg())
+
+
+def run_camloop(seq: Path, voxel: float, repeat: int, extra: list[str]) -> tuple[float, dict]:
+    """Best wall seconds of the whole command, and the metrics.json of that run."""
+    best, metrics = np.inf, {}
+    env = dict(os.environ, PYTHONPATH=str(ROOT), PYOPENGL_PLATFORM="osmesa")
+    for _ in range(repeat):
+        with tempfile.TemporaryDirectory() as tmp:
+            out = Path(tmp) / "recon"
+            cmd = [sys.executable, "-m", "pipeline", "reconstruct", str(seq), "--voxel", str(voxel), "--out", str(out),
+                   *extra]
+            t = time.perf_counter()
+            subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            wall = time.perf_counter() - t
+            if wall < best:
+                best, metrics = wall, json.loads((out / "metrics.json").read_text())
+    return best, metrics
+
+
+def load_frames(seq: Path):
+    """(intrinsics dict, [(colour uint8, depth float32 metres, T_world_cam)]) of a camloop sequence."""
+    from pipeline.formats.sequence import read_sequence
+
+    s = read_sequence(seq)
+    frames = [(s.load_rgb(i), s.load_depth(i).astype(np.float32), s.T_world_cam[i]) for i in range(len(s))]
+    return s.intrinsics, frames
+
+
+def run_open3d(o3d, intr, frames, voxel: float, repeat: int) -> tuple[float, int]:
+    """Best seconds of integrate + extract, and the triangles extracted."""
+    pin = o3d.camera.PinholeCameraIntrinsic(intr.width, intr.height, intr.fx, intr.fy, intr.cx, intr.cy)
+    rgbds = [o3d.geometry.RGBDImage.create_from_color_and_depth(
+        o3d.geometry.Image(np.ascontiguousarray(c)), o3d.geometry.Image(np.ascontiguousarray(d)),
+        depth_scale=1.0, depth_trunc=1e6, convert_rgb_to_intensity=False) for c, d, _ in frames]
+    extrinsics = [np.linalg.inv(T) for _, _, T in frames]  # Open3D takes T_cam_world
+    best, n_tri = np.inf, 0
+    for _ in range(repeat):
+        volume = None
+        volume = o3d.pipelines.integration.ScalableTSDFVolume(
+            voxel_length=voxel, sdf_trunc=4 * voxel, color_type=o3d.pipelines.integration.TSDFVolumeColorType.RGB8)
+        t = time.perf_counter()
+        for rgbd, E in zip(rgbds, extrinsics):
+            volume.integrate(rgbd, pin, E)
+        mesh = volume.extract_triangle_mesh()
+        best = min(best, time.perf_counter() - t)
+        n_tri = len(mesh.triangles)
+    return best, n_tri
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seq", type=Path, default=None, help="a camloop sequence (default: render the default room)")
+    ap.add_argument("--voxel", type=float, default=0.004)
+    ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("camloop_args", nargs="*", help="extra arguments for camloop reconstruct (after --)")
+    args = ap.parse_args()
+    seq = args.seq
+    tmp = None
+    if seq is None:
+        tmp = tempfile.TemporaryDirectory()
+        seq = Path(tmp.name) / "default"
+        subprocess.run([sys.executable, "-m", "pipeline", "render", str(ROOT / "assets/default/scene.yaml"), "--out",
+                        str(seq), "--no-video"], check=True, env=dict(os.environ, PYTHONPATH=str(ROOT)),
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    print(f"{seq}: voxel {args.voxel * 1000:g} mm; {os.cpu_count()} CPUs, load average {load_average()}", flush=True)
+    wall, metrics = run_camloop(seq, args.voxel, args.repeat, args.camloop_args)
+    timings = metrics.get("timings_s", {})
+    eval_s = timings.get("evaluation_s") or 0.0
+    peak = metrics.get("peak_memory_gb")
+    print(f"camloop reconstruct: {wall:.2f} s whole command (best of {args.repeat}); evaluation {eval_s:.2f} s = "
+          f"{eval_s / wall:.0%} of it; steps " + ", ".join(f"{k} {v:.2f}" for k, v in timings.items() if v)
+          + (f"; peak memory {peak:.3f} GB" if peak else ""), flush=True)
+    try:
+        import open3d as o3d
+    except ImportError as err:
+        print(f"Open3D unavailable ({err}); camloop's figures only")
+        return
+    intr, frames = load_frames(seq)
+    o3d_s, n_tri = run_open3d(o3d, intr, frames, args.voxel, args.repeat)
+    print(f"Open3D ScalableTSDFVolume integrate + extract: {o3d_s:.2f} s ({len(frames)} frames, {n_tri} triangles)")
+    print(f"ratio camloop whole command / Open3D integrate + extract: {wall / o3d_s:.2f} "
+          f"(target <= 0.5); load average now {load_average()}")
+
+
+if __name__ == "__main__":
+    main()
