@@ -111,7 +111,7 @@ def encode_ply(points, colors=None, normals=None, faces=None, *, double: bool = 
     type_names = {np.dtype("f4"): "float", np.dtype("f8"): "double", np.dtype("u1"): "uchar"}
     for name, t in fields:
         header.append(f"property {type_names[np.dtype(t)]} {name}")
-    body = [vertex.tobytes()]
+    body = [vertex]  # joined straight from the arrays' buffers: one copy of the payload, not three
     if faces is not None:
         faces = np.asarray(faces)
         if faces.ndim != 2 or faces.shape[1] != 3 or not np.issubdtype(faces.dtype, np.integer):
@@ -123,9 +123,9 @@ def encode_ply(points, colors=None, normals=None, faces=None, *, double: bool = 
         face["n"] = 3
         face["v"] = faces
         header += [f"element face {faces.shape[0]}", "property list uchar int vertex_indices"]
-        body.append(face.tobytes())
+        body.append(face)
     header.append("end_header")
-    return ("\n".join(header) + "\n").encode("ascii") + b"".join(body)
+    return b"".join([("\n".join(header) + "\n").encode("ascii"), *body])
 
 
 def write_ply(path: str | os.PathLike, points, colors=None, normals=None, faces=None, *,

@@ -27,7 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 
 __all__ = ["TriangleBVH", "morton_codes", "morton_order", "split_long_triangles"]
 
-LEAF = 4  # triangles per leaf
+LEAF = 8  # triangles per leaf (at most): as fast as 4, half the nodes
 _QUERY_CHUNK = 256  # queries per parallel task (consecutive in Morton order)
 _STACK = 128  # traversal stack depth (the tree is at most ~40 levels deep)
 
@@ -52,12 +52,34 @@ def morton_order(points: NDArray[np.float64]) -> NDArray[np.int64]:
 
 def _face_codes(vertices: NDArray[np.float64],
                 faces: NDArray[np.int64]) -> tuple[NDArray[np.uint64], NDArray[np.int64]]:
-    """Morton codes of the face centroids (over the vertices' bounding cube) and their sorting order."""
+    """Morton codes of the face centroids (over the vertices' bounding cube), sorted, and the order
+    that sorts them (the faces' permutation)."""
     lo = vertices.min(axis=0)
     scale = ((1 << 21) - 1) / max(float((vertices.max(axis=0) - lo).max()), 1e-300)
     codes = np.empty(faces.shape[0], np.uint64)
     _codes_of_rows(vertices, faces, lo, scale, codes)
-    return codes, np.argsort(codes)
+    order = np.argsort(codes)
+    _permute_in_place(codes, order)
+    return codes, order
+
+
+@numba.njit(cache=True, nogil=True)
+def _permute_in_place(values, order):
+    """values[:] = values[order] for a permutation ``order``, following its cycles (no copy)."""
+    done = np.zeros(order.shape[0], np.bool_)
+    for start in range(order.shape[0]):
+        if done[start]:
+            continue
+        first = values[start]
+        i = start
+        while True:
+            done[i] = True
+            j = order[i]
+            if j == start:
+                values[i] = first
+                break
+            values[i] = values[j]
+            i = j
 
 
 @numba.njit(cache=True, inline="always")
@@ -86,6 +108,29 @@ def _codes_of_rows(points, faces, lo, scale, out):
             c[k] = min(max((p - lo[k]) * scale, 0.0), top)
         out[i] = (_spread_bits(np.uint64(c[0])) | (_spread_bits(np.uint64(c[1])) << np.uint64(1))
                   | (_spread_bits(np.uint64(c[2])) << np.uint64(2)))
+
+
+@numba.njit(parallel=True, cache=True, nogil=True)
+def _gather_rows(rows, order, out):
+    """out[i] = rows[order[i]] (any integer dtypes), without a temporary copy."""
+    for i in numba.prange(order.shape[0]):
+        for k in range(rows.shape[1]):
+            out[i, k] = rows[order[i], k]
+
+
+@numba.njit(cache=True, nogil=True)
+def _any_longer(vertices, faces, max_edge):
+    """Whether some face has an edge longer than ``max_edge``."""
+    m2 = max_edge * max_edge
+    for i in range(faces.shape[0]):
+        for j in range(3):
+            a, b = faces[i, j], faces[i, (j + 1) % 3]
+            d = 0.0
+            for k in range(3):
+                d += (vertices[a, k] - vertices[b, k]) ** 2
+            if d > m2:
+                return True
+    return False
 
 
 @numba.njit(parallel=True, cache=True, nogil=True)
@@ -182,18 +227,37 @@ def _split(codes, first, last):
 
 
 @numba.njit(cache=True)
+def _count_nodes(codes, leaf):
+    """How many nodes :func:`_build` makes (the same splits, nothing stored)."""
+    stack = np.empty((128, 2), np.int64)
+    stack[0, 0], stack[0, 1] = 0, codes.shape[0] - 1
+    sp, nodes = 0, 0
+    while sp >= 0:
+        f, last = stack[sp, 0], stack[sp, 1]
+        sp -= 1
+        nodes += 1
+        if last - f + 1 <= leaf:
+            continue
+        m = _split(codes, f, last)
+        stack[sp + 1, 0], stack[sp + 1, 1] = f, m
+        stack[sp + 2, 0], stack[sp + 2, 1] = m + 1, last
+        sp += 2
+    return nodes
+
+
+@numba.njit(cache=True)
 def _build(codes, vertices, faces, leaf):
     """Nodes of the hierarchy over Morton-sorted primitives (Karras 2012 split rule, top down).
 
     Returns ``(child, first, count, lo, hi)``: node n is a leaf of primitives
     ``first[n] .. first[n] + count[n] - 1`` when ``count[n] > 0``, else has children ``child[n]`` and
-    ``child[n] + 1``; ``lo, hi`` (nodes, 3) its box. Node 0 is the root.
+    ``child[n] + 1``; ``lo, hi`` (nodes, 3) float32 its box (rounded outwards). Node 0 is the root.
     """
     n = codes.shape[0]
-    cap = max(1, 2 * n - 1)  # a binary tree with at least one primitive per leaf
-    child = np.zeros(cap, np.int64)
-    first = np.zeros(cap, np.int64)
-    count = np.zeros(cap, np.int64)
+    cap = _count_nodes(codes, leaf)
+    child = np.zeros(cap, np.int32)
+    first = np.zeros(cap, np.int32)
+    count = np.zeros(cap, np.int32)
     stack = np.empty((128, 3), np.int64)  # (node, first, last)
     stack[0, 0], stack[0, 1], stack[0, 2] = 0, 0, n - 1
     sp, used = 0, 1
@@ -209,24 +273,29 @@ def _build(codes, vertices, faces, leaf):
         stack[sp + 2, 0], stack[sp + 2, 1], stack[sp + 2, 2] = used + 1, m + 1, last
         sp += 2
         used += 2
-    lo = np.empty((used, 3))
-    hi = np.empty((used, 3))
+    # float32 boxes rounded outwards: half the memory, and a box only ever prunes (never decides)
+    lo = np.empty((used, 3), np.float32)
+    hi = np.empty((used, 3), np.float32)
     for node in range(used - 1, -1, -1):  # children always come after their parent
         if count[node] > 0:
             for k in range(3):
-                lo[node, k] = np.inf
-                hi[node, k] = -np.inf
-            for t in range(first[node], first[node] + count[node]):
-                for j in range(3):
-                    for k in range(3):
-                        lo[node, k] = min(lo[node, k], vertices[faces[t, j], k])
-                        hi[node, k] = max(hi[node, k], vertices[faces[t, j], k])
+                a, b = np.inf, -np.inf
+                for t in range(first[node], first[node] + count[node]):
+                    for j in range(3):
+                        a = min(a, vertices[faces[t, j], k])
+                        b = max(b, vertices[faces[t, j], k])
+                lo[node, k] = np.float32(a)
+                if lo[node, k] > a:
+                    lo[node, k] = np.nextafter(lo[node, k], np.float32(-np.inf))
+                hi[node, k] = np.float32(b)
+                if hi[node, k] < b:
+                    hi[node, k] = np.nextafter(hi[node, k], np.float32(np.inf))
         else:
             c = child[node]
             for k in range(3):
                 lo[node, k] = min(lo[c, k], lo[c + 1, k])
                 hi[node, k] = max(hi[c, k], hi[c + 1, k])
-    return child[:used].copy(), first[:used].copy(), count[:used].copy(), lo, hi
+    return child, first, count, lo, hi
 
 
 @numba.njit(parallel=True, cache=True, nogil=True)
@@ -365,9 +434,9 @@ def split_long_triangles(vertices: NDArray[np.float64], faces: NDArray[np.int64]
     """
     parent = np.arange(faces.shape[0])
     while True:
-        split = np.flatnonzero(_longest_edges(vertices, faces) > max_edge)
-        if split.size == 0:
+        if not _any_longer(vertices, faces, max_edge):
             return vertices, faces, parent
+        split = np.flatnonzero(_longest_edges(vertices, faces) > max_edge)
         tri = vertices[faces[split]]
         edge = np.stack([np.linalg.norm(tri[:, (k + 1) % 3] - tri[:, k], axis=1) for k in range(3)], axis=1)
         k = edge.argmax(axis=1)
@@ -408,9 +477,11 @@ class TriangleBVH:
             vertices, faces, parent = split_long_triangles(vertices, faces, max_edge)
         self.vertices = vertices
         codes, order = _face_codes(vertices, faces)
-        self.faces = np.ascontiguousarray(faces[order])
-        self.face_of = order if parent is None else parent[order]  # sorted index -> input face index
-        self.child, self.first, self.count, self.lo, self.hi = _build(codes[order], self.vertices, self.faces, LEAF)
+        self.faces = np.empty(faces.shape, np.int32)  # int32 halves the copy; F < 2^31
+        _gather_rows(faces, order, self.faces)
+        self.face_of = (order if parent is None else parent[order]).astype(np.int32)  # sorted -> input face
+        del order
+        self.child, self.first, self.count, self.lo, self.hi = _build(codes, self.vertices, self.faces, LEAF)
 
     @property
     def nbytes(self) -> int:
@@ -421,9 +492,9 @@ class TriangleBVH:
     def estimate_bytes(n_vertices: int, n_triangles: int) -> int:
         """Peak bytes of building a hierarchy over a mesh of small triangles (none split)."""
         f = int(n_triangles)
-        # sorted faces + order + codes (twice while sorting), the node arrays of up to 2 F - 1 nodes
-        # while building, then about F / 2 nodes with boxes
-        return 24 * int(n_vertices) + f * (24 + 8 + 16) + 2 * f * 24 + f * 36
+        # sorted int32 faces and order, Morton codes (twice while sorting) and the int64 sort order,
+        # and the nodes (int32 links, float32 boxes; about one per triangle at most)
+        return 24 * int(n_vertices) + f * (12 + 4 + 16 + 8) + f * 36
 
     def query(self, points: ArrayLike,
               max_distance: float = np.inf) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64]]:

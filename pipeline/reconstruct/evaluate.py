@@ -33,6 +33,7 @@ from numpy.typing import ArrayLike
 from scipy.spatial import cKDTree
 
 from pipeline.geometry.camera import Intrinsics, project
+from pipeline.geometry.conventions import pixel_rays
 from pipeline.geometry.transforms import invert_transform
 
 from .bvh import TriangleBVH
@@ -42,6 +43,7 @@ from .voxels import pack_keys
 __all__ = [
     "SurfaceDistance",
     "evaluation_bytes",
+    "mesh_area",
     "nearest_binned_distance",
     "sample_surface",
     "visible_from_frames",
@@ -53,6 +55,19 @@ __all__ = [
 ]
 
 MM = 1000.0
+_SPLAT_CHUNK = 1 << 16
+_VISIBILITY_CHUNK = 1 << 16
+
+
+def mesh_area(vertices: ArrayLike, faces: ArrayLike, chunk: int = 1 << 16) -> float:
+    """Surface area of a triangle mesh, in chunks (without caching trimesh's per-face arrays)."""
+    vertices = np.asarray(vertices, dtype=np.float64)
+    faces = np.asarray(faces)
+    area = 0.0
+    for start in range(0, faces.shape[0], chunk):
+        tri = vertices[faces[start:start + chunk]]
+        area += 0.5 * float(np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum())
+    return area
 
 
 def sample_surface(mesh: trimesh.Trimesh, count: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -240,21 +255,24 @@ def visible_from_frames(points: ArrayLike, normals: ArrayLike | None, T_world_ca
     seen = np.zeros(points.shape[0], bool)
     W, H = intrinsics.width, intrinsics.height
     for T, depth in zip(np.asarray(T_world_cam, dtype=np.float64), depth_frames):
-        todo = np.flatnonzero(~seen)
-        if todo.size == 0:
+        todo_all = np.flatnonzero(~seen)
+        if todo_all.size == 0:
             break
-        p = points[todo]
-        uv, z = project(p, invert_transform(T), intrinsics)
-        iu = np.floor(uv[:, 0] + 0.5)
-        iv = np.floor(uv[:, 1] + 0.5)
-        ok = np.isfinite(iu) & np.isfinite(iv) & (z > 0) & (iu >= 0) & (iv >= 0) & (iu < W) & (iv < H)
-        sel = np.flatnonzero(ok)
-        d = np.asarray(depth)[iv[sel].astype(np.int64), iu[sel].astype(np.int64)]
-        hit = (d > min_depth) & (d <= max_depth) & (np.abs(d - z[sel]) < tol)
-        if normals is not None:
-            n = np.asarray(normals, dtype=np.float64)[todo[sel]]
-            hit &= np.einsum("ij,ij->i", n, T[:3, 3] - p[sel]) > 0
-        seen[todo[sel[hit]]] = True
+        T_cam_world = invert_transform(T)
+        for start in range(0, todo_all.size, _VISIBILITY_CHUNK):  # bounded temporaries
+            todo = todo_all[start:start + _VISIBILITY_CHUNK]
+            p = points[todo]
+            uv, z = project(p, T_cam_world, intrinsics)
+            iu = np.floor(uv[:, 0] + 0.5)
+            iv = np.floor(uv[:, 1] + 0.5)
+            ok = np.isfinite(iu) & np.isfinite(iv) & (z > 0) & (iu >= 0) & (iv >= 0) & (iu < W) & (iv < H)
+            sel = np.flatnonzero(ok)
+            d = np.asarray(depth)[iv[sel].astype(np.int64), iu[sel].astype(np.int64)]
+            hit = (d > min_depth) & (d <= max_depth) & (np.abs(d - z[sel]) < tol)
+            if normals is not None:
+                n = np.asarray(normals, dtype=np.float64)[todo[sel]]
+                hit &= np.einsum("ij,ij->i", n, T[:3, 3] - p[sel]) > 0
+            seen[todo[sel[hit]]] = True
     return seen
 
 
@@ -308,20 +326,20 @@ def _median_or_none(values: list[float]) -> float | None:
     return float(np.median(values)) if values else None
 
 
-def rerender_depth_figures(mesh: trimesh.Trimesh, intrinsics: Intrinsics, T_world_cam: ArrayLike,
+def rerender_depth_figures(surface: TriangleBVH, intrinsics: Intrinsics, T_world_cam: ArrayLike,
                            depth_frames: Iterable[np.ndarray], frame_ids: Iterable[int]) -> DepthFigures:
-    """Re-render ``mesh`` from the given poses and compare its depth with the frames' depth.
+    """Re-render a mesh from the given poses and compare its depth with the frames' depth.
 
-    The mesh's depth is ray cast through every pixel centre (:class:`pipeline.compare.raycast.DepthCaster`,
-    what a rasteriser samples too, without drawing millions of triangles in software) and compared
-    with the compare tool's figures
+    The mesh's depth is ray cast through every pixel centre (its hierarchy's
+    :meth:`~.bvh.TriangleBVH.cast`, float64: what a rasteriser samples, without drawing millions of
+    triangles in software) and compared with the compare tool's figures
     (:func:`pipeline.compare.metrics.depth_statistics`, :func:`~pipeline.compare.metrics.silhouette_statistics`)
     with the original frame as the reference.
 
     Parameters
     ----------
-    mesh : trimesh.Trimesh
-        World metres.
+    surface : TriangleBVH
+        The mesh's hierarchy (world metres).
     intrinsics : Intrinsics
     T_world_cam : (F, 4, 4) float
     depth_frames : iterable of (H, W) float
@@ -336,12 +354,14 @@ def rerender_depth_figures(mesh: trimesh.Trimesh, intrinsics: Intrinsics, T_worl
         frames of the per-frame median and p99, mean IoU, worst IoU).
     """
     from pipeline.compare.metrics import depth_statistics, silhouette_statistics
-    from pipeline.compare.raycast import DepthCaster
 
+    rays = pixel_rays(intrinsics)  # (x, y, 1): the ray parameter is the depth along the optical axis
+    valid = np.isfinite(rays).all(axis=1)
+    rays = np.where(valid[:, None], rays, 0.0)
     per_frame = []
-    caster = DepthCaster(mesh, intrinsics)
-    for i, T, depth in zip(frame_ids, np.asarray(T_world_cam), depth_frames):
-        z_mesh = caster.cast(T)
+    for i, T, depth in zip(frame_ids, np.asarray(T_world_cam, dtype=np.float64), depth_frames):
+        t, _ = surface.cast(T[:3, 3], rays @ T[:3, :3].T)
+        z_mesh = np.where(valid & np.isfinite(t), t, 0.0).reshape(intrinsics.height, intrinsics.width)
         ds = depth_statistics(depth, z_mesh)
         ss = silhouette_statistics(depth, z_mesh)
         per_frame.append(DepthFrameFigures(frame=int(i), median_mm=ds.median_mm, p99_mm=ds.p99_mm,
@@ -364,29 +384,42 @@ def _splat(points, values, T_world_cam, intrinsics: Intrinsics, spacing: float |
     median depth (so a sparse sampling still closes up), 1 pixel when not given.
     """
     H, W = intrinsics.height, intrinsics.width
-    uv, z = project(np.asarray(points, dtype=np.float64), invert_transform(T_world_cam), intrinsics)
-    ok = np.isfinite(uv).all(axis=1) & (z > 0)
-    iu = np.floor(uv[ok, 0] + 0.5).astype(np.int64)
-    iv = np.floor(uv[ok, 1] + 0.5).astype(np.int64)
-    z, values = z[ok], np.asarray(values, dtype=np.float64)[ok]
+    points = np.asarray(points, dtype=np.float64)
+    values = np.asarray(values, dtype=np.float64)
+    T_cam_world = invert_transform(T_world_cam)
     radius = 1
-    if spacing is not None and z.size:
-        radius = int(np.clip(np.ceil(0.5 * intrinsics.fx * spacing / np.median(z)), 1, 8))
-    offsets = np.arange(-radius, radius + 1)
-    du, dv = np.meshgrid(offsets, offsets)
-    iu = (iu[:, None] + du.ravel()).ravel()
-    iv = (iv[:, None] + dv.ravel()).ravel()
-    z = np.repeat(z, du.size)
-    values = np.repeat(values, du.size)
-    inside = (iu >= 0) & (iv >= 0) & (iu < W) & (iv < H)
-    pix = iv[inside] * W + iu[inside]
-    z, values = z[inside], values[inside]
-    order = np.lexsort((z, pix))  # nearest first within each pixel
-    pix, values = pix[order], values[order]
-    first = np.flatnonzero(np.r_[True, pix[1:] != pix[:-1]])
-    image = np.full(H * W, np.nan)
-    image[pix[first]] = values[first]
-    return image.reshape(H, W)
+    if spacing is not None and len(points):
+        z_all = points @ T_cam_world[2, :3] + T_cam_world[2, 3]
+        z_front = z_all[z_all > 0]
+        if z_front.size:
+            radius = int(np.clip(np.ceil(0.5 * intrinsics.fx * spacing / np.median(z_front)), 1, 8))
+        del z_all, z_front
+    image = np.full((H, W), np.nan)
+    zbuf = np.full((H, W), np.inf)
+    for start in range(0, len(points), _SPLAT_CHUNK):  # projected a chunk at a time: bounded temporaries
+        uv, z = project(points[start:start + _SPLAT_CHUNK], T_cam_world, intrinsics)
+        ok = np.isfinite(uv).all(axis=1) & (z > 0)
+        iu = np.floor(uv[ok, 0] + 0.5).astype(np.int64)
+        iv = np.floor(uv[ok, 1] + 0.5).astype(np.int64)
+        _zbuffer_squares(iu, iv, z[ok], values[start:start + _SPLAT_CHUNK][ok], radius, zbuf, image)
+    return image
+
+
+@numba.njit(cache=True, nogil=True)
+def _zbuffer_squares(iu, iv, z, values, radius, zbuf, image):
+    """Each point's value into the (2 radius + 1)^2 pixels around (iu, iv) where it is the nearest so far
+    (the first point wins a tie)."""
+    H, W = image.shape
+    for n in range(iu.shape[0]):
+        for dv in range(-radius, radius + 1):
+            v = iv[n] + dv
+            if v < 0 or v >= H:
+                continue
+            for du in range(-radius, radius + 1):
+                u = iu[n] + du
+                if 0 <= u < W and z[n] < zbuf[v, u]:
+                    zbuf[v, u] = z[n]
+                    image[v, u] = values[n]
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,7 @@ interpolation of the colour field over the coloured voxels (a compiled loop over
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numba
@@ -19,9 +20,9 @@ from skimage.measure import marching_cubes
 if TYPE_CHECKING:
     from .tsdf import TSDFVolume
 
-__all__ = ["SLAB_VOXELS", "extract_mesh", "marching_cubes_slab_bytes"]
+__all__ = ["SLAB_VOXELS", "MeshPieces", "extract_mesh", "extract_pieces", "marching_cubes_slab_bytes"]
 
-SLAB_VOXELS = 1 << 22  # marching-cubes slab budget (voxels)
+SLAB_VOXELS = 1 << 19  # marching-cubes slab budget (voxels)
 _SLAB_BYTES_PER_VOXEL = 24  # tsdf + observed masks of a slab, and scikit-image's working copies
 
 
@@ -39,16 +40,50 @@ def extract_mesh(volume: TSDFVolume, min_weight: float = 0.0) -> trimesh.Trimesh
         World metres, faces oriented outward (towards free space), vertex colours when the volume
         has colour. Empty when nothing was observed or no surface crosses the band.
     """
+    return extract_pieces(volume, min_weight).assemble()
+
+
+@dataclass
+class MeshPieces:
+    """The slabs' marching-cubes output before it is joined: everything :meth:`assemble` needs, so the
+    volume can be released first (the pieces are a fraction of its size).
+
+    Attributes
+    ----------
+    pieces : list of (vertices (V, 3) float32, faces (F, 3) int32, lattice origin (3,), colours or None)
+        Per slab, vertices in lattice coordinates relative to the origin.
+    boundaries : list of float
+        The x planes (lattice coordinates) where consecutive slabs meet.
+    voxel_size : float
+    """
+
+    pieces: list
+    boundaries: list
+    voxel_size: float
+
+    def assemble(self) -> trimesh.Trimesh:
+        """The joined mesh (see :func:`extract_mesh`); the pieces are consumed."""
+        if not self.pieces:
+            return _empty_mesh()
+        verts, faces, colors = _assemble(self.pieces)
+        verts, faces, colors = _merge_slab_seams(verts, faces, colors, np.asarray(self.boundaries, np.float64))
+        verts += 0.5
+        verts *= self.voxel_size
+        return trimesh.Trimesh(verts, faces, vertex_colors=colors, process=False)
+
+
+def extract_pieces(volume: TSDFVolume, min_weight: float = 0.0) -> MeshPieces:
+    """Marching cubes over every slab of ``volume`` (cells need all eight corners with weight >
+    ``min_weight`` or a free-space bound), not yet joined: :meth:`MeshPieces.assemble`."""
     B = volume.block_size
+    out = MeshPieces(pieces=[], boundaries=[], voxel_size=volume.voxel_size)
     if volume.blocks.shape[0] == 0:
-        return _empty_mesh()
+        return out
     b_lo = volume.blocks.min(axis=0)
     b_hi = volume.blocks.max(axis=0)
     cross = (b_hi[1] - b_lo[1] + 1) * (b_hi[2] - b_lo[2] + 1) * B * B
     step = max(1, int(SLAB_VOXELS // max(1, cross * B)))
-    verts_all, faces_all = [], []
-    n_verts = 0
-    boundaries = []
+    colored = volume.has_color and bool(volume.color_weight.any())
     for x0 in range(int(b_lo[0]), int(b_hi[0]) + 1, step):
         x1 = x0 + step  # slab blocks x0 .. x1 - 1, plus the first voxel layer of block x1
         slab = _slab(volume, x0, x1, min_weight)
@@ -61,25 +96,39 @@ def extract_mesh(volume: TSDFVolume, min_weight: float = 0.0) -> trimesh.Trimesh
         except (RuntimeError, ValueError):  # no crossing inside the observed cells
             continue
         del vol, cells
-        v = v.astype(np.float64) + origin
-        verts_all.append(v)
-        faces_all.append(f.astype(np.int64) + n_verts)
-        n_verts += v.shape[0]
-        boundaries.append(x1 * B)
-    if not verts_all:
-        return _empty_mesh()
-    verts = np.concatenate(verts_all)
-    del verts_all
-    faces = np.concatenate(faces_all)
-    del faces_all
-    verts, faces = _merge_slab_seams(verts, faces, np.asarray(boundaries, np.float64))
-    colors = None
-    if volume.has_color and volume.color_weight.any():
-        colors = np.empty((verts.shape[0], 3), np.uint8)
-        _trilinear_colors(verts, volume.keys, B, volume.color, volume.color_weight, colors)
-    verts += 0.5
-    verts *= volume.voxel_size
-    return trimesh.Trimesh(verts, faces, vertex_colors=colors, process=False)
+        colors = _vertex_colors(volume, v.astype(np.float64) + origin) if colored else None
+        out.pieces.append((v, f, origin, colors))
+        out.boundaries.append(x1 * B)
+    return out
+
+
+def _vertex_colors(volume: TSDFVolume, g: np.ndarray) -> np.ndarray:
+    """(N, 3) uint8 trilinear colours at lattice coordinates ``g`` (N, 3)."""
+    out = np.empty((g.shape[0], 3), np.uint8)
+    _trilinear_colors(g, volume.keys, volume.block_size, volume.color, volume.color_weight, out)
+    return out
+
+
+def _assemble(pieces: list) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """The slabs' pieces as one (V, 3) float64 lattice-coordinate vertex array, (F, 3) int64 faces and
+    (V, 3) uint8 colours (None without colour), each piece released once copied."""
+    n_v = sum(p[0].shape[0] for p in pieces)
+    n_f = sum(p[1].shape[0] for p in pieces)
+    verts = np.empty((n_v, 3))
+    faces = np.empty((n_f, 3), np.int64)
+    colors = np.empty((n_v, 3), np.uint8) if pieces[0][3] is not None else None
+    at_v = at_f = 0
+    while pieces:
+        v, f, origin, c = pieces.pop(0)
+        verts[at_v:at_v + len(v)] = v
+        verts[at_v:at_v + len(v)] += origin
+        faces[at_f:at_f + len(f)] = f
+        faces[at_f:at_f + len(f)] += at_v
+        if colors is not None:
+            colors[at_v:at_v + len(v)] = c
+        at_v += len(v)
+        at_f += len(f)
+    return verts, faces, colors
 
 
 def _slab(volume: TSDFVolume, x0: int, x1: int,
@@ -169,23 +218,56 @@ def _cell_mask(seen: np.ndarray) -> np.ndarray:
     return cells
 
 
-def _merge_slab_seams(verts: np.ndarray, faces: np.ndarray, planes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Weld the vertices two slabs both produced on their shared x plane (bit-identical positions)."""
-    if planes.size == 0 or faces.size == 0:
-        return verts, _drop_degenerate(faces)
-    on_seam = np.flatnonzero(np.isin(verts[:, 0], planes))
-    remap = np.arange(verts.shape[0])
-    if on_seam.size:
-        _, first, inverse = np.unique(verts[on_seam], axis=0, return_index=True, return_inverse=True)
-        remap[on_seam] = on_seam[first][inverse.ravel()]
-    faces = _drop_degenerate(remap[faces])
+def _merge_slab_seams(verts: np.ndarray, faces: np.ndarray, colors: np.ndarray | None,
+                      planes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Weld the vertices two slabs both produced on their shared x plane (bit-identical positions),
+    drop the faces that collapse and the vertices no face uses (``faces`` is reused)."""
+    if planes.size and faces.size:
+        on_seam = _rows_on_planes(verts, np.sort(planes))
+        if on_seam.size:
+            remap = np.arange(verts.shape[0])
+            _, first, inverse = np.unique(verts[on_seam], axis=0, return_index=True, return_inverse=True)
+            remap[on_seam] = on_seam[first][inverse.ravel()]
+            np.take(remap, faces, out=faces, mode="clip")  # "clip": unbuffered, in place (indices are valid)
+            del remap
+    faces = _drop_degenerate(faces)
     used = np.zeros(verts.shape[0], bool)
     used[faces.ravel()] = True
+    if used.all():
+        return verts, faces, colors
     new_index = np.cumsum(used) - 1
-    return verts[used], new_index[faces]
+    np.take(new_index, faces, out=faces, mode="clip")
+    n = _compact_rows(verts, used)
+    if colors is not None:
+        _compact_rows(colors, used)
+        colors = colors[:n]
+    return verts[:n], faces, colors
+
+
+@numba.njit(cache=True, nogil=True)
+def _rows_on_planes(verts, planes):
+    """(K,) int64 rows whose x is one of the sorted ``planes``."""
+    hit = np.zeros(verts.shape[0], np.bool_)
+    for i in range(verts.shape[0]):
+        k = np.searchsorted(planes, verts[i, 0])
+        hit[i] = k < planes.shape[0] and planes[k] == verts[i, 0]
+    return np.flatnonzero(hit)
+
+
+@numba.njit(cache=True, nogil=True)
+def _compact_rows(rows, keep):
+    """Move the rows of ``keep`` to the front of ``rows``, in order, in place; returns how many."""
+    n = 0
+    for i in range(rows.shape[0]):
+        if keep[i]:
+            if n != i:
+                rows[n] = rows[i]
+            n += 1
+    return n
 
 
 def _drop_degenerate(faces: np.ndarray) -> np.ndarray:
+    """The faces with three distinct vertices (compacted in place: a view of ``faces``)."""
     keep = (faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 0] != faces[:, 2])
-    return faces[keep]
+    return faces if keep.all() else faces[:_compact_rows(faces, keep)]
 

@@ -29,6 +29,7 @@ from pipeline.formats.ply import write_ply
 from pipeline.progress import progress_bar
 
 from .backproject import backproject_frames
+from .extract import extract_pieces
 from .metrics import GB, ReconstructionMetrics, Settings, Sizes, Timings, write_metrics
 from .options import ReconstructOptions
 from .plan import ReconstructPlan, plan_reconstruction
@@ -48,6 +49,7 @@ __all__ = ["Reconstruction", "Cloud", "Fusion", "reconstruct_sequence", "run_pla
 
 _CLOUD_BATCH = 8  # frames of points per PointAccumulator.add
 _NORMALS_NEIGHBOURS = 16
+_M_MMAP_THRESHOLD = -3  # glibc's mallopt parameter
 
 
 @dataclass(frozen=True)
@@ -118,6 +120,7 @@ def reconstruct_sequence(seq_dir: str | os.PathLike, options: ReconstructOptions
     Reconstruction
         The output folder and the metrics written to its metrics.json.
     """
+    _return_freed_arrays_to_the_os()
     plan = plan_reconstruction(seq_dir, options or ReconstructOptions(), out_dir=out_dir, overwrite=overwrite,
                                progress=progress, memory_limit=memory_limit)
     return run_plan(plan, progress=progress)
@@ -125,6 +128,7 @@ def reconstruct_sequence(seq_dir: str | os.PathLike, options: ReconstructOptions
 
 def run_plan(plan: ReconstructPlan, progress: bool = False) -> Reconstruction:
     """Execute a plan from :func:`~.plan.plan_reconstruction` (creates the output folder)."""
+    _return_freed_arrays_to_the_os()
     out = plan.out_dir
     if plan.overwrite and out.exists():
         shutil.rmtree(out)
@@ -133,16 +137,25 @@ def run_plan(plan: ReconstructPlan, progress: bool = False) -> Reconstruction:
     fusion = fuse_frames(plan, progress)
     normals_s = _write_cloud(plan, fusion.cloud, out, files)
     grid, free_space_s = _write_voxels(plan, fusion.cloud, out, files, progress)
-    mesh, marching_cubes_s = _write_mesh(plan, fusion.volume, out, files)
-    sizes = _sizes(plan, fusion, grid, mesh)
-    fusion = replace(fusion, volume=None)  # the TSDF is not needed past its mesh (MemoryEstimate's phases)
+    voxel_centres = occupied_centres(grid, fusion.cloud.ijk) if grid is not None else None
+    sizes = _sizes(plan, fusion, grid)
+    grid = None  # written; the dense grid is not needed past here
+    t0 = time.perf_counter()
+    pieces = extract_pieces(fusion.volume) if fusion.volume is not None else None
+    fusion = replace(fusion, volume=None)  # nor the TSDF past marching cubes (MemoryEstimate's phases)
+    mesh = pieces.assemble() if pieces is not None else None
+    marching_cubes_s = time.perf_counter() - t0 if pieces is not None else None
+    del pieces
+    if mesh is not None:
+        sizes = replace(sizes, mesh_vertices=int(len(mesh.vertices)), mesh_faces=int(len(mesh.faces)))
+    _write_mesh(plan, mesh, out, files)
 
     evaluation, evaluation_s = None, None
     if plan.scene_path is not None:
         from .scoring import evaluate_products
 
         t0 = time.perf_counter()
-        evaluation, picture = evaluate_products(plan, mesh, fusion.cloud, grid)
+        evaluation, picture = evaluate_products(plan, mesh, fusion.cloud, voxel_centres)
         if picture is not None:
             atomic_write_bytes(out / "error.png", picture)
             files["picture"] = "error.png"
@@ -156,6 +169,22 @@ def run_plan(plan: ReconstructPlan, progress: bool = False) -> Reconstruction:
         peak_memory_gb=peak_memory_bytes() / GB)
     write_metrics(out / "metrics.json", metrics)
     return Reconstruction(out_dir=out, metrics=metrics)
+
+
+def _return_freed_arrays_to_the_os() -> None:
+    """Keep glibc from raising its mmap threshold as large arrays are freed (its default): above 1 MiB
+    every allocation stays its own mapping, so a freed grid or TSDF leaves the process at once and the
+    peak is the live arrays, not the allocator's high-water mark. No-op without glibc."""
+    import ctypes
+    import ctypes.util
+
+    name = ctypes.util.find_library("c")
+    try:
+        libc = ctypes.CDLL(name) if name else None
+        if libc is not None and hasattr(libc, "mallopt"):
+            libc.mallopt(_M_MMAP_THRESHOLD, 1 << 20)
+    except OSError:
+        pass
 
 
 def peak_memory_bytes() -> int:
@@ -241,7 +270,7 @@ def _write_voxels(plan: ReconstructPlan, cloud: Cloud, out: Path, files: dict[st
                                  shape=plan.grid_shape)
     free_space_s = _carve(plan, grid, progress) if plan.options.free_space else None
     save_voxels(out / "voxels.npz", grid)
-    write_ply(out / "voxel_centres.ply", occupied_centres(grid, cloud.ijk), grid.colors)
+    write_ply(out / "voxel_centres.ply", occupied_centres(grid, cloud.ijk), grid.colors)  # (rows of the grid)
     files.update(voxels="voxels.npz", voxel_centres="voxel_centres.ply")
     if plan.options.cubes:
         cubes = voxel_cubes_mesh(grid)
@@ -250,14 +279,10 @@ def _write_voxels(plan: ReconstructPlan, cloud: Cloud, out: Path, files: dict[st
     return grid, free_space_s
 
 
-def _write_mesh(plan: ReconstructPlan, volume: TSDFVolume | None, out: Path,
-                files: dict[str, str]) -> tuple[trimesh.Trimesh | None, float | None]:
-    """mesh.ply (and mesh.obj) from the TSDF; returns the mesh and the marching-cubes seconds."""
-    if volume is None:
-        return None, None
-    t0 = time.perf_counter()
-    mesh = volume.extract_mesh()
-    marching_cubes_s = time.perf_counter() - t0
+def _write_mesh(plan: ReconstructPlan, mesh: trimesh.Trimesh | None, out: Path, files: dict[str, str]) -> None:
+    """mesh.ply (and mesh.obj)."""
+    if mesh is None:
+        return
     write_ply(out / "mesh.ply", mesh.vertices, _rgb(mesh), faces=mesh.faces)
     files["mesh"] = "mesh.ply"
     if plan.options.obj:
@@ -265,7 +290,6 @@ def _write_mesh(plan: ReconstructPlan, volume: TSDFVolume | None, out: Path,
 
         atomic_write_text(out / "mesh.obj", export_obj(mesh, include_color=True, include_normals=False))
         files["mesh_obj"] = "mesh.obj"
-    return mesh, marching_cubes_s
 
 
 def _rgb(mesh: trimesh.Trimesh) -> np.ndarray | None:
@@ -283,13 +307,12 @@ def _settings(plan: ReconstructPlan) -> Settings:
                     free_space=opts.free_space, tsdf_layout=plan.tsdf_layout, tau_m=opts.tau_m)
 
 
-def _sizes(plan: ReconstructPlan, fusion: Fusion, grid: VoxelGrid | None, mesh: trimesh.Trimesh | None) -> Sizes:
+def _sizes(plan: ReconstructPlan, fusion: Fusion, grid: VoxelGrid | None) -> Sizes:
+    """The sizes of the cloud, the grid and the TSDF (the mesh's are added once it exists)."""
     sizes = Sizes(valid_depth_points=int(plan.extent.valid_points), cloud_points=int(fusion.cloud.points.shape[0]))
     if grid is not None:
         sizes = replace(sizes, occupied_voxels=int(grid.occupancy.sum()), voxel_grid_shape=tuple(grid.shape),
                          free_voxels=int(grid.free.sum()) if grid.free is not None else None)
     if fusion.volume is not None:
         sizes = replace(sizes, tsdf_voxels=int(fusion.volume.n_voxels), tsdf_gb=fusion.volume.nbytes / GB)
-    if mesh is not None:
-        sizes = replace(sizes, mesh_vertices=int(len(mesh.vertices)), mesh_faces=int(len(mesh.faces)))
     return sizes

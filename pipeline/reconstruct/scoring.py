@@ -17,6 +17,7 @@ from .evaluate import (
     PointErrors,
     SurfaceDistance,
     error_picture,
+    mesh_area,
     nearest_binned_distance,
     reconstruction_metrics,
     rerender_depth_figures,
@@ -32,7 +33,7 @@ from .metrics import (
     SourceFigures,
     SurfaceFigures,
 )
-from .voxels import VoxelGrid, occupied_centres
+from .voxels import voxel_indices
 
 if TYPE_CHECKING:
     from .job import Cloud
@@ -94,7 +95,7 @@ class ErrorView:
 
 
 def evaluate_products(plan: ReconstructPlan, mesh: trimesh.Trimesh | None, cloud: Cloud,
-                      grid: VoxelGrid | None) -> tuple[Evaluation, bytes | None]:
+                      voxel_centres: np.ndarray | None) -> tuple[Evaluation, bytes | None]:
     """Accuracy / completeness / F-score of each product, re-rendered depth, and the error picture.
 
     Parameters
@@ -105,8 +106,9 @@ def evaluate_products(plan: ReconstructPlan, mesh: trimesh.Trimesh | None, cloud
         The TSDF mesh (method tsdf).
     cloud : Cloud
         The fused cloud (one point per occupied voxel, sorted by lattice key).
-    grid : VoxelGrid or None
-        The occupancy grid, whose occupied voxels are the cloud's (method tsdf or voxels).
+    voxel_centres : (N, 3) float64 or None
+        The occupied voxels' centres (:func:`~.voxels.occupied_centres`; method tsdf or voxels), one per
+        cloud point, in the cloud's order.
 
     Returns
     -------
@@ -118,15 +120,17 @@ def evaluate_products(plan: ReconstructPlan, mesh: trimesh.Trimesh | None, cloud
     figures: dict[str, object] = {}
     view = None
     if mesh is not None and len(mesh.faces):
-        figures["mesh"], view = _mesh_figures(plan, mesh, source)
-        figures.update(_mesh_depth(plan, mesh))
+        to_mesh = SurfaceDistance(mesh)
+        figures["mesh"], view = _mesh_figures(plan, mesh, to_mesh, source)
+        figures.update(_mesh_depth(plan, to_mesh))
+        del to_mesh
     elif mesh is not None:
         figures.update(mesh=None, mesh_skipped=SKIP_NO_SURFACE)
-    centres = occupied_centres(grid, cloud.ijk) if grid is not None else None
-    for name, pts in (("cloud", cloud.points), ("voxels", centres)):
+    for name, pts in (("cloud", cloud.points), ("voxels", voxel_centres)):
         if pts is None or len(pts) == 0:
             continue
-        figures[name], points_view = _point_figures(plan, pts, cloud.ijk, source)
+        ijk = cloud.ijk if name == "cloud" else voxel_indices(pts, plan.voxel_size)  # a centre's own voxel
+        figures[name], points_view = _point_figures(plan, pts, ijk, source)
         view = view or points_view
     evaluation = Evaluation(scene_file=str(plan.scene_path), source=source.figures, **figures)
     picture = _picture(plan, mesh, source, view, evaluation.best()) if view is not None else None
@@ -176,11 +180,11 @@ def _source_error(source: Source, completeness: np.ndarray) -> np.ndarray:
     return error
 
 
-def _mesh_figures(plan: ReconstructPlan, mesh: trimesh.Trimesh, source: Source) -> tuple[MeshFigures, ErrorView]:
+def _mesh_figures(plan: ReconstructPlan, mesh: trimesh.Trimesh, to_mesh: SurfaceDistance,
+                  source: Source) -> tuple[MeshFigures, ErrorView]:
     tau = plan.options.tau_m
     acc_points = _subsample(mesh.vertices, MAX_ACCURACY_POINTS)
     acc = source.distance(acc_points)
-    to_mesh = SurfaceDistance(mesh)
     comp = to_mesh(source.samples[source.seen])
     vert_dist = to_mesh(source.mesh.vertices[source.seen_vertices])
     within = float(np.mean(vert_dist < tau)) if vert_dist.size else None
@@ -188,14 +192,14 @@ def _mesh_figures(plan: ReconstructPlan, mesh: trimesh.Trimesh, source: Source) 
     return figures, ErrorView(points=acc_points, error=acc, source_error=_source_error(source, comp))
 
 
-def _mesh_depth(plan: ReconstructPlan, mesh: trimesh.Trimesh) -> dict[str, DepthFigures | str | None]:
+def _mesh_depth(plan: ReconstructPlan, to_mesh: SurfaceDistance) -> dict[str, DepthFigures | str | None]:
     """``mesh_depth`` figures, or None with ``mesh_depth_skipped`` for a camera the renderer cannot draw."""
     seq, intr = plan.seq, plan.seq.intrinsics
     if intr.distortion is not None or intr.skew != 0:
         return {"mesh_depth": None, "mesh_depth_skipped": SKIP_NOT_PINHOLE}
     ids = _frames_spread(plan.frames, _MAX_RERENDER_FRAMES)
-    return {"mesh_depth": rerender_depth_figures(mesh, intr, seq.T_world_cam[ids], (seq.load_depth(i) for i in ids),
-                                                 ids)}
+    return {"mesh_depth": rerender_depth_figures(to_mesh.bvh, intr, seq.T_world_cam[ids],
+                                                 (seq.load_depth(i) for i in ids), ids)}
 
 
 def _point_figures(plan: ReconstructPlan, points: np.ndarray, ijk: np.ndarray,
@@ -221,7 +225,7 @@ def _picture(plan: ReconstructPlan, mesh: trimesh.Trimesh | None, source: Source
     if best is not None:
         title = (f"{seq.root.name}: frame {view_index}; median accuracy {best.accuracy.median_mm:.3g} mm, "
                  f"F-score {best.fscore:.3f} at tau = {tau * 1000:.3g} mm")
-    area = mesh.area if mesh is not None and len(mesh.faces) else source.mesh.area
+    area = mesh_area(mesh.vertices, mesh.faces) if mesh is not None and len(mesh.faces) else source.mesh.area
     source_errors = PointErrors(source.samples, view.source_error,
                                 spacing=float(np.sqrt(source.mesh.area / len(source.samples))))
     recon_errors = PointErrors(view.points, view.error, spacing=float(np.sqrt(area / len(view.points))))
