@@ -3,10 +3,12 @@
 camloop: ``python -m pipeline reconstruct SEQ --voxel V`` as a subprocess, wall time from start to exit:
 reading and planning, fusion (cloud, voxels, TSDF), marching cubes, writing every product, and the
 evaluation against the source scene; its metrics.json gives each step's share and the peak memory.
-Open3D (the peer): ``ScalableTSDFVolume`` (voxel hashing, the layout a room needs at these voxel sizes)
-with the same voxel size and truncation (4 voxels), RGB8 colour, integrating the same frames (depth
-and colour PNGs decoded before the clock starts) and extracting the triangle mesh: integrate +
-extract only, no files written and nothing measured. Each side runs ``--repeat`` times; the best is
+Open3D (the peer): ``t.geometry.VoxelBlockGrid`` (voxel hashing on 8^3 blocks, the layout a room needs
+at these voxel sizes; the legacy ``ScalableTSDFVolume`` extracts an empty mesh from these frames with
+Open3D 0.20, and a ``UniformTSDFVolume`` cube of the room at 4 mm would be 1575^3 voxels) with the
+same voxel size and truncation (4 voxels), float colour, integrating the same frames (depth and colour
+PNGs decoded before the clock starts) and extracting the triangle mesh: integrate + extract only, no
+files written and nothing measured. Each side runs ``--repeat`` times; the best is
 kept (other processes share the machine; the load average is printed).
 
 Run (Open3D is not a camloop dependency; benchmarks/run makes .venv-bench with it):
@@ -61,24 +63,32 @@ def load_frames(seq: Path):
 
 
 def run_open3d(o3d, intr, frames, voxel: float, repeat: int) -> tuple[float, int]:
-    """Best seconds of integrate + extract, and the triangles extracted."""
-    pin = o3d.camera.PinholeCameraIntrinsic(intr.width, intr.height, intr.fx, intr.fy, intr.cx, intr.cy)
-    rgbds = [o3d.geometry.RGBDImage.create_from_color_and_depth(
-        o3d.geometry.Image(np.ascontiguousarray(c)), o3d.geometry.Image(np.ascontiguousarray(d)),
-        depth_scale=1.0, depth_trunc=1e6, convert_rgb_to_intensity=False) for c, d, _ in frames]
-    extrinsics = [np.linalg.inv(T) for _, _, T in frames]  # Open3D takes T_cam_world
+    """Best seconds of integrate + extract (Open3D's VoxelBlockGrid), and the triangles extracted."""
+    import open3d.core as o3c
+
+    K = o3c.Tensor(np.array([[intr.fx, 0, intr.cx], [0, intr.fy, intr.cy], [0, 0, 1]]), o3c.float64)
+    images = [(o3d.t.geometry.Image(o3c.Tensor(d)), o3d.t.geometry.Image(o3c.Tensor(c.astype(np.float32) / 255)),
+               o3c.Tensor(np.linalg.inv(T))) for c, d, T in frames]  # Open3D takes T_cam_world
     best, n_tri = np.inf, 0
     for _ in range(repeat):
-        volume = None
-        volume = o3d.pipelines.integration.ScalableTSDFVolume(
-            voxel_length=voxel, sdf_trunc=4 * voxel, color_type=o3d.pipelines.integration.TSDFVolumeColorType.RGB8)
+        vbg = None
+        vbg = o3d.t.geometry.VoxelBlockGrid(
+            attr_names=("tsdf", "weight", "color"), attr_dtypes=(o3c.float32, o3c.float32, o3c.float32),
+            attr_channels=((1), (1), (3)), voxel_size=voxel, block_resolution=8, block_count=_block_count(voxel),
+            device=o3c.Device("CPU:0"))
         t = time.perf_counter()
-        for rgbd, E in zip(rgbds, extrinsics):
-            volume.integrate(rgbd, pin, E)
-        mesh = volume.extract_triangle_mesh()
+        for depth, color, E in images:
+            blocks = vbg.compute_unique_block_coordinates(depth, K, E, 1.0, 1e3, trunc_voxel_multiplier=4.0)
+            vbg.integrate(blocks, depth, color, K, K, E, 1.0, 1e3, trunc_voxel_multiplier=4.0)
+        mesh = vbg.extract_triangle_mesh()
         best = min(best, time.perf_counter() - t)
-        n_tri = len(mesh.triangles)
+        n_tri = int(mesh.triangle.indices.shape[0])
     return best, n_tri
+
+
+def _block_count(voxel: float) -> int:
+    """Hash-map capacity for a room of ~110 m^2 seen from inside: blocks of 8 voxels near its surface."""
+    return int(min(2e6, max(2e4, 6 * 110 / (8 * voxel) ** 2)))
 
 
 def main() -> None:
@@ -111,7 +121,7 @@ def main() -> None:
         return
     intr, frames = load_frames(seq)
     o3d_s, n_tri = run_open3d(o3d, intr, frames, args.voxel, args.repeat)
-    print(f"Open3D ScalableTSDFVolume integrate + extract: {o3d_s:.2f} s ({len(frames)} frames, {n_tri} triangles)")
+    print(f"Open3D VoxelBlockGrid integrate + extract: {o3d_s:.2f} s ({len(frames)} frames, {n_tri} triangles)")
     print(f"ratio camloop whole command / Open3D integrate + extract: {wall / o3d_s:.2f} "
           f"(target <= 0.5); load average now {load_average()}")
 

@@ -9,7 +9,9 @@ empty pixels saying nothing, -0.0033 / +0.0056 - interpolating depth is not the 
 pixel setting the voxels along its ray to +1 (``empty_is_free``, on for camloop's own renders, as it
 was), -0.0207 / -0.0337: the free ray's "+1, far from any surface" is false next to a silhouette, where
 a free voxel can lie any distance from the surface, and averaged in as a sample it pulled the surface
-inwards. Kept as a lower bound instead (:mod:`pipeline.reconstruct.tsdf`), -0.0037 / +0.0041.
+inwards. Kept as a lower bound instead (:mod:`pipeline.reconstruct.tsdf`), -0.0037 / +0.0041; with
+the marching-cubes vertices moved to the root of a cubic along their edge (:mod:`pipeline.reconstruct.extract`; the
+straight line cuts the curved distance profile) -0.0004 / +0.0072.
 """
 from __future__ import annotations
 

@@ -59,27 +59,7 @@ def _face_codes(vertices: NDArray[np.float64],
     codes = np.empty(faces.shape[0], np.uint64)
     _codes_of_rows(vertices, faces, lo, scale, codes)
     order = np.argsort(codes)
-    _permute_in_place(codes, order)
-    return codes, order
-
-
-@numba.njit(cache=True, nogil=True)
-def _permute_in_place(values, order):
-    """values[:] = values[order] for a permutation ``order``, following its cycles (no copy)."""
-    done = np.zeros(order.shape[0], np.bool_)
-    for start in range(order.shape[0]):
-        if done[start]:
-            continue
-        first = values[start]
-        i = start
-        while True:
-            done[i] = True
-            j = order[i]
-            if j == start:
-                values[i] = first
-                break
-            values[i] = values[j]
-            i = j
+    return codes[order], order
 
 
 @numba.njit(cache=True, inline="always")

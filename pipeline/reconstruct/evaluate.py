@@ -99,7 +99,7 @@ _SAMPLE_BYTES = 200  # a source sample: position, normal, face, visibility, its 
 _QUERY_BYTES = 96  # a distance query: point, Morton code and order, distance, face, closest point
 _SOURCE_TRIANGLE_BYTES = 400  # the source mesh, its trimesh caches and its (split) hierarchy
 _RAY_BYTES = 160  # a pixel of a re-rendered frame: directions, hits, depth and figures
-_KDTREE_BYTES = 64  # a point of a cKDTree (data copy, index, nodes)
+_BINNED_POINT_BYTES = 48  # a point product's point: voxel centre, lattice index and packed key
 
 
 def evaluation_bytes(n_points: float, n_mesh_vertices: float, intrinsics: Intrinsics, n_source_triangles: float,
@@ -109,7 +109,7 @@ def evaluation_bytes(n_points: float, n_mesh_vertices: float, intrinsics: Intrin
     Parameters
     ----------
     n_points : float
-        Cloud points (= occupied voxels): the KD-trees of the cloud and of the voxel centres.
+        Cloud points (= occupied voxels): the voxel centres and the lattice keys of the nearest-point search.
     n_mesh_vertices : float
         Of the TSDF mesh (0 without one; ~2 faces per vertex): its distance hierarchy.
     intrinsics : Intrinsics
@@ -118,7 +118,7 @@ def evaluation_bytes(n_points: float, n_mesh_vertices: float, intrinsics: Intrin
         The source mesh, its surface samples, and the reconstructed points measured per product.
     """
     mesh = TriangleBVH.estimate_bytes(n_mesh_vertices, 2 * n_mesh_vertices) if n_mesh_vertices else 0
-    return (2 * n_points * (_KDTREE_BYTES + 24) + mesh + n_source_triangles * _SOURCE_TRIANGLE_BYTES
+    return (n_points * _BINNED_POINT_BYTES + mesh + n_source_triangles * _SOURCE_TRIANGLE_BYTES
             + n_samples * _SAMPLE_BYTES + n_queries * _QUERY_BYTES + intrinsics.width * intrinsics.height * _RAY_BYTES)
 
 
@@ -251,10 +251,20 @@ def visible_from_frames(points: ArrayLike, normals: ArrayLike | None, T_world_ca
     -------
     seen : (N,) bool
     """
-    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    points = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
     seen = np.zeros(points.shape[0], bool)
     W, H = intrinsics.width, intrinsics.height
+    pinhole = intrinsics.distortion is None
+    if pinhole:
+        cam = np.array([intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy, intrinsics.skew])
+        face = np.zeros((1, 3)) if normals is None else np.ascontiguousarray(normals, dtype=np.float64)
     for T, depth in zip(np.asarray(T_world_cam, dtype=np.float64), depth_frames):
+        if pinhole:
+            T_cam_world = invert_transform(T)
+            _see_pinhole(points, face, normals is not None, T_cam_world[:3, :3].copy(), T_cam_world[:3, 3].copy(),
+                         T[:3, 3].copy(), cam, np.ascontiguousarray(depth, dtype=np.float64), float(min_depth),
+                         float(max_depth), float(tol), seen)
+            continue
         todo_all = np.flatnonzero(~seen)
         if todo_all.size == 0:
             break
@@ -274,6 +284,33 @@ def visible_from_frames(points: ArrayLike, normals: ArrayLike | None, T_world_ca
                 hit &= np.einsum("ij,ij->i", n, T[:3, 3] - p[sel]) > 0
             seen[todo[sel[hit]]] = True
     return seen
+
+
+@numba.njit(parallel=True, cache=True, nogil=True)
+def _see_pinhole(points, normals, use_normals, R, t, centre, cam, depth, min_depth, max_depth, tol, seen):
+    """:func:`visible_from_frames` for one pinhole frame: marks ``seen`` (the same tests, compiled)."""
+    H, W = depth.shape
+    fx, fy, cx, cy, skew = cam[0], cam[1], cam[2], cam[3], cam[4]
+    for i in numba.prange(points.shape[0]):
+        if seen[i]:
+            continue
+        px, py, pz = points[i, 0], points[i, 1], points[i, 2]
+        z = R[2, 0] * px + R[2, 1] * py + R[2, 2] * pz + t[2]
+        if not z > 0.0:
+            continue
+        x = (R[0, 0] * px + R[0, 1] * py + R[0, 2] * pz + t[0]) / z
+        y = (R[1, 0] * px + R[1, 1] * py + R[1, 2] * pz + t[1]) / z
+        iu = math.floor(fx * x + skew * y + cx + 0.5)
+        iv = math.floor(fy * y + cy + 0.5)
+        if not (0 <= iu < W and 0 <= iv < H):
+            continue
+        d = depth[int(iv), int(iu)]
+        if not (d > min_depth and d <= max_depth and abs(d - z) < tol):
+            continue
+        if use_normals and not (normals[i, 0] * (centre[0] - px) + normals[i, 1] * (centre[1] - py)
+                                + normals[i, 2] * (centre[2] - pz)) > 0.0:
+            continue
+        seen[i] = True
 
 
 def distance_figures(distances: ArrayLike, tau: float) -> DistanceFigures:

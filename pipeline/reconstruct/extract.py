@@ -3,7 +3,10 @@
 scikit-image's marching cubes (Lewiner) at level 0 runs on one slab of blocks at a time (bounded
 memory: ``SLAB_VOXELS``), with a mask of the cells whose eight corners were all observed (weight > 0
 or a free-space bound, :meth:`~.tsdf.TSDFVolume._field`) so unobserved space makes no surface; the
-vertices two slabs share on their common plane are welded. Vertex colours are the trilinear
+vertices two slabs share on their common plane are welded. Each vertex is then moved from the root of
+the straight line between its edge's two voxels to the root of a cubic through the four voxels along
+the edge where the field is smooth there (:func:`_refine_vertices`: a straight line puts the vertices
+of a curved surface inside it; planes are unchanged). Vertex colours are the trilinear
 interpolation of the colour field over the coloured voxels (a compiled loop over the vertices).
 """
 from __future__ import annotations
@@ -23,6 +26,7 @@ if TYPE_CHECKING:
 __all__ = ["SLAB_VOXELS", "MeshPieces", "extract_mesh", "extract_pieces", "marching_cubes_slab_bytes"]
 
 SLAB_VOXELS = 1 << 19  # marching-cubes slab budget (voxels)
+_SMOOTH_SECOND_DIFFERENCE = 0.1  # of the tsdf per voxel^2: a surface curving over >~12 voxels (at 4-voxel truncation)
 _SLAB_BYTES_PER_VOXEL = 24  # tsdf + observed masks of a slab, and scikit-image's working copies
 
 
@@ -89,13 +93,14 @@ def extract_pieces(volume: TSDFVolume, min_weight: float = 0.0) -> MeshPieces:
         slab = _slab(volume, x0, x1, min_weight)
         if slab is None:
             continue
-        vol, cells, origin = slab
+        vol, seen, origin = slab
         try:
             # tsdf > 0 in front (outside); skimage's "descent" winding then makes the faces point outward.
-            v, f, _, _ = marching_cubes(vol, 0.0, mask=cells, gradient_direction="descent")
+            v, f, _, _ = marching_cubes(vol[1:-1], 0.0, mask=_cell_mask(seen[1:-1]), gradient_direction="descent")
         except (RuntimeError, ValueError):  # no crossing inside the observed cells
             continue
-        del vol, cells
+        _refine_vertices(v, vol, seen)
+        del vol, seen
         colors = _vertex_colors(volume, v.astype(np.float64) + origin) if colored else None
         out.pieces.append((v, f, origin, colors))
         out.boundaries.append(x1 * B)
@@ -133,34 +138,95 @@ def _assemble(pieces: list) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
 
 def _slab(volume: TSDFVolume, x0: int, x1: int,
           min_weight: float) -> tuple[np.ndarray, np.ndarray, tuple[int, int, int]] | None:
-    """(field (X, Y, Z) float32, observed-cell mask, lattice origin) of the blocks x0 .. x1 (the first
-    voxel layer of x1 only), or None when no cell there is observed."""
+    """(field (X + 2, Y, Z) float32, observed mask of the same shape, lattice origin) of the blocks
+    x0 .. x1 - 1 and the first voxel layer of block x1 (the X layers marching cubes sees), with one
+    more layer on each side in x for :func:`_refine_vertices`; None when no cell there is observed."""
     B = volume.block_size
     bx = volume.blocks[:, 0]
-    in_slab = np.flatnonzero((bx >= x0) & (bx <= x1))
+    in_slab = np.flatnonzero((bx >= x0 - 1) & (bx <= x1))
     if in_slab.size == 0:
         return None
     sub = volume.blocks[in_slab]
     y0, z0 = sub[:, 1].min(), sub[:, 2].min()
-    shape = ((x1 - x0) * B + 1, (sub[:, 1].max() - y0 + 1) * B, (sub[:, 2].max() - z0 + 1) * B)
+    shape = ((x1 - x0) * B + 3, (sub[:, 1].max() - y0 + 1) * B, (sub[:, 2].max() - z0 + 1) * B)
     vol = np.ones(shape, np.float32)
     seen = np.zeros(shape, bool)
     ar = np.arange(B)
-    for ids, layers in ((in_slab[sub[:, 0] < x1], slice(None)), (in_slab[sub[:, 0] == x1], slice(0, 1))):
+    # (blocks, their voxel layers in x): the last layer of x0 - 1, all of x0 .. x1 - 1, two of x1
+    for ids, layers in ((in_slab[sub[:, 0] == x0 - 1], slice(B - 1, B)),
+                        (in_slab[(sub[:, 0] >= x0) & (sub[:, 0] < x1)], slice(None)),
+                        (in_slab[sub[:, 0] == x1], slice(0, 2))):
         if ids.size == 0:
             continue
         blk = volume.blocks[ids]
-        X = ((blk[:, 0] - x0) * B)[:, None] + ar[None, layers]
+        X = ((blk[:, 0] - x0) * B + 1)[:, None] + ar[None, layers]
         Y = ((blk[:, 1] - y0) * B)[:, None] + ar[None]
         Z = ((blk[:, 2] - z0) * B)[:, None] + ar[None]
         index = (X[:, :, None, None], Y[:, None, :, None], Z[:, None, None, :])
         free = volume.free[ids][:, layers] if volume.empty_is_free else None
         vol[index], seen[index] = volume._field(volume.tsdf[ids][:, layers], volume.weight[ids][:, layers], free,
                                                 min_weight)
-    cells = _cell_mask(seen)
-    if not cells.any():
+    if not _cell_mask(seen[1:-1]).any():
         return None
-    return vol, cells, (x0 * B, int(y0) * B, int(z0) * B)
+    return vol, seen, (x0 * B, int(y0) * B, int(z0) * B)
+
+
+@numba.njit(parallel=True, cache=True, nogil=True)
+def _refine_vertices(verts, vol, seen):
+    """Move each marching-cubes vertex to the root of a cubic (or quadratic) through the field along its
+    edge instead of the straight line between the edge's two voxels, in place.
+
+    ``verts`` (N, 3) float32 in the coordinates of ``vol[1:-1]``. A straight line cuts the chord of a
+    curved surface's distance profile, which puts every vertex of a convex surface inside it (by about
+    h^2 / (8 R) for curvature radius R); the voxels either side of the edge (observed, not truncated)
+    bend the line, and where they are linear (a plane) the root does not move.
+    """
+    X, Y, Z = vol.shape
+    for n in numba.prange(verts.shape[0]):
+        axis = -1
+        for k in range(3):
+            if verts[n, k] != math.floor(verts[n, k]):
+                axis = k
+        if axis < 0:
+            continue
+        c = [int(math.floor(verts[n, 0])) + 1, int(math.floor(verts[n, 1])), int(math.floor(verts[n, 2]))]
+        t0 = verts[n, axis] - math.floor(verts[n, axis])
+        f = np.empty(4)
+        ok = np.zeros(4, np.bool_)
+        for j in range(4):
+            c_j = c[axis] + j - 1
+            inside = c_j >= 0 and c_j < (X, Y, Z)[axis]
+            if inside:
+                i0 = c_j if axis == 0 else c[0]
+                i1 = c_j if axis == 1 else c[1]
+                i2 = c_j if axis == 2 else c[2]
+                f[j] = vol[i0, i1, i2]
+                ok[j] = seen[i0, i1, i2] and abs(f[j]) < 1.0
+        if not (ok[1] and ok[2]) or f[1] * f[2] > 0.0 or not (ok[0] or ok[3]):
+            continue
+        # only where the field is smooth at the voxel scale: an edge or a corner (a kink in the
+        # profile) is better cut straight than bent through the other face's samples
+        d2 = max(abs(f[0] - 2.0 * f[1] + f[2]) if ok[0] else 0.0, abs(f[1] - 2.0 * f[2] + f[3]) if ok[3] else 0.0)
+        if d2 > _SMOOTH_SECOND_DIFFERENCE:
+            continue
+        t = t0
+        for _ in range(8):  # Newton on the interpolating polynomial, from the straight line's root
+            if ok[0] and ok[3]:  # cubic through s = -1, 0, 1, 2
+                a0 = f[1]
+                a1 = -f[0] / 3.0 - f[1] / 2.0 + f[2] - f[3] / 6.0
+                a2 = f[0] / 2.0 - f[1] + f[2] / 2.0
+                a3 = -f[0] / 6.0 + f[1] / 2.0 - f[2] / 2.0 + f[3] / 6.0
+            elif ok[0]:  # quadratic through s = -1, 0, 1
+                a0, a1, a2, a3 = f[1], (f[2] - f[0]) / 2.0, (f[0] - 2.0 * f[1] + f[2]) / 2.0, 0.0
+            else:  # quadratic through s = 0, 1, 2
+                a0, a1, a2, a3 = f[1], (-3.0 * f[1] + 4.0 * f[2] - f[3]) / 2.0, (f[1] - 2.0 * f[2] + f[3]) / 2.0, 0.0
+            p = a0 + t * (a1 + t * (a2 + t * a3))
+            dp = a1 + t * (2.0 * a2 + 3.0 * t * a3)
+            if dp == 0.0:
+                break
+            t -= p / dp
+        if 0.0 <= t <= 1.0 and abs(t - t0) < 0.5:
+            verts[n, axis] = np.float32(math.floor(verts[n, axis]) + t)
 
 
 @numba.njit(parallel=True, cache=True, nogil=True)
@@ -204,17 +270,17 @@ def _empty_mesh() -> trimesh.Trimesh:
     return trimesh.Trimesh(np.zeros((0, 3)), np.zeros((0, 3), np.int64), process=False)
 
 
-def _cell_mask(seen: np.ndarray) -> np.ndarray:
+@numba.njit(cache=True, nogil=True)
+def _cell_mask(seen):
     """Cells (indexed by their max corner, as skimage's mask is) whose 8 corners are all observed."""
-    cells = seen.copy()
-    for axis in range(3):
-        lo = [slice(None)] * 3
-        hi = [slice(None)] * 3
-        lo[axis] = slice(None, -1)
-        hi[axis] = slice(1, None)
-        shifted = np.zeros_like(cells)
-        shifted[tuple(hi)] = cells[tuple(lo)] & cells[tuple(hi)]
-        cells = shifted
+    X, Y, Z = seen.shape
+    cells = np.zeros(seen.shape, np.bool_)
+    for i in range(1, X):
+        for j in range(1, Y):
+            for k in range(1, Z):
+                cells[i, j, k] = (seen[i, j, k] and seen[i - 1, j, k] and seen[i, j - 1, k] and seen[i, j, k - 1]
+                                  and seen[i - 1, j - 1, k] and seen[i - 1, j, k - 1] and seen[i, j - 1, k - 1]
+                                  and seen[i - 1, j - 1, k - 1])
     return cells
 
 

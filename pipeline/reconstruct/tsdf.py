@@ -27,11 +27,12 @@ Free rays
     in by ~0.02-0.04 voxel on close-range scans, tests/test_tsdf_bias.py); it gives a lower bound on
     the voxel's distance: ``r Z / (f sqrt(1 + x^2 + y^2))``, ``r`` the pixels from the voxel's
     projection to the nearest non-empty pixel less half a pixel (an exact distance transform of the
-    frame, bilinear), i.e. the distance to the nearest ray that may hold a surface. The volume keeps
-    the largest bound over frames (uint8, steps of 1/254 of the truncation, rounded down) and
-    extraction uses ``max(tsdf, bound)``: where the depth samples already agree with the bound nothing
-    changes, where they do not (a fin of "behind the surface" samples outside a silhouette) the bound
-    wins, and a voxel only free rays saw is positive.
+    frame, bilinear; where the silhouette lies on average), i.e. the distance to the nearest ray that
+    may hold a surface, and nothing at all where ``r <= 0``. The volume keeps the largest bound over
+    frames (uint8, steps of 1/254 of the truncation, rounded down) and extraction uses
+    ``max(tsdf, bound)``: where the depth samples already agree with the bound nothing changes, where
+    they do not (a fin of "behind the surface" samples outside a silhouette) the bound wins, and a
+    voxel only free rays saw is positive.
 Extraction
     :mod:`.extract`: marching cubes slab by slab over the observed cells, trilinear vertex colours.
 
@@ -68,6 +69,9 @@ DEFAULT_BLOCK_SIZE = 8
 # Stand-in for infinity inside the kernels: fastmath lets LLVM assume no infinities ever occur.
 _FAR = 1e30
 _MAX_WEIGHT = 65535.0  # weights are uint16 counts: beyond this many frames a voxel keeps a moving average
+# A silhouette lies between its last non-empty pixel centre and the next one, half a pixel out on
+# average: the bound counts from there (a full pixel would be strict, but leaves fins along edges).
+_FREE_MARGIN_PX = 0.5
 _FREE_STEPS = 254  # free-space bound codes: 0 = no free ray, 1 + floor(bound * 254) for a bound in [0, 1]
 
 
@@ -295,12 +299,13 @@ def _integrate(tsdf, weight, color, color_weight, free, blocks, h, R, t, cam, di
                         # A free ray: the voxel is at least as far from any surface as from the rays of
                         # the nearest non-empty pixel. Kept as a bound (max over frames), never averaged
                         # in as a sample: an average with "+1" would pull surfaces in at silhouettes.
-                        r = _bilinear_clamped(free_px, u, v) - 0.5
-                        # r pixels at depth Zc, perpendicular to this ray (cos of its angle to the axis)
-                        bound = min(1.0, max(r, 0.0) * Zc * free_scale / math.sqrt(1.0 + x * x + y * y))
-                        code = np.uint8(1 + int(bound * _FREE_STEPS))
-                        if code > free[m, i, j, k]:
-                            free[m, i, j, k] = code
+                        r = _bilinear_clamped(free_px, u, v) - _FREE_MARGIN_PX
+                        if r > 0.0:  # nearer, the surface may reach the voxel: no bound at all
+                            # r pixels at depth Zc, perpendicular to this ray (cos of its angle to the axis)
+                            bound = min(1.0, r * Zc * free_scale / math.sqrt(1.0 + x * x + y * y))
+                            code = np.uint8(1 + int(bound * _FREE_STEPS))
+                            if code > free[m, i, j, k]:
+                                free[m, i, j, k] = code
                         continue
                     if not d > 0.0:
                         continue

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import io
 import os
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -491,7 +492,12 @@ def save_voxels(path: str | os.PathLike, grid: VoxelGrid) -> Path:
     if grid.colors is not None:
         arrays["colors"] = grid.colors
     buf = io.BytesIO()
-    np.savez_compressed(buf, **arrays)
+    # np.savez_compressed's layout (a zip of .npy files) at zlib level 1: a dense grid is mostly runs
+    # of zeros, which the fastest level packs nearly as well, several times faster than the default 6
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=1) as zf:
+        for name, value in arrays.items():
+            with zf.open(f"{name}.npy", "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.asanyarray(value), allow_pickle=False)
     return atomic_write_bytes(path, buf.getvalue())
 
 
