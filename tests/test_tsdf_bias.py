@@ -136,3 +136,34 @@ def test_a_free_ray_never_claims_more_distance_from_the_surface_than_there_is():
     assert np.all(claimed[near] <= true[near] + half_pixel[near] + 1e-6)  # ... and are not called far
     far = claimed[true > free.truncation + half_pixel]
     assert np.all(far > 0) and np.median(far) == free.truncation  # the far ones are free, most fully
+
+
+def _volume_of_field(sdf, lo, hi, h):
+    """A colourless TSDFVolume whose voxels hold ``sdf`` (metres -> truncated tsdf) with weight 1."""
+    vol = TSDFVolume.dense(lo, hi, h, color=False)
+    B = vol.block_size
+    ar = np.arange(B)
+    local = np.stack(np.meshgrid(ar, ar, ar, indexing="ij"), axis=-1)
+    centres = ((vol.blocks[:, None, None, None, :] * B + local) + 0.5) * h
+    d = sdf(centres.reshape(-1, 3)).reshape(centres.shape[:-1])
+    band = d > -vol.truncation
+    vol.tsdf[:] = np.where(band, np.clip(d / vol.truncation, -1, 1), 0).astype(np.float32)
+    vol.weight[:] = band
+    return vol
+
+
+def test_marching_cubes_vertices_sit_on_a_curved_surface_and_planes_stay_exact():
+    """The exact distance field of a sphere of 12 voxels: a straight line between the two voxels of an
+    edge puts its root ~h^2 / (8 R) inside (about 0.01 voxel here); the cubic along the edge does not.
+    On a tilted plane the field is linear and the vertices are exact either way."""
+    h, radius = 0.01, 0.12
+    centre = np.array([0.003, -0.002, 0.001])
+    vol = _volume_of_field(lambda p: np.linalg.norm(p - centre, axis=1) - radius, centre - 0.2, centre + 0.2, h)
+    err = (np.linalg.norm(vol.extract_mesh().vertices - centre, axis=1) - radius) / h
+    assert abs(np.median(err)) < 0.002 and np.percentile(np.abs(err), 99) < 0.02
+    normal = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+    vol = _volume_of_field(lambda p: p @ normal - 0.013, np.full(3, -0.15), np.full(3, 0.15), h)
+    v = vol.extract_mesh().vertices
+    inner = np.all(np.abs(v) < 0.12, axis=1)
+    assert inner.sum() > 500
+    np.testing.assert_allclose(v[inner] @ normal, 0.013, atol=1e-5 * h)
