@@ -38,7 +38,6 @@ from pipeline.geometry.transforms import invert_transform
 
 from .bvh import TriangleBVH
 from .metrics import DepthFigures, DepthFrameFigures, DepthSummary, DistanceFigures, SurfaceFigures
-from .voxels import pack_keys
 
 __all__ = [
     "SurfaceDistance",
@@ -59,14 +58,19 @@ _SPLAT_CHUNK = 1 << 16
 _VISIBILITY_CHUNK = 1 << 16
 
 
-def mesh_area(vertices: ArrayLike, faces: ArrayLike, chunk: int = 1 << 16) -> float:
-    """Surface area of a triangle mesh, in chunks (without caching trimesh's per-face arrays)."""
-    vertices = np.asarray(vertices, dtype=np.float64)
-    faces = np.asarray(faces)
+def mesh_area(vertices: ArrayLike, faces: ArrayLike) -> float:
+    """Surface area of a triangle mesh (one compiled pass; no trimesh per-face caches)."""
+    return float(_mesh_area(np.ascontiguousarray(vertices, dtype=np.float64), np.ascontiguousarray(faces)))
+
+
+@numba.njit(cache=True, nogil=True)
+def _mesh_area(vertices, faces):
     area = 0.0
-    for start in range(0, faces.shape[0], chunk):
-        tri = vertices[faces[start:start + chunk]]
-        area += 0.5 * float(np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum())
+    for f in range(faces.shape[0]):
+        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+        ux, uy, uz = vertices[b, 0] - vertices[a, 0], vertices[b, 1] - vertices[a, 1], vertices[b, 2] - vertices[a, 2]
+        vx, vy, vz = vertices[c, 0] - vertices[a, 0], vertices[c, 1] - vertices[a, 1], vertices[c, 2] - vertices[a, 2]
+        area += 0.5 * math.sqrt((uy * vz - uz * vy) ** 2 + (uz * vx - ux * vz) ** 2 + (ux * vy - uy * vx) ** 2)
     return area
 
 
@@ -99,7 +103,7 @@ _SAMPLE_BYTES = 200  # a source sample: position, normal, face, visibility, its 
 _QUERY_BYTES = 96  # a distance query: point, Morton code and order, distance, face, closest point
 _SOURCE_TRIANGLE_BYTES = 400  # the source mesh, its trimesh caches and its (split) hierarchy
 _RAY_BYTES = 160  # a pixel of a re-rendered frame: directions, hits, depth and figures
-_BINNED_POINT_BYTES = 48  # a point product's point: voxel centre, lattice index and packed key
+_BINNED_POINT_BYTES = 64  # a point product's point: voxel centre, lattice index, its column index entry
 
 
 def evaluation_bytes(n_points: float, n_mesh_vertices: float, intrinsics: Intrinsics, n_source_triangles: float,
@@ -123,25 +127,27 @@ def evaluation_bytes(n_points: float, n_mesh_vertices: float, intrinsics: Intrin
 
 
 @numba.njit(cache=True, inline="always")
-def _find(keys, key):
-    """Row of ``key`` in the sorted ``keys``, -1 when absent."""
-    lo, hi = 0, keys.shape[0]
+def _find_row(starts, kz, ny, a, b, c):
+    """Row of lattice voxel (a, b, c) (grid-relative) among the points, -1 when absent: the rows of
+    column (a, b) are ``starts[a ny + b] ..`` (sorted by k), binary-searched for c."""
+    col = a * ny + b
+    lo, hi = starts[col], starts[col + 1]
     while lo < hi:
         mid = (lo + hi) >> 1
-        if keys[mid] < key:
+        if kz[mid] < c:
             lo = mid + 1
         else:
             hi = mid
-    return lo if lo < keys.shape[0] and keys[lo] == key else -1
+    return lo if lo < starts[col + 1] and kz[lo] == c else -1
 
 
 @numba.njit(parallel=True, cache=True, nogil=True)
-def _nearest_binned(queries, keys, points, h, offset, max_shell, out):
-    """Distance from each query to the nearest point, points binned one per voxel (sorted ``keys`` =
-    packed lattice index - ``offset``), searching shells of voxels outwards: after shell r every
-    point not yet seen lies at least r h away, so the search stops once the best is within that.
-    Queries with nothing within ``max_shell`` shells get inf."""
-    bias = 1 << 20
+def _nearest_binned(queries, starts, kz, shape, points, h, offset, max_shell, out):
+    """Distance from each query to the nearest point, points binned one per voxel (columns (i, j) of
+    the grid ``shape`` relative to ``offset``, see :func:`_find_row`), searching shells of voxels
+    outwards: after shell r every point not yet seen lies at least r h away, so the search stops once
+    the best is within that. Queries with nothing within ``max_shell`` shells get inf."""
+    nx, ny, nz = shape[0], shape[1], shape[2]
     for i in numba.prange(queries.shape[0]):
         qx, qy, qz = queries[i, 0], queries[i, 1], queries[i, 2]
         cx = int(math.floor(qx / h)) - offset[0]
@@ -150,20 +156,26 @@ def _nearest_binned(queries, keys, points, h, offset, max_shell, out):
         best = np.inf
         for r in range(max_shell + 1):
             for dx in range(-r, r + 1):
+                a = cx + dx
+                if a < 0 or a >= nx:
+                    continue
                 for dy in range(-r, r + 1):
+                    b = cy + dy
+                    if b < 0 or b >= ny:
+                        continue
                     edge = dx == -r or dx == r or dy == -r or dy == r
                     step = 1 if edge else 2 * r  # inside the shell's faces only z = +-r is on it
                     for dz in range(-r, r + 1, max(step, 1)):
-                        a, b, c = cx + dx + bias, cy + dy + bias, cz + dz + bias
-                        if a < 0 or b < 0 or c < 0 or a >= 2 * bias or b >= 2 * bias or c >= 2 * bias:
+                        c = cz + dz
+                        if c < 0 or c >= nz:
                             continue
-                        row = _find(keys, (a << 42) | (b << 21) | c)
+                        row = _find_row(starts, kz, ny, a, b, c)
                         if row >= 0:
                             d2 = (points[row, 0] - qx) ** 2 + (points[row, 1] - qy) ** 2 + (points[row, 2] - qz) ** 2
                             best = min(best, d2)
             if best <= (r * h) ** 2:
                 break
-        out[i] = math.sqrt(best) if best <= ((max_shell) * h) ** 2 else np.inf
+        out[i] = math.sqrt(best) if best <= (max_shell * h) ** 2 else np.inf
 
 
 def nearest_binned_distance(queries: ArrayLike, ijk: ArrayLike, points: ArrayLike, voxel_size: float,
@@ -174,8 +186,8 @@ def nearest_binned_distance(queries: ArrayLike, ijk: ArrayLike, points: ArrayLik
     ----------
     queries : (N, 3) float
     ijk : (M, 3) int
-        Lattice voxel of each point (docs/CONVENTIONS.md lattice), sorted by packed key
-        (:func:`~.voxels.pack_keys` order, as :class:`~.voxels.PointAccumulator` keeps them); unique.
+        Lattice voxel of each point (docs/CONVENTIONS.md lattice), unique, in lexicographic (i, j, k)
+        order (the :func:`~.voxels.pack_keys` order :class:`~.voxels.PointAccumulator` keeps).
     points : (M, 3) float
         Each inside its voxel (a voxel's mean point or its centre).
     voxel_size : float
@@ -193,12 +205,16 @@ def nearest_binned_distance(queries: ArrayLike, ijk: ArrayLike, points: ArrayLik
     if points.shape[0] == 0 or queries.shape[0] == 0:
         return out
     offset = ijk.min(axis=0)
-    keys = pack_keys(ijk - offset)
-    if keys.size > 1 and np.any(np.diff(keys) <= 0):
-        raise ValueError("ijk: must be unique and sorted by packed key")
-    _nearest_binned(queries, keys, points, float(voxel_size), offset, int(max_shell), out)
+    local = ijk - offset
+    shape = local.max(axis=0) + 1
+    column = local[:, 0] * shape[1] + local[:, 1]
+    if shape[0] * shape[1] <= 8 * len(ijk) + (1 << 20) and np.all(np.diff(column) >= 0):
+        starts = np.zeros(shape[0] * shape[1] + 1, np.int64)
+        np.cumsum(np.bincount(column, minlength=shape[0] * shape[1]), out=starts[1:])
+        _nearest_binned(queries, starts, local[:, 2].astype(np.int32), shape, points, float(voxel_size), offset,
+                        int(max_shell), out)
     far = np.flatnonzero(~np.isfinite(out))
-    if far.size:
+    if far.size:  # far from every point (or a grid too sparse for the column index): a KD-tree
         out[far] = cKDTree(points).query(queries[far], workers=-1)[0]
     return out
 
