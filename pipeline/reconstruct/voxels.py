@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import io
 import os
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -45,6 +46,7 @@ __all__ = [
     "VoxelGrid",
     "grid_bytes",
     "occupancy_from_points",
+    "occupied_centres",
     "carve_free_space",
     "voxel_cubes_mesh",
     "save_voxels",
@@ -290,6 +292,16 @@ class VoxelGrid:
         return (ijk + self.offset + 0.5) * self.voxel_size
 
 
+def occupied_centres(grid: VoxelGrid, ijk: np.ndarray) -> np.ndarray:
+    """:meth:`VoxelGrid.centres` of a grid made by :func:`occupancy_from_points` from the unique,
+    key-sorted lattice voxels ``ijk`` (M, 3): the same rows in the same order, without a pass over the
+    dense grid (unless some of ``ijk`` fall outside it)."""
+    ijk = np.asarray(ijk, dtype=np.int64).reshape(-1, 3)
+    if ijk.size and (np.any(ijk.min(axis=0) < grid.offset) or np.any(ijk.max(axis=0) >= grid.offset + grid.shape)):
+        return grid.centres()
+    return (ijk + 0.5) * grid.voxel_size
+
+
 def grid_bytes(shape: ArrayLike, free: bool = False) -> int:
     """Bytes of a dense occupancy grid (1 byte per voxel, twice with free space)."""
     return int(np.prod(np.asarray(shape, dtype=np.float64))) * (2 if free else 1)
@@ -480,7 +492,12 @@ def save_voxels(path: str | os.PathLike, grid: VoxelGrid) -> Path:
     if grid.colors is not None:
         arrays["colors"] = grid.colors
     buf = io.BytesIO()
-    np.savez_compressed(buf, **arrays)
+    # np.savez_compressed's layout (a zip of .npy files) at zlib level 1: a dense grid is mostly runs
+    # of zeros, which the fastest level packs nearly as well, several times faster than the default 6
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=1) as zf:
+        for name, value in arrays.items():
+            with zf.open(f"{name}.npy", "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.asanyarray(value), allow_pickle=False)
     return atomic_write_bytes(path, buf.getvalue())
 
 
