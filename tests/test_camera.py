@@ -30,6 +30,7 @@ HYP = settings(max_examples=40, deadline=None)
 
 # ----------------------------------------------------------------------------- projection vs OpenCV
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n_coeffs", [4, 5, 8])
 def test_project_matches_cv2_projectPoints_to_1e9_pixels(n_coeffs):
     rng = np.random.default_rng(n_coeffs)

@@ -74,6 +74,7 @@ def test_format_value_reads_only_what_it_prints():
 
 
 @settings(max_examples=60, deadline=None)
+@pytest.mark.slow
 @given(st.recursive(st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=500),
                     lambda children: st.lists(children, max_size=30) | st.dictionaries(st.text(max_size=5), children,
                                                                                            max_size=30),

@@ -97,6 +97,7 @@ def test_demo_writes_to_outputs_demo_relative_to_the_current_folder():
     assert args.out == "outputs/demo"
 
 
+@pytest.mark.slow
 def test_demo_scene_is_package_data_with_its_meshes_beside_it():
     with demo.default_scene() as scene_yaml:
         assert scene_yaml.name == "scene.yaml" and scene_yaml.is_file()

@@ -317,6 +317,7 @@ def test_bad_options_and_missing_scene_exit_2(default_seq, tmp_path, capsys):
 
 # ----------------------------------------------------------------------------------- options and the report
 
+@pytest.mark.slow
 def test_cli_options_are_recorded_as_given_and_an_unset_plane_comes_from_the_manifest(default_seq, tmp_path,
                                                                                       capsys):
     out = tmp_path / "out"
@@ -401,6 +402,7 @@ def test_compare_help_shows_every_option_with_its_default(capsys):
     assert "(default 0.5 for a camloop render with lens distortion, else 0)" in text
 
 
+@pytest.mark.slow
 def test_compare_command_runs_end_to_end_in_a_subprocess(default_seq, tmp_path):
     env = {**os.environ, "PYTHONPATH": str(REPO), "PYOPENGL_PLATFORM": "osmesa"}
     out = tmp_path / "out"
@@ -438,6 +440,7 @@ def test_ray_cast_depth_is_z_of_a_plane_in_closed_form(normal, depth, yaw):
     assert np.allclose(z, expected, rtol=1e-9, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_embree_and_trimesh_backends_agree_with_trimesh_hit_locations():
     if "embree" not in available_backends():
         pytest.skip("embreex not installed")

@@ -201,6 +201,7 @@ def _issue_lens_pixels():
     return uv, beyond
 
 
+@pytest.mark.slow
 def test_fold_regression_every_pixel_past_the_models_maximum_radius_gets_nan_every_other_one_its_ray():
     uv, beyond = _issue_lens_pixels()
     assert distortion_fold_radius(ISSUE_LENS.distortion)[1] == pytest.approx(2 / 3 / math.sqrt(1.8), rel=1e-15)
@@ -224,6 +225,7 @@ def test_fold_regression_every_pixel_past_the_models_maximum_radius_gets_nan_eve
                                xy[~beyond[sample]], rtol=0, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_fold_regression_back_projection_and_alignment_give_nothing_past_the_fold():
     uv, beyond = _issue_lens_pixels()
     depth = np.full((480, 640), 2.0, dtype=np.float32)

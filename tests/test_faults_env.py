@@ -242,6 +242,7 @@ def test_reconstruct_on_a_full_disk_is_one_line(rendered, tmp_path, capsys):
 
 # ------------------------------------------------------------------------------ read-only, permissions
 
+@pytest.mark.slow
 def test_render_into_a_read_only_file_system_is_one_line_and_writes_nothing(tmp_path, capsys):
     with tmpfs(tmp_path / "disk") as disk:
         remount(disk, "ro")
@@ -416,6 +417,7 @@ REFUSALS = {f.__name__.lstrip("_"): f for f in (
 COMMANDS = {"compare": ["--pictures", "0"], "reconstruct": ["--voxel", "0.05", "--method", "points", "--no-eval"]}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("command", COMMANDS)
 @pytest.mark.parametrize("refusal", REFUSALS)
 def test_compare_and_reconstruct_refuse_a_sequence_that_is_not_what_camloop_wrote(tmp_path, capsys, refusal,

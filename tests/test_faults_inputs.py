@@ -117,6 +117,7 @@ def sequence(tmp_path_factory) -> Path:
 # ============================================================================ limits
 
 
+@pytest.mark.slow
 def test_a_scene_camera_beyond_the_pixel_cap_is_refused_before_anything_is_written(tmp_path):
     # 16384 x 16384 ran past 8 GB after writing the job file; now the one pixel cap refuses it at load.
     scene = write_scene(tmp_path, camera="camera: {width: 16384, height: 16384, fx: 8000}")
@@ -134,6 +135,7 @@ def test_a_scene_camera_beyond_the_pixel_cap_is_refused_before_anything_is_writt
     ([], "camera: {width: 16000, height: 8, fx: 20000, distortion: [-0.5, 0, 0, 0]}", "",
      "camera.distortion: the undistorted footprint of the image needs a"),
 ], ids=["depth-sensor-camera", "width-height", "lens-wider-render"])
+@pytest.mark.slow
 def test_every_source_of_a_resolution_has_the_same_cap(tmp_path, capsys, argv_extra, camera, extra, expected):
     scene = write_scene(tmp_path, camera=camera, extra=extra)
     out = tmp_path / "out"
@@ -141,6 +143,7 @@ def test_every_source_of_a_resolution_has_the_same_cap(tmp_path, capsys, argv_ex
     assert expected in line
 
 
+@pytest.mark.slow
 def test_a_scene_file_that_is_a_fifo_is_refused_without_blocking(tmp_path):
     write_scene(tmp_path)
     fifo = tmp_path / "pipe.yaml"

@@ -111,6 +111,7 @@ def old_sequence(tmp_path, scene) -> Path:
 
 # ------------------------------------------------------------------------------------------ ownership
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, content", [("manifest.json", '{"name": "my web app", "start_url": "/"}'),
                                            (".camloop-job.json", "{}")])
 def test_overwrite_refuses_a_folder_that_merely_holds_a_manifest_or_job_file(tmp_path, scene, name, content):
@@ -124,6 +125,7 @@ def test_overwrite_refuses_a_folder_that_merely_holds_a_manifest_or_job_file(tmp
     assert snapshot(tmp_path) == before
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("command", ["render", "compare", "reconstruct"])
 def test_an_empty_out_is_refused_and_the_current_folder_is_kept(tmp_path, scene, old_sequence, command):
     work = tmp_path / "work"
@@ -139,6 +141,7 @@ def test_an_empty_out_is_refused_and_the_current_folder_is_kept(tmp_path, scene,
     assert snapshot(tmp_path) == before
 
 
+@pytest.mark.slow
 def test_out_below_a_file_is_one_line(tmp_path, scene):
     (tmp_path / "out.txt").write_text("a file")
     before = snapshot(tmp_path)
@@ -147,6 +150,7 @@ def test_out_below_a_file_is_one_line(tmp_path, scene):
     assert snapshot(tmp_path) == before
 
 
+@pytest.mark.slow
 def test_overwrite_never_goes_through_a_symlink(tmp_path, scene, old_sequence):
     link = tmp_path / "link"
     link.symlink_to(old_sequence)
@@ -156,6 +160,7 @@ def test_overwrite_never_goes_through_a_symlink(tmp_path, scene, old_sequence):
     assert snapshot(tmp_path) == before
 
 
+@pytest.mark.slow
 def test_overwrite_refuses_when_the_scene_lives_in_the_folder(tmp_path, old_sequence):
     # The scene file copied into the sequence (scene.yaml) is camloop's own file; rendering from it with
     # --overwrite would delete the input.
@@ -208,6 +213,7 @@ def test_overwrite_of_an_older_sequence_keeps_files_it_does_not_list_or_that_cha
     assert json.loads((old_sequence / "camera.json").read_text())["width"] == 48   # the new render's
 
 
+@pytest.mark.slow
 def test_reconstruct_never_overwrites_a_foreign_folder_its_input_or_an_ancestor_of_it(tmp_path, old_sequence):
     docs = tmp_path / "Documents"
     docs.mkdir()
@@ -243,6 +249,7 @@ def test_reconstruct_validates_every_frame_before_it_deletes_or_creates_anything
     assert not elsewhere.exists()                # no empty folder left behind
 
 
+@pytest.mark.slow
 def test_compare_out_refuses_a_folder_that_is_not_a_compare_report(tmp_path, old_sequence, scene):
     mine = tmp_path / "mine"
     mine.mkdir()
@@ -257,6 +264,7 @@ def test_compare_out_refuses_a_folder_that_is_not_a_compare_report(tmp_path, old
     assert snapshot(tmp_path) == before
 
 
+@pytest.mark.slow
 def test_compare_replaces_only_its_own_report_files(tmp_path, old_sequence, scene):
     out = tmp_path / "report"
     r = camloop("compare", str(old_sequence), "--scene", str(scene), "--out", str(out), "--pictures", "3",
@@ -338,6 +346,7 @@ def hold_lock(folder: Path) -> subprocess.Popen:
     return proc
 
 
+@pytest.mark.slow
 def test_a_second_writer_is_refused_naming_the_holders_pid_and_a_killed_holder_does_not_block(tmp_path, scene,
                                                                                              old_sequence):
     report = old_sequence / "compare"
@@ -427,6 +436,7 @@ with interrupts_raise():
 """
 
 
+@pytest.mark.slow
 def test_ctrl_c_while_workers_are_still_importing_prints_one_line_and_no_worker_traceback():
     # The first spawned process starts multiprocessing's resource tracker, which unblocks SIGINT/SIGTERM in
     # the starting thread: workers started after it saw Ctrl-C mid-import and printed a traceback.

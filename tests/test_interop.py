@@ -416,6 +416,7 @@ def fake_nice_slam_root(tmp_path: Path) -> Path:
     return root
 
 
+@pytest.mark.slow
 def test_replica_depth_is_the_exact_integer_mapping():
     raw = np.arange(65536, dtype=np.uint16).reshape(256, 256)
     out, dropped = replica.replica_depth(raw, 5000.0)

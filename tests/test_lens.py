@@ -62,6 +62,7 @@ def test_inverse_rectification_map_matches_opencv_where_its_iteration_converges(
     assert np.abs(map_x - cv_x).max() < 2e-3 and np.abs(map_y - cv_y).max() < 2e-3
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("coeffs", [BARREL, TUM_FR1_RGB, TUM_FR1_DEPTH], ids=["barrel", "tum_rgb", "tum_depth"])
 def test_every_map_position_projects_back_onto_its_pixel_with_opencv(coeffs):
     intr = Intrinsics(640, 480, 525, 525, 319.5, 239.5, distortion=coeffs)
@@ -90,6 +91,7 @@ coefficient = st.floats(-0.3, 0.3, allow_nan=False)
 
 
 @settings(max_examples=40, deadline=None)
+@pytest.mark.slow
 @given(k1=coefficient, k2=st.floats(-0.1, 0.1), p1=st.floats(-0.01, 0.01), p2=st.floats(-0.01, 0.01),
        k3=st.floats(-0.05, 0.05), seed=st.integers(0, 2**31))
 def test_undistort_and_distort_pixels_are_inverse_to_1e6_px_in_the_image(k1, k2, p1, p2, k3, seed):
@@ -274,6 +276,7 @@ def radial_reach(k1: float, k2: float) -> float:
     return float(rd.max() if turn.size == 0 else rd[: turn[0]].max())
 
 
+@pytest.mark.slow
 @settings(max_examples=60, deadline=None)
 @given(k1=st.floats(-1.2, 0.6), k2=st.floats(-0.8, 0.8), f=st.floats(150, 600))
 def test_fold_check_agrees_with_the_radial_oracle(k1, k2, f):
@@ -315,6 +318,7 @@ def test_fold_check_accepts_real_calibrations_and_catches_a_fold_newton_steps_ov
     ("[-1.0, 0.4, 0, 0]", 30, "camera.distortion: folds the image: pixel"),
     ("[0, 0.78, 0.43, -0.14, 0.07]", 30, "camera.distortion: folds the image: the distortion map is not monotonic"),
 ])
+@pytest.mark.slow
 def test_folding_coefficients_exit_2_with_one_line_and_write_nothing(tmp_path, distortion, f, expected):
     trimesh.creation.box().export(tmp_path / "box.ply")
     scene = tmp_path / "scene.yaml"

@@ -82,6 +82,7 @@ def test_the_package_is_read():
     assert len(SOURCES) > 50
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("source", SOURCES, ids=lambda p: str(p.relative_to(ROOT / "pipeline")))
 def test_modules_and_functions_within_the_limits(source):
     assert oversized(source) == []

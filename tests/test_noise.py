@@ -138,6 +138,7 @@ def test_same_seed_and_frame_give_the_same_noise_and_any_change_gives_other_nois
 
 # ----------------------------------------------------------------------------- lateral
 
+@pytest.mark.slow
 def test_lateral_noise_moves_a_depth_edge_by_the_models_sigma():
     # A vertical step edge between columns 99 (1 m) and 100 (2 m), narrow field of view (theta ~ 0).
     intr = Intrinsics(200, 2000, 20000, 20000, 99.5, 999.5)
@@ -237,6 +238,7 @@ def test_bad_noise_sections_name_the_key(section, message):
     assert str(err.value) == message
 
 
+@pytest.mark.slow
 def test_a_negative_noise_parameter_exits_2_with_one_line_and_writes_nothing(tmp_path):
     trimesh.creation.box().export(tmp_path / "box.ply")
     scene = tmp_path / "scene.yaml"

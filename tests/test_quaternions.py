@@ -125,6 +125,7 @@ def test_left_and_right_product_matrices_match_the_hamilton_product_and_the_book
                                rtol=0, atol=1e-14)
 
 
+@pytest.mark.slow
 @property_settings
 @given(unit_quaternions, unit_quaternions, unit_quaternions)
 def test_quaternion_multiply_is_associative(a, b, c):

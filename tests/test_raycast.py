@@ -52,6 +52,7 @@ def _room_scene(rng: np.random.Generator) -> trimesh.Trimesh:
     return trimesh.util.concatenate(parts)
 
 
+@pytest.mark.slow
 @settings(max_examples=12, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1))
 def test_scanned_frame_is_the_first_hit_of_every_pixel_ray(seed):
@@ -68,6 +69,7 @@ def test_scanned_frame_is_the_first_hit_of_every_pixel_ray(seed):
     assert np.allclose(z, z_ref, rtol=0, atol=1e-9)
 
 
+@pytest.mark.slow
 @settings(max_examples=12, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1))
 def test_scanned_frame_of_a_triangle_soup_in_open_space_is_the_first_hit_or_a_miss(seed):
@@ -145,6 +147,7 @@ def test_scanned_frame_and_cast_rays_agree_to_the_bit_on_the_same_triangle(backe
     assert np.array_equal(z.ravel()[same], z_r[same])
 
 
+@pytest.mark.slow
 def test_skewed_pinhole_is_scanned_and_distortion_is_not():
     skewed = Intrinsics(64, 48, 52.0, 50.0, 31.5, 23.5, skew=3.0)
     distorted = Intrinsics(64, 48, 52.0, 52.0, 31.5, 23.5, distortion=(-0.2, 0.05, 0.0, 0.0))

@@ -139,6 +139,7 @@ def test_killed_run_resumes_to_the_same_bytes_as_an_uninterrupted_run(tmp_path):
     assert tree_digest(killed) == tree_digest(reference)
 
 
+@pytest.mark.slow
 def test_resume_refuses_a_job_started_with_other_settings(tmp_path):
     scene = make_scene(tmp_path, frames=4)
     out = tmp_path / "seq"
@@ -164,6 +165,7 @@ def test_resume_refuses_a_job_started_with_other_settings(tmp_path):
     ids=["negative-fx", "zero-frames", "missing-mesh", "look-at-equals-position", "zero-width",
          "absurd-width", "yaml-syntax"],
 )
+@pytest.mark.slow
 def test_bad_scene_exits_2_with_one_line_and_creates_nothing(tmp_path, edit, expected):
     scene = make_scene(tmp_path, frames=4)
     scene.write_text(edit(scene.read_text()))
@@ -176,6 +178,7 @@ def test_bad_scene_exits_2_with_one_line_and_creates_nothing(tmp_path, edit, exp
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_a_file_that_is_not_a_mesh_is_a_clear_error(tmp_path):
     scene = make_scene(tmp_path, frames=2)
     (tmp_path / "room.ply").write_text("this is not a mesh\n")
@@ -185,6 +188,7 @@ def test_a_file_that_is_not_a_mesh_is_a_clear_error(tmp_path):
     assert not (tmp_path / "never").exists()
 
 
+@pytest.mark.slow
 def test_non_empty_folder_is_refused_without_overwrite_and_kept(tmp_path):
     scene = make_scene(tmp_path, frames=2)
     out = tmp_path / "busy"

@@ -280,6 +280,7 @@ def run_cli(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "pipeline", *args], capture_output=True, text=True, env=env)
 
 
+@pytest.mark.slow
 def test_a_depth_sensor_pose_that_is_not_rigid_exits_2_with_one_line(tmp_path):
     small_room(tmp_path)
     scene = tmp_path / "scene.yaml"
@@ -412,6 +413,7 @@ def _panel_behind_the_room(folder: Path) -> None:
     panel.export(folder / "panel.ply")
 
 
+@pytest.mark.slow
 def test_cull_back_faces_culls_every_camera_of_a_sensor_scene_is_recorded_and_compare_agrees(tmp_path):
     from pipeline.cli.main import main
     from pipeline.compare.check import compare_sequence

@@ -423,6 +423,7 @@ def test_scene_light_validates_its_fields():
 # ----------------------------------------------------------------------------- default asset
 
 
+@pytest.mark.slow
 def test_default_scene_is_what_the_generator_makes_and_is_deterministic(tmp_path):
     spec = importlib.util.spec_from_file_location("make_default_scene", REPO / "assets" / "make_default_scene.py")
     generator = importlib.util.module_from_spec(spec)
@@ -462,6 +463,7 @@ def _leaf_paths(node, path=()):
 
 
 @settings(max_examples=80, deadline=None, derandomize=True)
+@pytest.mark.slow
 @given(path=st.sampled_from(list(_leaf_paths(_FULL))[1:]),
        value=st.sampled_from([None, "x", "", [], {}, True, float("nan"), float("inf"), -1, 0, 1e300, [1, 2],
                               [[1]], {"a": 1}, 3.5, [0, 0, 0], [1, 0, 0, 0]]))

@@ -82,6 +82,7 @@ def test_the_registry_lists_every_module_once_in_the_book_order():
     assert len(figures) == len(set(figures)) >= 15
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("number", NO_RENDER)
 def test_a_section_without_renders_passes_its_checks_and_draws_its_figures(number, tmp_path):
     module = textbook.sections()[number]

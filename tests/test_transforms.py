@@ -166,6 +166,7 @@ def test_compose_needs_at_least_one_transform():
 
 # --- exp / log --------------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_se3_exp_matches_the_matrix_exponential_and_scipy_rigid_transform():
     rng = np.random.default_rng(5)
     xi = rng.normal(size=(300, 6))

@@ -91,6 +91,7 @@ def fuse(shape: str, interpolate: bool, empty_is_free: bool) -> TSDFVolume:
     return vol
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("shape", ["sphere", "box"])
 @pytest.mark.parametrize("interpolate", [True, False], ids=["bilinear", "nearest"])
 @pytest.mark.parametrize("empty_is_free", [True, False], ids=["free", "no-free"])
@@ -103,6 +104,7 @@ def test_signed_median_error_is_within_a_hundredth_of_a_voxel(shape, interpolate
         assert np.percentile(np.abs(signed), 99) < 0.75
 
 
+@pytest.mark.slow
 def test_bilinear_depth_is_at_least_as_accurate_as_the_nearest_pixel_on_curved_and_flat_faces():
     for shape in SHAPES:
         err = {interp: np.median(np.abs(SHAPES[shape][1](fuse(shape, interp, True).extract_mesh().vertices)))
