@@ -17,14 +17,24 @@ Integration (per frame, per voxel, projective)
     bleed onto the surface behind it). The depth ``d`` is interpolated bilinearly, in inverse depth
     (1/z is affine in (u, v) over a plane, so planes come out exact), between the four nearest pixels
     when all four are valid and within half a truncation of one another (a smooth surface); otherwise
-    the nearest pixel's depth is used (edges, holes). With ``empty_is_free`` a pixel of depth 0 (a
-    renderer's "nothing hit") counts as free space along its whole ray; without it (a real sensor's
-    "no reading") it says nothing. Without that evidence, voxels just outside a silhouette are only
-    ever seen from behind the object and grow thin fins there.
+    the nearest pixel's depth is used (edges, holes).
+Free rays
+    With ``empty_is_free`` a pixel of depth 0 (a renderer's "nothing hit") is a free ray; without it
+    (a real sensor's "no reading") it says nothing. Without that evidence, voxels just outside a
+    silhouette are only ever seen from behind the object and grow thin fins there. A free ray proves
+    its voxels empty but not how far they are from a surface: next to a silhouette one may lie a
+    fraction of a voxel from it. So it is not averaged in as a sample (as "+1" it pulled the surfaces
+    in by ~0.02-0.04 voxel on close-range scans, tests/test_tsdf_bias.py); it gives a lower bound on
+    the voxel's distance: ``r Z / (f sqrt(1 + x^2 + y^2))``, ``r`` the pixels from the voxel's
+    projection to the nearest non-empty pixel less half a pixel (an exact distance transform of the
+    frame, bilinear; where the silhouette lies on average), i.e. the distance to the nearest ray that
+    may hold a surface, and nothing at all where ``r <= 0``. The volume keeps the largest bound over
+    frames (uint8, steps of 1/254 of the truncation, rounded down) and extraction uses
+    ``max(tsdf, bound)``: where the depth samples already agree with the bound nothing changes, where
+    they do not (a fin of "behind the surface" samples outside a silhouette) the bound wins, and a
+    voxel only free rays saw is positive.
 Extraction
-    scikit-image's marching cubes (Lewiner) at level 0, run slab by slab (bounded memory), with a mask
-    of the cells whose eight corners were all observed (weight > 0) so unobserved space makes no
-    surface. Vertex colours are the trilinear interpolation of the colour field.
+    :mod:`.extract`: marching cubes slab by slab over the observed cells, trilinear vertex colours.
 
 Why numba: each frame touches every voxel of the volume (16.8 M at 256^3, 134 M at 512^3) with a
 projection, a depth lookup and a read-modify-write. Vectorised numpy needs a dozen full-slab
@@ -39,11 +49,11 @@ import math
 from functools import lru_cache
 from typing import Any
 
+import cv2
 import numba
 import numpy as np
 import trimesh
 from numpy.typing import ArrayLike
-from skimage.measure import marching_cubes
 
 from pipeline.geometry.camera import Intrinsics
 from pipeline.geometry.conventions import pixel_rays
@@ -58,12 +68,17 @@ DEFAULT_TRUNCATION_VOXELS = 4.0
 DEFAULT_BLOCK_SIZE = 8
 # Stand-in for infinity inside the kernels: fastmath lets LLVM assume no infinities ever occur.
 _FAR = 1e30
-_SLAB_VOXELS = 1 << 24  # marching-cubes slab budget (voxels); ~100 MB of temporaries
+_MAX_WEIGHT = 65535.0  # weights are uint16 counts: beyond this many frames a voxel keeps a moving average
+# A silhouette lies between its last non-empty pixel centre and the next one, half a pixel out on
+# average: the bound counts from there (a full pixel would be strict, but leaves fins along edges).
+_FREE_MARGIN_PX = 0.5
+_FREE_STEPS = 254  # free-space bound codes: 0 = no free ray, 1 + floor(bound * 254) for a bound in [0, 1]
 
 
-def tsdf_bytes_per_voxel(color: bool) -> int:
-    """Bytes per allocated voxel: tsdf + weight float32, plus RGB + colour weight float32 with colour."""
-    return 8 + (16 if color else 0)
+def tsdf_bytes_per_voxel(color: bool, free: bool = False) -> int:
+    """Bytes per allocated voxel: tsdf float32 + weight uint16, RGB uint8 + colour weight uint16 with
+    colour, and the uint8 free-space bound with ``free`` (empty pixels are free rays)."""
+    return 6 + (5 if color else 0) + (1 if free else 0)
 
 
 @lru_cache(maxsize=8)
@@ -101,6 +116,20 @@ def _lookup_images(depth: np.ndarray, min_depth: float, max_depth: float) -> tup
     inv = code.copy()
     np.divide(np.float32(1), depth, out=inv, where=valid)
     return z, inv
+
+
+def _free_distance(depth: np.ndarray) -> np.ndarray:
+    """(H, W) float32: pixels from each pixel centre to the nearest non-empty pixel's (0 on those).
+
+    Exact Euclidean distance transform (OpenCV's precise mask); every pixel that is not 0 (a surface,
+    or a reading outside the depth range) counts as possibly near a surface.
+    """
+    empty = (depth == 0).astype(np.uint8)
+    if not empty.any():
+        return np.zeros(depth.shape, np.float32)
+    if empty.all():
+        return np.full(depth.shape, np.float32(1e9))
+    return cv2.distanceTransform(empty, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
 
 
 @numba.njit(cache=True, fastmath=True, inline="always")
@@ -174,10 +203,27 @@ def _smooth_inverse_depth(inv_depth, u, v, interp_gap):
     return (q00 * (1.0 - fu) + q01 * fu) * (1.0 - fv) + (q10 * (1.0 - fu) + q11 * fu) * fv
 
 
+@numba.njit(cache=True, fastmath=True, inline="always")
+def _bilinear_clamped(image, u, v):
+    """Bilinear value of ``image`` at pixel position (u, v), clamped to the image."""
+    height, width = image.shape
+    u = min(max(u, 0.0), width - 1.0)
+    v = min(max(v, 0.0), height - 1.0)
+    u0 = min(int(u), width - 2) if width > 1 else 0
+    v0 = min(int(v), height - 2) if height > 1 else 0
+    u1 = min(u0 + 1, width - 1)
+    v1 = min(v0 + 1, height - 1)
+    fu = u - u0
+    fv = v - v0
+    top = image[v0, u0] * (1.0 - fu) + image[v0, u1] * fu
+    bottom = image[v1, u0] * (1.0 - fu) + image[v1, u1] * fu
+    return top * (1.0 - fv) + bottom * fv
+
+
 @numba.njit(parallel=True, cache=True, fastmath=True, nogil=True)
-def _integrate(tsdf, weight, color, color_weight, blocks, h, R, t, cam, dist, has_dist, bounds,
+def _integrate(tsdf, weight, color, color_weight, free, blocks, h, R, t, cam, dist, has_dist, bounds,
                depth, inv_depth, tile_max, tile_empty, rgb, use_rgb, trunc, zfar, max_weight, interp_gap,
-               empty_is_free):
+               empty_is_free, free_px, free_scale):
     """One frame into every block (parallel over blocks); R, t are T_cam_world's rotation/translation.
 
     ``depth, inv_depth`` are :func:`_lookup_images` of the frame; inverse depth is what gets interpolated
@@ -249,14 +295,23 @@ def _integrate(tsdf, weight, color, color_weight, blocks, h, R, t, cam, dist, ha
                     if iu >= width or iv >= height:
                         continue
                     d = depth[iv, iu]
-                    if d > 0.0:
-                        dz = d - Zc
-                        if dz < -band:
-                            continue  # hidden behind the surface, even after interpolation
-                    elif d == 0.0 and empty_is_free:
-                        dz = _FAR  # an empty pixel: free space all along the ray
-                    else:
+                    if d == 0.0 and empty_is_free:
+                        # A free ray: the voxel is at least as far from any surface as from the rays of
+                        # the nearest non-empty pixel. Kept as a bound (max over frames), never averaged
+                        # in as a sample: an average with "+1" would pull surfaces in at silhouettes.
+                        r = _bilinear_clamped(free_px, u, v) - _FREE_MARGIN_PX
+                        if r > 0.0:  # nearer, the surface may reach the voxel: no bound at all
+                            # r pixels at depth Zc, perpendicular to this ray (cos of its angle to the axis)
+                            bound = min(1.0, r * Zc * free_scale / math.sqrt(1.0 + x * x + y * y))
+                            code = np.uint8(1 + int(bound * _FREE_STEPS))
+                            if code > free[m, i, j, k]:
+                                free[m, i, j, k] = code
                         continue
+                    if not d > 0.0:
+                        continue
+                    dz = d - Zc
+                    if dz < -band:
+                        continue  # hidden behind the surface, even after interpolation
                     if dz > band:
                         value = 1.0
                         sdf = _FAR
@@ -270,14 +325,15 @@ def _integrate(tsdf, weight, color, color_weight, blocks, h, R, t, cam, dist, ha
                         if sdf < -trunc:
                             continue
                         value = sdf * inv_trunc if sdf < trunc else 1.0
-                    w = weight[m, i, j, k]
+                    w = np.float32(weight[m, i, j, k])
                     tsdf[m, i, j, k] = (tsdf[m, i, j, k] * w + value) / (w + 1.0)
-                    weight[m, i, j, k] = min(w + 1.0, max_weight)
+                    weight[m, i, j, k] = np.uint16(min(w + 1.0, max_weight))
                     if use_rgb and sdf < trunc:
-                        cw = color_weight[m, i, j, k]
+                        cw = np.float32(color_weight[m, i, j, k])
                         for c in range(3):
-                            color[m, i, j, k, c] = (color[m, i, j, k, c] * cw + rgb[iv, iu, c]) / (cw + 1.0)
-                        color_weight[m, i, j, k] = min(cw + 1.0, max_weight)
+                            mean = (np.float32(color[m, i, j, k, c]) * cw + rgb[iv, iu, c]) / (cw + 1.0)
+                            color[m, i, j, k, c] = np.uint8(min(mean + 0.5, 255.0))  # rounded
+                        color_weight[m, i, j, k] = np.uint16(min(cw + 1.0, max_weight))
 
 
 def blocks_near_points(points: ArrayLike, voxel_size: float, truncation: float,
@@ -342,7 +398,8 @@ class TSDFVolume:
     color : bool
         Keep a colour field.
     max_weight : float
-        Cap of the per-voxel weight (KinectFusion's W_max; inf = plain average over all frames).
+        Cap of the per-voxel weight (KinectFusion's W_max; inf = plain average over all frames, up to
+        65535 frames).
     block_size : int
         Voxels per block edge.
     interpolate_depth : bool
@@ -367,7 +424,7 @@ class TSDFVolume:
         if int(block_size) < 2:
             raise ValueError(f"block_size: must be >= 2, got {block_size}")
         self.truncation = truncation
-        self.max_weight = min(float(max_weight), _FAR)  # finite for the fastmath kernel
+        self.max_weight = min(float(max_weight), _MAX_WEIGHT)  # the uint16 weights' range
         self.block_size = B = int(block_size)
         self.interpolate_depth = bool(interpolate_depth)
         self.empty_is_free = bool(empty_is_free)
@@ -380,15 +437,16 @@ class TSDFVolume:
         self.blocks = np.ascontiguousarray(blocks[order])
         m = self.blocks.shape[0]
         # np.zeros is lazily committed by the OS, so untouched blocks cost no RAM until integrated.
+        # Integer weights (counts up to _MAX_WEIGHT) and a rounded 8-bit colour mean: half the bytes of
+        # float32 fields, so the volume grows with the surface at 12 bytes per voxel.
         self.tsdf = np.zeros((m, B, B, B), np.float32)
-        self.weight = np.zeros((m, B, B, B), np.float32)
+        self.weight = np.zeros((m, B, B, B), np.uint16)
         self.has_color = bool(color)
-        if self.has_color:
-            self.color = np.zeros((m, B, B, B, 3), np.float32)
-            self.color_weight = np.zeros((m, B, B, B), np.float32)
-        else:
-            self.color = np.zeros((1, 1, 1, 1, 3), np.float32)
-            self.color_weight = np.zeros((1, 1, 1, 1), np.float32)
+        shape = (m, B, B, B) if self.has_color else (1, 1, 1, 1)
+        self.color = np.zeros(shape + (3,), np.uint8)
+        self.color_weight = np.zeros(shape, np.uint16)
+        # Free-space bounds (codes of _FREE_STEPS), only where empty pixels mean free rays.
+        self.free = np.zeros((m, B, B, B) if self.empty_is_free else (1, 1, 1, 1), np.uint8)
         self.frames_integrated = 0
 
     # -- construction helpers
@@ -406,9 +464,10 @@ class TSDFVolume:
         return cls(h, blocks, **kwargs)
 
     @staticmethod
-    def estimate_bytes(n_blocks: int, block_size: int = DEFAULT_BLOCK_SIZE, color: bool = True) -> int:
+    def estimate_bytes(n_blocks: int, block_size: int = DEFAULT_BLOCK_SIZE, color: bool = True,
+                       free: bool = False) -> int:
         """Bytes the volume arrays of ``n_blocks`` blocks take (to check before allocating)."""
-        return int(n_blocks) * block_size ** 3 * tsdf_bytes_per_voxel(color)
+        return int(n_blocks) * block_size ** 3 * tsdf_bytes_per_voxel(color, free)
 
     @property
     def n_voxels(self) -> int:
@@ -416,7 +475,7 @@ class TSDFVolume:
 
     @property
     def nbytes(self) -> int:
-        n = self.tsdf.nbytes + self.weight.nbytes
+        n = self.tsdf.nbytes + self.weight.nbytes + (self.free.nbytes if self.empty_is_free else 0)
         return n + (self.color.nbytes + self.color_weight.nbytes if self.has_color else 0)
 
     # -- integration
@@ -466,9 +525,11 @@ class TSDFVolume:
             dist[:len(intrinsics.distortion)] = intrinsics.distortion
         gap = 0.5 * self.truncation if self.interpolate_depth else 0.0
         bounds = _normalized_bounds(intrinsics)
-        _integrate(self.tsdf, self.weight, self.color, self.color_weight, self.blocks, self.voxel_size, R, t,
+        free_px = _free_distance(depth) if self.empty_is_free else np.zeros((1, 1), np.float32)
+        free_scale = 1.0 / (max(intrinsics.fx, intrinsics.fy) * self.truncation)
+        _integrate(self.tsdf, self.weight, self.color, self.color_weight, self.free, self.blocks, self.voxel_size, R, t,
                    cam, dist, intrinsics.distortion is not None, bounds, z, inv, tile_max, tile_empty, rgb,
-                   use_rgb, self.truncation, zfar, self.max_weight, gap, self.empty_is_free)
+                   use_rgb, self.truncation, zfar, self.max_weight, gap, self.empty_is_free, free_px, free_scale)
         self.frames_integrated += 1
 
     # -- lookups
@@ -482,7 +543,8 @@ class TSDFVolume:
         return np.where(ok, pos, -1)
 
     def values_at(self, ijk: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
-        """(tsdf, weight) at lattice voxels ``ijk`` (M, 3); unallocated voxels give (1, 0)."""
+        """(tsdf, weight) at lattice voxels ``ijk`` (M, 3): the field marching cubes sees (the fused tsdf
+        raised to its free-space bound) and the weight of the depth samples; unallocated voxels give (1, 0)."""
         ijk = np.asarray(ijk, dtype=np.int64).reshape(-1, 3)
         B = self.block_size
         ids = self._block_ids(ijk // B)
@@ -491,32 +553,27 @@ class TSDFVolume:
         tsdf = np.ones(ijk.shape[0], np.float32)
         weight = np.zeros(ijk.shape[0], np.float32)
         sel = (ids[ok], local[ok, 0], local[ok, 1], local[ok, 2])
-        tsdf[ok] = self.tsdf[sel]
+        tsdf[ok], _ = self._field(self.tsdf[sel], self.weight[sel], self.free[sel] if self.empty_is_free else None, 0.0)
         weight[ok] = self.weight[sel]
         return tsdf, weight
 
-    def _colors_at(self, g: np.ndarray) -> np.ndarray:
-        """Trilinear colour at lattice-index coordinates ``g`` (voxel i's centre at i), over coloured voxels."""
-        base = np.floor(g).astype(np.int64)
-        frac = g - base
-        B = self.block_size
-        acc = np.zeros((g.shape[0], 3))
-        wsum = np.zeros(g.shape[0])
-        for corner in np.ndindex(2, 2, 2):
-            c = base + corner
-            w = np.prod(np.where(corner, frac, 1.0 - frac), axis=1)
-            ids = self._block_ids(c // B)
-            local = c % B
-            ok = ids >= 0
-            sel = (ids[ok], local[ok, 0], local[ok, 1], local[ok, 2])
-            has = np.zeros(g.shape[0])
-            has[ok] = self.color_weight[sel] > 0
-            col = np.zeros((g.shape[0], 3))
-            col[ok] = self.color[sel]
-            acc += (w * has)[:, None] * col
-            wsum += w * has
-        out = acc / np.maximum(wsum, 1e-12)[:, None]
-        return np.clip(np.rint(out), 0, 255).astype(np.uint8)
+    @staticmethod
+    def _field(tsdf: np.ndarray, weight: np.ndarray, free: np.ndarray | None,
+               min_weight: float) -> tuple[np.ndarray, np.ndarray]:
+        """(field, observed): the fused tsdf raised to its free-space bound, and where either exists.
+
+        ``tsdf`` any shape float32, ``weight`` the same shape uint16, ``free`` uint8 codes or None.
+        """
+        hit = weight > min_weight
+        field = np.where(hit, tsdf, np.float32(1))
+        if free is None:
+            return field, hit
+        bounded = free > 0
+        bound = (free.astype(np.float32) - 1) / np.float32(_FREE_STEPS)
+        # Where only free rays passed the voxel lies outside every surface: > 0 even at a bound of 0.
+        only_free = np.maximum(bound, np.float32(1 / _FREE_STEPS))
+        field = np.where(bounded, np.where(hit, np.maximum(field, bound), only_free), field)
+        return field, hit | bounded
 
     # -- extraction
     def extract_mesh(self, min_weight: float = 0.0) -> trimesh.Trimesh:
@@ -533,95 +590,6 @@ class TSDFVolume:
             World metres, faces oriented outward (towards free space), vertex colours when the
             volume has colour. Empty when nothing was observed or no surface crosses the band.
         """
-        B = self.block_size
-        if self.blocks.shape[0] == 0:
-            return _empty_mesh()
-        bx = self.blocks[:, 0]
-        b_lo = self.blocks.min(axis=0)
-        b_hi = self.blocks.max(axis=0)
-        cross = (b_hi[1] - b_lo[1] + 1) * (b_hi[2] - b_lo[2] + 1) * B * B
-        step = max(1, int(_SLAB_VOXELS // max(1, cross * B)))
-        verts_all, faces_all = [], []
-        n_verts = 0
-        boundaries = []
-        for x0 in range(int(b_lo[0]), int(b_hi[0]) + 1, step):
-            x1 = x0 + step  # slab blocks x0 .. x1 - 1, plus the first voxel layer of block x1
-            in_slab = np.flatnonzero((bx >= x0) & (bx <= x1))
-            if in_slab.size == 0:
-                continue
-            sub = self.blocks[in_slab]
-            y0, z0 = sub[:, 1].min(), sub[:, 2].min()
-            shape = ((x1 - x0) * B + 1, (sub[:, 1].max() - y0 + 1) * B, (sub[:, 2].max() - z0 + 1) * B)
-            vol = np.ones(shape, np.float32)
-            seen = np.zeros(shape, bool)
-            ar = np.arange(B)
-            for ids, layers in ((in_slab[sub[:, 0] < x1], slice(None)), (in_slab[sub[:, 0] == x1], slice(0, 1))):
-                if ids.size == 0:
-                    continue
-                blk = self.blocks[ids]
-                X = ((blk[:, 0] - x0) * B)[:, None] + ar[None, layers]
-                Y = ((blk[:, 1] - y0) * B)[:, None] + ar[None]
-                Z = ((blk[:, 2] - z0) * B)[:, None] + ar[None]
-                index = (X[:, :, None, None], Y[:, None, :, None], Z[:, None, None, :])
-                vol[index] = self.tsdf[ids][:, layers]
-                seen[index] = self.weight[ids][:, layers] > min_weight
-            cells = _cell_mask(seen)
-            if not cells.any():
-                continue
-            try:
-                # tsdf > 0 in front (outside); skimage's "descent" winding then makes the faces point outward.
-                v, f, _, _ = marching_cubes(vol, 0.0, mask=cells, gradient_direction="descent")
-            except (RuntimeError, ValueError):  # no crossing inside the observed cells
-                continue
-            v = v.astype(np.float64) + (x0 * B, y0 * B, z0 * B)
-            verts_all.append(v)
-            faces_all.append(f.astype(np.int64) + n_verts)
-            n_verts += v.shape[0]
-            boundaries.append(x1 * B)
-        if not verts_all:
-            return _empty_mesh()
-        verts = np.concatenate(verts_all)
-        faces = np.concatenate(faces_all)
-        verts, faces = _merge_slab_seams(verts, faces, np.asarray(boundaries, np.float64))
-        colors = self._colors_at(verts) if self.has_color and self.color_weight.any() else None
-        mesh = trimesh.Trimesh((verts + 0.5) * self.voxel_size, faces, vertex_colors=colors, process=False)
-        return mesh
+        from .extract import extract_mesh
 
-
-def _empty_mesh() -> trimesh.Trimesh:
-    return trimesh.Trimesh(np.zeros((0, 3)), np.zeros((0, 3), np.int64), process=False)
-
-
-def _cell_mask(seen: np.ndarray) -> np.ndarray:
-    """Cells (indexed by their max corner, as skimage's mask is) whose 8 corners are all observed."""
-    cells = seen.copy()
-    for axis in range(3):
-        lo = [slice(None)] * 3
-        hi = [slice(None)] * 3
-        lo[axis] = slice(None, -1)
-        hi[axis] = slice(1, None)
-        shifted = np.zeros_like(cells)
-        shifted[tuple(hi)] = cells[tuple(lo)] & cells[tuple(hi)]
-        cells = shifted
-    return cells
-
-
-def _merge_slab_seams(verts: np.ndarray, faces: np.ndarray, planes: np.ndarray):
-    """Weld the vertices two slabs both produced on their shared x plane (bit-identical positions)."""
-    if planes.size == 0 or faces.size == 0:
-        return verts, _drop_degenerate(faces)
-    on_seam = np.flatnonzero(np.isin(verts[:, 0], planes))
-    remap = np.arange(verts.shape[0])
-    if on_seam.size:
-        _, first, inverse = np.unique(verts[on_seam], axis=0, return_index=True, return_inverse=True)
-        remap[on_seam] = on_seam[first][inverse.ravel()]
-    faces = _drop_degenerate(remap[faces])
-    used = np.zeros(verts.shape[0], bool)
-    used[faces.ravel()] = True
-    new_index = np.cumsum(used) - 1
-    return verts[used], new_index[faces]
-
-
-def _drop_degenerate(faces: np.ndarray) -> np.ndarray:
-    keep = (faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 0] != faces[:, 2])
-    return faces[keep]
+        return extract_mesh(self, min_weight)
