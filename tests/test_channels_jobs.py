@@ -9,6 +9,7 @@ renders, tiny images, few frames.
 """
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import signal
@@ -144,3 +145,20 @@ def test_a_batch_writes_the_channels_of_every_item_like_a_render(tmp_path):
     single = tmp_path / "single"
     assert main(["render", str(scene), "--out", str(single), "--no-video", "--seed", str(item_seed(5, 1))]) == 0
     assert tree_digest(single) == tree_digest(items[1])
+
+
+@pytest.mark.slow
+def test_verify_expects_every_channel_file_the_manifest_names(tmp_path, capsys):
+    scene = channel_scene(tmp_path / "scene", frames=3)
+    out = tmp_path / "seq"
+    assert main(["render", str(scene), "--out", str(out), "--no-video"]) == 0
+    capsys.readouterr()
+    assert main(["verify", str(out)]) == 0
+    assert capsys.readouterr().err.endswith(": ok (3 frames, 25 files match manifest.json)\n")
+    manifest_path = out / "manifest.json"
+    manifest = json.loads(manifest_path.read_text())
+    del manifest["files"]["flow_backward/000002.flo"]        # a manifest that left a channel file out
+    manifest_path.write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+    assert main(["verify", str(out)]) == 2
+    lines = capsys.readouterr().err.splitlines()
+    assert f"camloop: {out}/flow_backward/000002.flo: not listed in manifest.json" in lines
