@@ -27,9 +27,9 @@ from pipeline.errors import (
 from pipeline.jobs.interrupts import check_interrupt, interrupted, interrupts_raise, report_interrupt
 
 # Order is the order of `camloop --help`.
-COMMANDS = ("render", "demo", "compare", "reconstruct", "verify", "export", "textbook")
+COMMANDS = ("render", "demo", "batch", "compare", "reconstruct", "verify", "export", "textbook")
 # How each command is run again after an environment failure left its output folder part-written.
-_AGAIN_WITH = {"render": "--resume", "demo": "--resume", "reconstruct": "--overwrite"}
+_AGAIN_WITH = {"render": "--resume", "demo": "--resume", "batch": "--resume", "reconstruct": "--overwrite"}
 
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):

@@ -214,8 +214,9 @@ def verify_sequence(seq_dir: str | os.PathLike) -> Verification:
     Every listed file is present with its sha256 (PNGs also intact); the manifest's frame count matches
     the frames it lists; nothing camloop writes in such a sequence is missing from the list (the text
     files, camera.json, transforms.json, every frame of rgb/ and depth/, depth_gt/ and depth_raw/ when
-    camera.json has them, scene.yaml and flythrough.mp4 when the manifest records them). A folder that
-    passes is then opened as compare and reconstruct open it (the strict reader).
+    camera.json has them, the channel files of the manifest's ``channels``, scene.yaml and flythrough.mp4
+    when the manifest records them). A folder that passes is then opened as compare and reconstruct
+    open it (the strict reader).
 
     Raises
     ------
@@ -275,6 +276,7 @@ def _completeness(root: Path, manifest: dict, frames: int, listed: dict[str, str
 
 
 def _expected_files(root: Path, manifest: dict, frames: int, listed: dict[str, str]) -> set[str]:
+    from pipeline.formats.channels import CHANNELS, channel_files
     from pipeline.formats.sequence import DEPTH_DIR, DEPTH_RAW_DIR, RGB_DIR
 
     expected = {"rgb.txt", "depth.txt", "groundtruth.txt", "associations.txt", "camera.json", "transforms.json"}
@@ -293,6 +295,9 @@ def _expected_files(root: Path, manifest: dict, frames: int, listed: dict[str, s
             raw = sensor.get("depth_raw_dir", DEPTH_RAW_DIR)
             folders.append(raw if isinstance(raw, str) and _inside(raw) else DEPTH_RAW_DIR)
     expected |= {f"{folder}/{i:06d}.png" for folder in folders for i in range(frames)}
+    channels = manifest.get("channels")
+    if isinstance(channels, list) and all(c in CHANNELS for c in channels):
+        expected |= set(channel_files(channels, frames))
     if manifest.get("scene_file") is not None:
         expected.add("scene.yaml")
     options = manifest.get("render_options")

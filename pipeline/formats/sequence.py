@@ -21,6 +21,9 @@ With a depth sensor or depth noise (pipeline.render.rig), also (same PNG format 
 and camera.json says so: ``depth_gt_dir``, ``depth_sensor`` (intrinsics, K, T_color_depth,
 ``depth_raw_dir``) and ``noise`` (seed and the parameters of every model on).
 
+Optional ground-truth channels (normals, optical flow: :mod:`pipeline.formats.channels`) have their
+own folders, camera.json ``channels`` (each one's folder and encoding) and manifest.json ``channels``.
+
 Resume works per frame: each PNG is written atomically, the extra depth images first and rgb last,
 so ``frame_done(i)`` (rgb and depth exist) means frame i is complete. The metadata is written only
 by :meth:`SequenceWriter.finish`, manifest.json last, so a folder with a manifest is a finished
@@ -32,10 +35,8 @@ associations.txt, ground truth at a higher rate than the frames) when given the 
 """
 from __future__ import annotations
 
-import importlib.metadata
 import json
 import os
-import platform
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -43,16 +44,18 @@ from typing import Any
 import numpy as np
 
 from pipeline.errors import CamloopError
+from pipeline.formats.channels import channels_block, channels_from_outputs, check_channel_files, encode_frame_channels
 from pipeline.formats.integrity import check_against_manifest, check_frame_file
 from pipeline.formats.io import (
     DEPTH_SCALE,
+    atomic_write_bytes,
     atomic_write_text,
     encode_depth_png,
+    encode_png,
     read_depth_png,
     read_json_object,
     read_png,
     sha256_file,
-    write_png,
 )
 from pipeline.formats.nerfstudio import POINT_CLOUD_FILE, ngp_aabb_scale, transforms_dict
 from pipeline.formats.ply import write_ply
@@ -68,6 +71,7 @@ from pipeline.formats.tum import (
     write_groundtruth,
     write_rgb_list,
 )
+from pipeline.formats.versions import package_versions
 from pipeline.geometry.camera import Intrinsics
 from pipeline.geometry.rig import DepthRig
 
@@ -94,18 +98,6 @@ CONVENTIONS = {
     "transforms_json": "nerfstudio: OpenGL camera axes (T_world_cam @ diag(1, -1, -1, 1)), cx/cy + 0.5 (corner origin)",
 }
 
-# Manifest key -> distribution names to try (the first one installed wins).
-_VERSION_DISTS = {
-    "camloop": ("camloop",),
-    "numpy": ("numpy",),
-    "trimesh": ("trimesh",),
-    "pyrender": ("pyrender2", "pyrender"),
-    "PyOpenGL": ("PyOpenGL",),
-    "opencv": ("opencv-python-headless", "opencv-python", "opencv-contrib-python-headless", "opencv-contrib-python"),
-    "imageio": ("imageio",),
-    "imageio-ffmpeg": ("imageio-ffmpeg",),
-}
-
 
 def rgb_name(i: int) -> str:
     """Relative path of colour frame ``i``: ``rgb/000000.png``."""
@@ -126,20 +118,6 @@ def _check_index(i: Any) -> int:
 def dumps_json(data: Any) -> str:
     """The project's deterministic JSON text: ``json.dumps(indent=2, sort_keys=True) + "\\n"``."""
     return json.dumps(data, indent=2, sort_keys=True, allow_nan=False) + "\n"
-
-
-def package_versions() -> dict[str, str | None]:
-    """Installed versions of camloop and the packages whose output lands in a sequence (None: absent)."""
-    versions: dict[str, str | None] = {"python": platform.python_version()}
-    for key, dists in _VERSION_DISTS.items():
-        versions[key] = None
-        for dist in dists:
-            try:
-                versions[key] = importlib.metadata.version(dist)
-                break
-            except importlib.metadata.PackageNotFoundError:
-                continue
-    return versions
 
 
 def checksum_files(root: str | os.PathLike) -> dict[str, str]:
@@ -202,10 +180,14 @@ class SequenceWriter:
         ``depth_raw`` of the depth camera's size.
     camera_extra : dict or None
         More camera.json keys (:func:`camera_dict`'s ``extra``).
+    channels : sequence of str
+        Optional channels (:data:`pipeline.formats.channels.CHANNELS`): frames then carry their
+        images, camera.json and manifest.json list them.
     """
 
     def __init__(self, out_dir: str | os.PathLike, intrinsics: Intrinsics, depth_scale: float = DEPTH_SCALE,
-                 depth_rig: DepthRig | None = None, camera_extra: dict[str, Any] | None = None):
+                 depth_rig: DepthRig | None = None, camera_extra: dict[str, Any] | None = None,
+                 channels: tuple[str, ...] = ()):
         if not isinstance(intrinsics, Intrinsics):
             raise ValueError(f"intrinsics: must be an Intrinsics, got {type(intrinsics).__name__}")
         if depth_rig is not None and not isinstance(depth_rig, DepthRig):
@@ -219,7 +201,10 @@ class SequenceWriter:
         self.intrinsics = intrinsics
         self.depth_scale = depth_scale
         self.depth_rig = depth_rig
+        self.channels = channels_from_outputs(channels)
         self.camera_extra = dict(camera_extra) if camera_extra else None
+        if self.channels:
+            self.camera_extra = {**(self.camera_extra or {}), "channels": channels_block(self.channels)}
         if self.camera_extra:
             camera_dict(intrinsics, depth_scale, self.camera_extra)   # clashing keys fail now
 
@@ -241,8 +226,20 @@ class SequenceWriter:
         return self.root / DEPTH_RAW_DIR / f"{_check_index(i):06d}.png"
 
     def write_frame(self, i: int, color: np.ndarray, depth: np.ndarray, depth_gt: np.ndarray | None = None,
-                    depth_raw: np.ndarray | None = None) -> None:
-        """Write frame ``i``: colour PNG and 16-bit depth PNG(s), each atomically, colour last.
+                    depth_raw: np.ndarray | None = None, channels: dict[str, np.ndarray] | None = None) -> None:
+        """Write frame ``i``: its channel files, colour PNG and 16-bit depth PNG(s), each atomically,
+        colour last (:meth:`encode_frame` then :meth:`write_encoded`)."""
+        self.write_encoded(self.encode_frame(i, color, depth, depth_gt, depth_raw, channels=channels))
+
+    def write_encoded(self, files: list[tuple[str, bytes]]) -> None:
+        """Write a frame's files from :meth:`encode_frame` (made here or elsewhere) atomically, in order."""
+        for rel, data in files:
+            atomic_write_bytes(self.root / rel, data)
+
+    def encode_frame(self, i: int, color: np.ndarray, depth: np.ndarray, depth_gt: np.ndarray | None = None,
+                     depth_raw: np.ndarray | None = None, *,
+                     channels: dict[str, np.ndarray] | None = None) -> list[tuple[str, bytes]]:
+        """The files of frame ``i`` as ``[(relative path, bytes), ...]``, colour last; nothing written.
 
         Parameters
         ----------
@@ -256,6 +253,9 @@ class SequenceWriter:
             Ground-truth depth of the colour camera -> depth_gt/.
         depth_raw : (H_d, W_d) float, optional
             The depth camera's image (``depth_rig.depth``'s size) -> depth_raw/.
+        channels : dict, optional
+            The frame's channel images (:func:`pipeline.formats.channels.encode_frame_channels`); required
+            when the writer has ``channels``.
         """
         h, w = self.intrinsics.height, self.intrinsics.width
         color = np.asarray(color)
@@ -269,7 +269,7 @@ class SequenceWriter:
             depth_gt = np.asarray(depth_gt)
             if depth_gt.shape != (h, w) or not np.issubdtype(depth_gt.dtype, np.floating):
                 raise ValueError(f"depth_gt: expected ({h}, {w}) float metres, got {depth_gt.shape} {depth_gt.dtype}")
-            extras.append((self.depth_gt_path(i), depth_gt))
+            extras.append((f"{DEPTH_GT_DIR}/{_check_index(i):06d}.png", depth_gt))
         if depth_raw is not None:
             if self.depth_rig is None:
                 raise ValueError("depth_raw: the writer has no depth_rig")
@@ -278,12 +278,15 @@ class SequenceWriter:
             if depth_raw.shape != (hd, wd) or not np.issubdtype(depth_raw.dtype, np.floating):
                 raise ValueError(f"depth_raw: expected ({hd}, {wd}) float metres, got {depth_raw.shape} "
                                  f"{depth_raw.dtype}")
-            extras.append((self.depth_raw_path(i), depth_raw))
+            extras.append((f"{DEPTH_RAW_DIR}/{_check_index(i):06d}.png", depth_raw))
         # Extras first, rgb last: an existing rgb PNG means the whole frame is on disk (resume).
-        for path, image in extras:
-            write_png(path, encode_depth_png(image, self.depth_scale))
-        write_png(self.depth_path(i), encode_depth_png(depth, self.depth_scale))
-        write_png(self.rgb_path(i), color)
+        files = []
+        if self.channels or channels:
+            files += encode_frame_channels(i, channels or {}, self.channels, (h, w))
+        files += [(rel, encode_png(encode_depth_png(image, self.depth_scale))) for rel, image in extras]
+        files.append((depth_name(i), encode_png(encode_depth_png(depth, self.depth_scale))))
+        files.append((rgb_name(i), encode_png(color)))
+        return files
 
     def frame_done(self, i: int) -> bool:
         """True when both PNGs of frame ``i`` exist (atomic writes: existing means complete)."""
@@ -344,7 +347,8 @@ class SequenceWriter:
                 f"frames: {len(missing)} of {n} not written yet "
                 f"(first: {rgb_name(missing[0])} / {depth_name(missing[0])})"
             )
-        extra = dict(extra or {})
+        check_channel_files(self.root, self.channels, n)
+        extra = dict(extra or {}, **({"channels": list(self.channels)} if self.channels else {}))
         clash = sorted(set(extra) & _MANIFEST_KEYS)
         if clash:
             raise ValueError(f"extra: keys {clash} are standard manifest keys")

@@ -23,6 +23,11 @@ resample), a ``depth_sensor`` (depth rendered from its own pose ``T_world_cam @ 
 intrinsics, written to depth_raw/, aligned into colour for depth/), ``noise`` (seeded per frame from
 ``(seed, frame index)``, so resumed and parallel runs match). Then depth_gt/ holds the exact depth of the
 colour camera. A plain scene renders without a sensor, unchanged.
+
+Optional ground-truth channels (``--outputs``, else the scene's ``outputs:``) are written with each
+frame, by whichever process renders it (normals, and the frame's triangle-index image in a hidden
+scratch folder); once every frame is on disk the flow pass computes the flow of each pair of frames
+from those images (:mod:`pipeline.render.channels`), before the metadata.
 """
 from __future__ import annotations
 
@@ -37,8 +42,9 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.checks import check_image_size
+from pipeline.checks import available_cores, check_image_size
 from pipeline.errors import CamloopError
+from pipeline.formats.channels import channel_files
 from pipeline.formats.io import atomic_write_text, read_json_object
 from pipeline.formats.nerfstudio import POINT_CLOUD_FILE, sample_surface_points
 from pipeline.formats.sequence import (
@@ -52,10 +58,12 @@ from pipeline.formats.sequence import (
 from pipeline.geometry.camera import Intrinsics
 from pipeline.geometry.rig import DepthRig
 from pipeline.jobs import ownership
+from pipeline.jobs.executors import ray_connection
 from pipeline.jobs.interrupts import check_interrupt
 from pipeline.jobs.lock import check_unlocked
-from pipeline.jobs.workers import WorkerPool
 from pipeline.progress import progress_bar
+from pipeline.render.channels import FlowPass, check_channels, frame_channel_images, remove_scratch
+from pipeline.render.frames import local_workers
 from pipeline.render.job_record import job_difference, job_record
 from pipeline.render.options import RenderOptions
 from pipeline.render.renderer import DEFAULT_ZFAR, DEFAULT_ZNEAR, Renderer
@@ -88,6 +96,8 @@ class RenderPlan:
         None: the plain renderer (pinhole camera, no depth sensor, no noise).
     camera_extra : dict or None
         The camera.json blocks that describe the sensor.
+    channels : tuple of str
+        The optional channels (``--outputs``, else the scene's ``outputs:``; pipeline.render.channels).
     """
 
     scene_path: Path
@@ -98,6 +108,7 @@ class RenderPlan:
     job: dict
     sensor: SensorModel | None = None
     camera_extra: dict | None = None
+    channels: tuple[str, ...] = ()
 
     @property
     def depth_rig(self) -> DepthRig | None:
@@ -114,26 +125,31 @@ def _options(options: RenderOptions | None, changes: dict[str, Any]) -> RenderOp
 
 
 def plan_render(scene_path: str | os.PathLike, out_dir: str | os.PathLike, options: RenderOptions | None = None,
-                **changes: Any) -> tuple[RenderPlan, Scene]:
+                *, scene: Scene | None = None, check_out: bool = True, **changes: Any) -> tuple[RenderPlan, Scene]:
     """Validate the input and build the plan; touches nothing on disk. Raises CamloopError.
 
     ``changes`` are :class:`RenderOptions` fields, applied to ``options`` (default: the defaults).
+    ``scene`` is the scene file already loaded (a batch loads each once); ``check_out=False`` leaves
+    the output folder's state to the caller (a batch sorts its sequences into new, partial and done).
     """
     options, note = _options(options, changes).capped_workers()
     if note:
         print(f"camloop: {note}", file=sys.stderr)
     scene_path = Path(scene_path)
-    scene = _load(scene_path, options)
+    scene = _load(scene_path, options) if scene is None else scene
     intrinsics = _override_resolution(scene.camera, options.width, options.height)
     trajectory = _trajectory(scene, options, str(scene_path))
     _check_lenses(scene, intrinsics, str(scene_path))
     sensor = _sensor(scene, intrinsics, options.seed)
+    channels = options.channels(scene.outputs)
+    check_channels(scene, channels, str(scene_path))
     job = job_record(scene, options, trajectory, intrinsics)
     out_dir = ownership.output_folder(out_dir)
     check_unlocked(out_dir)
     plan = RenderPlan(scene_path.resolve(), out_dir, options, intrinsics, trajectory, job, sensor=sensor,
-                      camera_extra=_camera_extra(scene, sensor))
-    _check_out_dir(plan, scene)
+                      camera_extra=_camera_extra(scene, sensor), channels=channels)
+    if check_out:
+        _check_out_dir(plan, scene)
     return plan, scene
 
 
@@ -151,27 +167,51 @@ def render_sequence(scene_path: str | os.PathLike, out_dir: str | os.PathLike, o
     **changes : RenderOptions fields applied to ``options``, e.g. ``frames=3, video=False``.
     """
     plan, scene = plan_render(scene_path, out_dir, options, **changes)
-    with ownership.locked_output(plan.out_dir) as out:
-        _start_job(plan, _check_out_dir(plan, scene))   # checked again under the lock: it may have changed
+    with ray_connection(plan.options.ray), ownership.locked_output(plan.out_dir) as out:
+        start_sequence(plan, scene)
         writer = _writer(plan)
         n = len(plan.trajectory)
         todo = [i for i in range(n) if not writer.frame_done(i)]
         bar = progress_bar(n, "render", progress, initial=n - len(todo))
+        flow = _flow_pass(plan, scene)
         if todo:
-            if plan.options.workers == 1:
-                _render_in_process(plan, scene, writer, todo, bar)
+            if plan.options.ray is None and local_workers(plan.options, len(todo)) == 1:
+                _render_in_process(plan, scene, writer, todo, bar, flow)
             else:
-                _render_in_workers(plan, todo, bar)
+                _render_in_workers(plan, scene, todo, bar)
         bar.close()
-        if plan.options.video:
-            _write_video(out, writer, n, plan.trajectory)
-        cloud = sample_surface_points([(p, m.T_world_mesh) for m in scene.meshes for p in m.parts],
-                                      seed=plan.options.seed)
-        writer.finish(plan.trajectory.timestamps, plan.trajectory.T_world_cam, scene_file=plan.scene_path,
-                      scene_text=plan.scene_path.read_text(), seed=plan.options.seed, extra=_manifest_extra(plan),
-                      point_cloud=cloud)
-        (out / JOB_FILE).unlink()
+        finish_sequence(plan, scene, writer, flow)
     return out
+
+
+def start_sequence(plan: RenderPlan, scene: Scene) -> None:
+    """Check the (locked) folder again -- it may have changed since :func:`plan_render` -- then clear it
+    (--overwrite) or its temporary files (--resume) and write the record and the job file."""
+    _start_job(plan, _check_out_dir(plan, scene))
+
+
+def finish_sequence(plan: RenderPlan, scene: Scene, writer: SequenceWriter | None = None,
+                    flow: FlowPass | None = None) -> None:
+    """Every frame is on disk: compute the flow still missing (from the triangle images, on the cores
+    here), write the video, the scene's point cloud and the metadata (manifest.json last), remove the
+    scratch images, then the job file, which marks the sequence finished."""
+    writer = _writer(plan) if writer is None else writer
+    flow = _flow_pass(plan, scene) if flow is None else flow
+    n = len(plan.trajectory)
+    flow.finish(threads=min(local_workers(plan.options, n), available_cores()))   # Ray's workers are not here
+    if plan.options.video:
+        _write_video(plan.out_dir, writer, n, plan.trajectory)
+    cloud = sample_surface_points([(p, m.T_world_mesh) for m in scene.meshes for p in m.parts],
+                                  seed=plan.options.seed)
+    writer.finish(plan.trajectory.timestamps, plan.trajectory.T_world_cam, scene_file=plan.scene_path,
+                  scene_text=plan.scene_path.read_text(), seed=plan.options.seed, extra=_manifest_extra(plan),
+                  point_cloud=cloud)
+    remove_scratch(plan.out_dir)
+    (plan.out_dir / JOB_FILE).unlink()
+
+
+def _flow_pass(plan: RenderPlan, scene: Scene) -> FlowPass:
+    return FlowPass(plan.out_dir, plan.channels, plan.intrinsics, plan.trajectory.T_world_cam, scene)
 
 
 def _manifest_extra(plan: RenderPlan) -> dict[str, Any]:
@@ -202,6 +242,7 @@ def _override_resolution(camera: Intrinsics, width: int | None, height: int | No
 
 
 def _load(scene_path: Path, options: RenderOptions) -> Scene:
+    """The scene file loaded as the options say; the one way the job, its workers and a batch load it."""
     return load_scene(scene_path, root=options.root, allow_missing_textures=options.allow_missing_textures)
 
 
@@ -355,13 +396,15 @@ def _noise_block(noise: NoiseSpec, seed: int) -> dict:
 # -------------------------------------------------------------------------------------------- rendering
 
 def _job_files(plan: RenderPlan) -> set[str]:
-    """Every file the job writes, relative to the sequence folder."""
+    """Every file the job writes, relative to the sequence folder (the channels' scratch images too)."""
     folders = [RGB_DIR, DEPTH_DIR]
     if plan.sensor is not None and plan.sensor.measures_extra_depth:
         folders.append(DEPTH_GT_DIR)
     if plan.sensor is not None and plan.sensor.rig is not None:
         folders.append(DEPTH_RAW_DIR)
-    files = {f"{folder}/{i:06d}.png" for folder in folders for i in range(len(plan.trajectory))}
+    n = len(plan.trajectory)
+    files = {f"{folder}/{i:06d}.png" for folder in folders for i in range(n)}
+    files |= set(channel_files(plan.channels, n, scratch=True))   # the scratch too: a stopped job leaves it
     return files | set(METADATA_FILES) | {JOB_FILE} | ({VIDEO_NAME} if plan.options.video else set())
 
 
@@ -378,20 +421,24 @@ def _start_job(plan: RenderPlan, record: ownership.Record | None) -> None:
 
 
 def _writer(plan: RenderPlan) -> SequenceWriter:
-    return SequenceWriter(plan.out_dir, plan.intrinsics, depth_rig=plan.depth_rig, camera_extra=plan.camera_extra)
+    return SequenceWriter(plan.out_dir, plan.intrinsics, depth_rig=plan.depth_rig, camera_extra=plan.camera_extra,
+                          channels=plan.channels)
 
 
 def _renderer(plan: RenderPlan, scene: Scene) -> Renderer:
-    return Renderer(scene, plan.intrinsics, cull_back_faces=plan.options.cull_back_faces, sensor=plan.sensor)
+    return Renderer(scene, plan.intrinsics, cull_back_faces=plan.options.cull_back_faces, sensor=plan.sensor,
+                    outputs=plan.channels)
 
 
 def _render_frame(renderer: Renderer, plan: RenderPlan, i: int) -> tuple[tuple, dict]:
     """Frame i rendered, as the arguments of ``writer.write_frame``: ``(args, kwargs)``."""
     result = renderer.render(plan.trajectory.T_world_cam[i], frame=i)
-    return (i, result.color, result.depth), {"depth_gt": result.depth_gt, "depth_raw": result.depth_raw}
+    return (i, result.color, result.depth), {"depth_gt": result.depth_gt, "depth_raw": result.depth_raw,
+                                             "channels": frame_channel_images(result, plan.channels)}
 
 
-def _render_in_process(plan: RenderPlan, scene: Scene, writer: SequenceWriter, todo: Iterable[int], bar) -> None:
+def _render_in_process(plan: RenderPlan, scene: Scene, writer: SequenceWriter, todo: Iterable[int], bar,
+                       flow: FlowPass) -> None:
     from concurrent.futures import ThreadPoolExecutor
 
     # PNG encoding (zlib in OpenCV) releases the GIL: encode frame i on a thread while frame i + 1
@@ -401,7 +448,7 @@ def _render_in_process(plan: RenderPlan, scene: Scene, writer: SequenceWriter, t
         for i in todo:
             check_interrupt()
             args, kwargs = _render_frame(renderer, plan, i)
-            pending.append(io_pool.submit(writer.write_frame, *args, **kwargs))
+            pending.append(io_pool.submit(flow.write_frame, writer, *args, **kwargs))
             if len(pending) > 1:
                 pending.pop(0).result()
                 bar.update(1)
@@ -410,30 +457,15 @@ def _render_in_process(plan: RenderPlan, scene: Scene, writer: SequenceWriter, t
             bar.update(1)
 
 
-_WORKER: dict = {}   # per worker process: its renderer, writer and plan (set by _worker_init)
+def _render_in_workers(plan: RenderPlan, scene: Scene, todo: list[int], bar) -> None:
+    """Render the frames ``todo`` on worker processes or Ray actors (:mod:`pipeline.render.frames`)."""
+    from pipeline.render.frames import frame_executor, frame_tasks, receive
 
-
-def _worker_init(plan: RenderPlan) -> None:
-    # Each worker process owns one OSMesa context per camera; pyrender is imported here, never in the parent.
-    os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
-    # One rasteriser thread per worker: the workers themselves are the parallelism (llvmpipe would
-    # otherwise start one thread per core in every process and they would fight over the cores).
-    os.environ.setdefault("LP_NUM_THREADS", "1")
-
-    scene = _load(plan.scene_path, plan.options)
-    _WORKER.update(renderer=_renderer(plan, scene), writer=_writer(plan), plan=plan)
-
-
-def _worker_render(i: int) -> int:
-    args, kwargs = _render_frame(_WORKER["renderer"], _WORKER["plan"], i)
-    _WORKER["writer"].write_frame(*args, **kwargs)
-    return i
-
-
-def _render_in_workers(plan: RenderPlan, todo: list[int], bar) -> None:
-    with WorkerPool(min(plan.options.workers, len(todo)), _worker_init, (plan,), _worker_render) as pool:
-        for _ in pool.run(todo):
+    writer = _writer(plan)
+    with frame_executor(plan.options, len(todo)) as executor:
+        for result in executor.run(frame_tasks(executor, 0, plan, scene, todo)):
             check_interrupt()
+            receive(writer, result, plan)
             bar.update(1)
 
 

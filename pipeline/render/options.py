@@ -18,6 +18,7 @@ from typing import Any
 
 from pipeline.checks import MAX_IMAGE_SIDE, available_cores
 from pipeline.errors import CamloopError
+from pipeline.formats.channels import channels_from_outputs
 
 __all__ = ["RenderOptions", "MAX_FRAMES", "MAX_SIDE"]
 
@@ -62,9 +63,20 @@ class RenderOptions:
     allow_missing_textures : bool
         Render the parts whose texture is missing or does not decode with their material colour
         instead of refusing the scene (recorded: it changes the frames).
-    workers : int
-        Render processes (>= 1), one OSMesa context each; the job uses at most the cores available
+    outputs : tuple of str or None
+        The optional ground-truth channels (:data:`pipeline.formats.channels.OUTPUT_NAMES`: normal,
+        normal_shading, flow, flow_forward, flow_backward), replacing the scene's ``outputs:``;
+        ``()`` for none. None (default): the scene's. Recorded in the manifest only when given, so a
+        render without it writes the same manifest as before the option existed.
+    workers : int or None
+        Render processes (>= 1), one OSMesa context each; None: one per core available (with ``ray``:
+        one Ray actor per CPU of the cluster). Locally the job uses at most the cores available
         (:meth:`capped_workers`).
+    ray : str or None
+        Render on a Ray cluster: its address, ``auto`` (the running cluster) or ``local`` (start one).
+    shared_storage : bool
+        With ``ray``: the output folder is the same path on every node (a shared file system), so the
+        actors write the PNGs there themselves instead of sending their bytes to this machine.
     overwrite, resume : bool
         Replace an existing sequence folder / finish an interrupted job in it (not both).
     root : Path or None
@@ -79,7 +91,10 @@ class RenderOptions:
     video: bool = True
     cull_back_faces: bool = False
     allow_missing_textures: bool = _when_set(False)
-    workers: int = _how(1)
+    outputs: tuple[str, ...] | None = _when_set(None)
+    workers: int | None = _how(1)
+    ray: str | None = _how(None)
+    shared_storage: bool = _how(False)
     overwrite: bool = _how(False)
     resume: bool = _how(False)
     root: Path | None = _how(None)
@@ -99,16 +114,23 @@ class RenderOptions:
         self._set("seed", _integer("seed", self.seed))
         if self.seed < 0:
             raise CamloopError(f"must be >= 0, got {self.seed}", field="--seed")
-        self._set("workers", _integer("workers", self.workers))
-        if self.workers < 1:
-            raise CamloopError(f"must be >= 1, got {self.workers}", field="--workers")
-        for name in ("video", "cull_back_faces", "allow_missing_textures", "overwrite", "resume"):
+        if self.workers is not None:
+            self._set("workers", _integer("workers", self.workers))
+            if self.workers < 1:
+                raise CamloopError(f"must be >= 1 or auto, got {self.workers}", field="--workers")
+        if self.ray is not None and (not isinstance(self.ray, str) or not self.ray.strip()):
+            raise CamloopError(f"must be a Ray address, auto or local, got {self.ray!r}", field="--ray")
+        for name in ("video", "cull_back_faces", "allow_missing_textures", "shared_storage", "overwrite", "resume"):
             if not isinstance(getattr(self, name), bool):
                 raise CamloopError(f"must be true or false, got {getattr(self, name)!r}", field=_flag(name))
+        if self.shared_storage and self.ray is None:
+            raise CamloopError("is for Ray workers; give --ray too", field="--shared-storage")
         if self.overwrite and self.resume:
             raise CamloopError("choose one of --overwrite and --resume", field="--resume")
         if self.root is not None:
             self._set("root", Path(self.root))
+        if self.outputs is not None:
+            self._set("outputs", _outputs(self.outputs))
 
     def _set(self, name: str, value: Any) -> None:
         object.__setattr__(self, name, value)
@@ -121,9 +143,9 @@ class RenderOptions:
     def capped_workers(self) -> tuple[RenderOptions, str | None]:
         """These options with ``workers`` at most the cores available, and the line that says so (None
         when nothing changed): more render processes than cores only share them, each with its own
-        memory."""
+        memory. ``auto`` and Ray actors (the cluster's CPUs, not this machine's) are left as they are."""
         cores = available_cores()
-        if self.workers <= cores:
+        if self.ray is not None or self.workers is None or self.workers <= cores:
             return self, None
         return (self.replace(workers=cores),
                 f"--workers {self.workers}: using {cores}, the cores available to this process")
@@ -134,12 +156,30 @@ class RenderOptions:
 
     def recorded(self) -> dict[str, Any]:
         """The options that shape the output, as given (JSON-ready): what manifest.json records."""
-        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
-                if f.metadata.get("recorded", True) is True
-                or (f.metadata.get("recorded") == "when set" and getattr(self, f.name) != f.default)}
+        out = {}
+        for f in dataclasses.fields(self):
+            recorded, value = f.metadata.get("recorded", True), getattr(self, f.name)
+            if recorded is True or (recorded == "when set" and value != f.default):
+                out[f.name] = list(value) if isinstance(value, tuple) else value
+        return out
+
+    def channels(self, scene_outputs: tuple[str, ...]) -> tuple[str, ...]:
+        """The channels to write: ``outputs`` when given, else the scene's (``Scene.outputs``)."""
+        return scene_outputs if self.outputs is None else channels_from_outputs(self.outputs)
 
 
 def _integer(name: str, value: Any) -> int:
     if isinstance(value, bool) or not isinstance(value, Integral):
         raise CamloopError(f"must be an integer, got {value!r}", field=_flag(name))
     return int(value)
+
+
+def _outputs(value: Any) -> tuple[str, ...]:
+    """A list of output names, checked (unknown or repeated names name --outputs)."""
+    if isinstance(value, str) or not isinstance(value, (list, tuple)):
+        raise CamloopError(f"must be a list of output names, got {value!r}", field="--outputs")
+    try:
+        channels_from_outputs(value)
+    except ValueError as err:
+        raise CamloopError(str(err), field="--outputs") from None
+    return tuple(value)
