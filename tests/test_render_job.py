@@ -66,8 +66,9 @@ def test_render_writes_the_conventions_folder_layout(tmp_path):
     assert sorted(p.name for p in (out / "rgb").iterdir()) == [f"{i:06d}.png" for i in range(6)]
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["seed"] == 0
-    # What was done and what was asked: two-sided surfaces, the default options as given.
-    assert manifest["renderer"] == {"znear": 0.01, "zfar": 100.0, "back_faces": "drawn"}
+    # What was done and what was asked: the closed room seen from outside has its back faces culled
+    # (they are never the first hit; issue 14), the default options as given.
+    assert manifest["renderer"] == {"znear": 0.01, "zfar": 100.0, "back_faces": "culled", "culled_faces": ["back"]}
     assert manifest["render_options"] == RenderOptions().recorded()
     # Every file but the manifest is checksummed, and the checksums are right.
     digest = tree_digest(out)

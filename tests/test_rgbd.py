@@ -440,7 +440,9 @@ def test_cull_back_faces_culls_every_camera_of_a_sensor_scene_is_recorded_and_co
     # Recorded as done, and compare (which leaves out back-face pixels of culled renders) agrees.
     assert culled.manifest["renderer"]["back_faces"] == "culled"
     assert culled.manifest["render_options"]["cull_back_faces"] is True
-    assert drawn.manifest["renderer"]["back_faces"] == "drawn"
+    # By default only what no camera sees first is culled: the closed room's back faces, not the panel's.
+    assert drawn.manifest["renderer"]["back_faces"] == "per_mesh"
+    assert drawn.manifest["renderer"]["culled_faces"] == ["back", "none"]
     for seq in (drawn, culled):
         report = compare_sequence(seq.root, pictures=0, write=False)
         assert report.agrees, report.reasons
@@ -450,7 +452,7 @@ def test_cull_back_faces_culls_every_camera_of_a_sensor_scene_is_recorded_and_co
     misrecorded = tmp_path / "misrecorded"
     shutil.copytree(culled.root, misrecorded)
     manifest = json.loads((misrecorded / "manifest.json").read_text())
-    manifest["renderer"]["back_faces"] = "drawn"
+    manifest["renderer"].update(back_faces="drawn", culled_faces=["none", "none"])
     (misrecorded / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
     report = compare_sequence(misrecorded, pictures=0, write=False)
     assert not report.agrees and set(report.summary.failed_kinds) == {"gt", "aligned", "raw"}

@@ -145,7 +145,7 @@ def _open(seq_dir: str | Path, options: CompareOptions) -> _Run:
     if len(seq) == 0:
         raise CamloopError("has no frames", file=str(seq.root))
     check_memory(options, len(seq), seq.intrinsics.width, seq.intrinsics.height)
-    scene_path, mesh = _load_scene_mesh(seq, options.scene)
+    scene_path, mesh, n_meshes = _load_scene_mesh(seq, options.scene)
     renderer = (seq.manifest or {}).get("renderer")
     renderer = renderer if isinstance(renderer, dict) else {}
     tol, planes_from = resolve_tolerances(options.tolerances, renderer, seq.intrinsics.distortion is not None,
@@ -162,9 +162,10 @@ def _open(seq_dir: str | Path, options: CompareOptions) -> _Run:
     intr = seq.intrinsics
     dense = (_sample_surface(mesh, min(_DENSE_POINTS_MAX, _DENSE_POINTS_PER_PIXEL * intr.width * intr.height),
                              options.seed + 1) if make_pictures else None)
+    sides = _culled_sides(renderer, n_meshes, mesh, seq.root / "manifest.json")
     ctx = FrameContext(caster=caster, points_world=_sample_surface(mesh, options.points, options.seed),
-                       tolerances=tol, depth_scale=seq.depth_scale,
-                       ignore_back_faces=renderer.get("back_faces") == "culled", splat_points=dense)
+                       tolerances=tol, depth_scale=seq.depth_scale, ignore_back_faces=sides is not None,
+                       splat_points=dense, culled_sides=sides)
     return _Run(seq=seq, scene_path=scene_path, mesh=mesh, ctx=ctx, planes_from=planes_from,
                 back_faces=renderer.get("back_faces", "drawn"), strict_kind="gt" if has_gt else "depth",
                 load_strict=seq.load_depth_gt if has_gt else seq.load_depth,
@@ -179,7 +180,20 @@ def _sample_surface(mesh: trimesh.Trimesh, count: int, seed: int) -> np.ndarray:
     return sample_surface(mesh, int(count), seed)       # trimesh.sample.sample_surface's points, faster
 
 
-def _load_scene_mesh(seq: Sequence, scene_path: Path | None) -> tuple[Path, trimesh.Trimesh]:
+def _culled_sides(renderer: dict, n_meshes: int, mesh: trimesh.Trimesh, manifest: Path) -> np.ndarray | None:
+    """(F,) int8 side culled per triangle of ``mesh`` as manifest.json's renderer record gives it
+    (:func:`pipeline.render.culling.culled_sides`), None when nothing was culled."""
+    from pipeline.render.culling import culled_sides, recorded_culling
+
+    try:
+        modes = recorded_culling(renderer, n_meshes)
+    except ValueError as err:
+        raise CamloopError(f"renderer.{err}", file=str(manifest)) from None
+    sides = culled_sides(modes, mesh.metadata["face_instance"])
+    return sides if np.any(sides) else None
+
+
+def _load_scene_mesh(seq: Sequence, scene_path: Path | None) -> tuple[Path, trimesh.Trimesh, int]:
     from pipeline.scene import load_scene
 
     if scene_path is None:
@@ -192,10 +206,11 @@ def _load_scene_mesh(seq: Sequence, scene_path: Path | None) -> tuple[Path, trim
     scene_path = Path(scene_path)
     if not scene_path.is_file():
         raise CamloopError("no such scene file", file=str(scene_path))
-    mesh = load_scene(scene_path, allow_missing_textures=True).world_mesh()   # geometry only
+    scene = load_scene(scene_path, allow_missing_textures=True)
+    mesh = scene.world_mesh()   # geometry only
     if mesh is None or len(mesh.faces) == 0:
         raise CamloopError("the scene has no triangles to compare against", file=str(scene_path))
-    return scene_path, mesh
+    return scene_path, mesh, len(scene.meshes)
 
 
 def _picture_indices(n: int, pictures: int) -> list[int]:

@@ -57,9 +57,14 @@ class FrameContext:
     ignore_back_faces : bool
         Leave out pixels whose analytic hit is a triangle's back face (a render with back faces
         culled may legitimately show something else there); counted in ``back_face_pixels``.
+        With ``culled_sides``: the side of each triangle that was culled.
     splat_points : (Q, 3) float64 or None
         Denser samples for the z-buffered splat picture (the nearest surface covers each pixel);
         None: ``points_world``.
+    culled_sides : (F,) int8 or None
+        Per triangle of the caster's mesh, the side the render culled: 1 the back, -1 the front
+        (a camera inside a closed mesh), 0 none (:func:`pipeline.render.culling.culled_sides`);
+        None: every back face (with ``ignore_back_faces``).
     """
 
     caster: DepthCaster
@@ -68,6 +73,7 @@ class FrameContext:
     depth_scale: float
     ignore_back_faces: bool = False
     splat_points: np.ndarray | None = None
+    culled_sides: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if not self.tolerances.resolved:
@@ -134,7 +140,7 @@ def compare_frame(ctx: FrameContext, T_world_cam: Any, z_rendered: Any, *,
     z_r = np.asarray(z_rendered, dtype=np.float64)
     back = np.zeros(z_a.shape, dtype=bool)
     if ctx.ignore_back_faces:
-        back = back_facing(caster, T_world_cam, face_a)
+        back = back_facing(caster, T_world_cam, face_a, ctx.culled_sides)
     hit_a, hit_r = z_a > 0, z_r > 0
     step = tol.edge_step_mm / 1000.0
     budget = depth_budget(z_a, ctx.depth_scale, tol.znear_m, tol.zfar_m, tol.position_px)
@@ -178,12 +184,15 @@ def _splat(ctx: FrameContext, T_world_cam: Any, pts: PointsCheck, width: int, he
     return img.reshape(height, width), int(len(ctx.splat_points))
 
 
-def back_facing(caster: DepthCaster, T_world_cam: Any, face: np.ndarray) -> np.ndarray:
-    """(H, W) bool: pixels whose ray hits its triangle from behind (``n . d > 0``, n the winding's normal)."""
+def back_facing(caster: DepthCaster, T_world_cam: Any, face: np.ndarray, sides: np.ndarray | None = None) -> np.ndarray:
+    """(H, W) bool: pixels whose ray hits its triangle from behind (``n . d > 0``, n the winding's normal);
+    with ``sides`` (F,) int8, from the side culled (``sides[f] * (n . d) > 0``: back for 1, front for -1,
+    never for 0)."""
     f = np.asarray(face).reshape(-1)
     out = np.zeros(f.size, dtype=bool)
     hit = np.flatnonzero(f >= 0)
     if hit.size:
         d_world = caster.dirs_cam[hit] @ np.asarray(T_world_cam, dtype=np.float64)[:3, :3].T
-        out[hit] = np.einsum("ij,ij->i", caster.face_normals[f[hit]], d_world) > 0
+        facing = np.einsum("ij,ij->i", caster.face_normals[f[hit]], d_world)
+        out[hit] = (facing if sides is None else sides[f[hit]] * facing) > 0
     return out.reshape(np.shape(face))

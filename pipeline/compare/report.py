@@ -34,8 +34,9 @@ from pipeline.jobs.lock import check_unlocked
 
 __all__ = ["CompareReport", "to_json", "report_json", "write_report", "check_report_folder", "markdown"]
 
-NOTES = {"back_faces_culled": "rendered with back faces culled: pixels whose analytic hit is a back face may "
-                              "legitimately show another surface or none; they are left out (back_face_pixels)"}
+NOTES = {"back_faces_culled": "rendered with faces culled (manifest.json renderer.culled_faces): pixels whose "
+                              "analytic hit is a culled side may legitimately show another surface or none; "
+                              "they are left out (back_face_pixels)"}
 """report.md's sentence for each token of ``Settings.notes``."""
 
 

@@ -78,7 +78,7 @@ class SensorCheck:
         self.raw_tol = replace(tol, position_px=max(
             tol.position_px, RESAMPLED_POSITION_PX if depth_intr.distortion is not None else 0.0))
         self.raw_ctx = (FrameContext(self.depth_caster, ctx.points_world, self.raw_tol, ctx.depth_scale,
-                                     ignore_back_faces=self.culled)
+                                     ignore_back_faces=self.culled, culled_sides=ctx.culled_sides)
                         if self.depth_caster is not None else None)
 
     def settings(self) -> SensorSettings:
@@ -99,7 +99,7 @@ class SensorCheck:
         disc = discontinuities(z_a)
         band = dilate((z_a > 0) & ~sees, self.radius) | dilate(disc, self.radius)
         if self.culled:
-            band |= back_facing(self.ctx.caster, T, face_a)
+            band |= back_facing(self.ctx.caster, T, face_a, self.ctx.culled_sides)
         sigma = noise_sigma(z_depth, self.models, theta, self.depth_fx) if self.noisy else None
         dropout_ok, lateral = dropout_mask(self.models, z_depth, theta, disc, sigma)
         if lateral:
@@ -170,7 +170,7 @@ class SensorCheck:
         disc = discontinuities(z_a)
         band = dilate(disc, 1)
         if self.culled:
-            band |= back_facing(dc, T_wd, face)
+            band |= back_facing(dc, T_wd, face, self.ctx.culled_sides)
         sigma = noise_sigma(z_a, self.models, theta, dc.intrinsics.fx)
         dropout_ok, lateral = dropout_mask(self.models, z_a, theta, disc, sigma)
         if lateral:

@@ -56,9 +56,10 @@ from pipeline.jobs.interrupts import check_interrupt
 from pipeline.jobs.lock import check_unlocked
 from pipeline.jobs.workers import WorkerPool
 from pipeline.progress import progress_bar
+from pipeline.render.culling import choose_culling, culling_record
 from pipeline.render.job_record import job_difference, job_record
 from pipeline.render.options import RenderOptions
-from pipeline.render.renderer import DEFAULT_ZFAR, DEFAULT_ZNEAR, Renderer
+from pipeline.render.renderer import DEFAULT_ZFAR, DEFAULT_ZNEAR, Renderer, camera_paths
 from pipeline.render.rig import ALIGNMENT, SensorModel
 from pipeline.scene import NOISE_MODELS, HoleFilling, NoiseSpec, Scene, Trajectory, load_scene, trajectory_from_spec
 
@@ -88,6 +89,8 @@ class RenderPlan:
         None: the plain renderer (pinhole camera, no depth sensor, no noise).
     camera_extra : dict or None
         The camera.json blocks that describe the sensor.
+    culling : tuple of str
+        Per scene mesh, the faces every camera culls (:mod:`pipeline.render.culling`).
     """
 
     scene_path: Path
@@ -98,6 +101,7 @@ class RenderPlan:
     job: dict
     sensor: SensorModel | None = None
     camera_extra: dict | None = None
+    culling: tuple[str, ...] = ()
 
     @property
     def depth_rig(self) -> DepthRig | None:
@@ -132,7 +136,8 @@ def plan_render(scene_path: str | os.PathLike, out_dir: str | os.PathLike, optio
     out_dir = ownership.output_folder(out_dir)
     check_unlocked(out_dir)
     plan = RenderPlan(scene_path.resolve(), out_dir, options, intrinsics, trajectory, job, sensor=sensor,
-                      camera_extra=_camera_extra(scene, sensor))
+                      camera_extra=_camera_extra(scene, sensor),
+                      culling=_culling(scene, intrinsics, sensor, trajectory, options))
     _check_out_dir(plan, scene)
     return plan, scene
 
@@ -174,12 +179,22 @@ def render_sequence(scene_path: str | os.PathLike, out_dir: str | os.PathLike, o
     return out
 
 
+def _culling(scene: Scene, intrinsics: Intrinsics, sensor: SensorModel | None, trajectory: Trajectory,
+             options: RenderOptions) -> tuple[str, ...]:
+    """Per scene mesh, the faces the job culls: every back face with ``--cull-back-faces``, else those
+    that no camera of the trajectory can see first (:func:`pipeline.render.culling.choose_culling`)."""
+    if options.cull_back_faces:
+        return ("back",) * len(scene.meshes)
+    return choose_culling(scene.world_meshes(), camera_paths(intrinsics, sensor, trajectory.T_world_cam),
+                          DEFAULT_ZNEAR)
+
+
 def _manifest_extra(plan: RenderPlan) -> dict[str, Any]:
     """manifest.json's record of the renderer (compare's error budget depends on znear/zfar; culling
     reaches every camera, colour and depth) and of the options as given."""
     return {
-        "renderer": {"znear": DEFAULT_ZNEAR, "zfar": DEFAULT_ZFAR,
-                     "back_faces": "culled" if plan.options.cull_back_faces else "drawn"},
+        "renderer": {"znear": DEFAULT_ZNEAR, "zfar": DEFAULT_ZFAR, **culling_record(plan.culling,
+                                                                                    plan.options.cull_back_faces)},
         "render_options": plan.options.recorded(),
     }
 
@@ -382,7 +397,7 @@ def _writer(plan: RenderPlan) -> SequenceWriter:
 
 
 def _renderer(plan: RenderPlan, scene: Scene) -> Renderer:
-    return Renderer(scene, plan.intrinsics, cull_back_faces=plan.options.cull_back_faces, sensor=plan.sensor)
+    return Renderer(scene, plan.intrinsics, sensor=plan.sensor, culling=plan.culling)
 
 
 def _render_frame(renderer: Renderer, plan: RenderPlan, i: int) -> tuple[tuple, dict]:

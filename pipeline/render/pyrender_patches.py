@@ -25,6 +25,10 @@ an upgrade that changes it fails there first.
    process to process, and a few pixels per frame differed by one grey level between two runs (float
    addition is not associative). Small integer hashes make the set order a function of the insertion
    order alone.
+5. Culling per primitive (:func:`face_culling`). pyrender culls back faces or nothing, for all
+   primitives alike in its depth-only and segmentation passes; the renderer culls per mesh, back
+   or front faces (:mod:`pipeline.render.culling`). While the context manager is active, each of
+   pyrender's draw calls runs with the culling state its primitive was given.
 
 pyrender (and so OpenGL) is imported by the caller; these functions take what they patch as arguments.
 """
@@ -38,7 +42,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-__all__ = ["install", "two_sided_shader_dir", "culling_disabled", "ordered_node_class", "FRONT_NORMAL_LINE"]
+__all__ = ["install", "two_sided_shader_dir", "culling_disabled", "face_culling", "ordered_node_class",
+           "FRONT_NORMAL_LINE"]
 
 FRONT_NORMAL_LINE = "vec3 n = normalize(get_normal());"
 """The line of pyrender's ``shaders/mesh.frag`` that the two-sided lighting patch extends."""
@@ -133,6 +138,53 @@ def culling_disabled(pyrender: Any) -> Iterator[None]:
         yield
     finally:
         module.glEnable = stock
+
+
+@contextmanager
+def face_culling(pyrender: Any, offscreen: Any, cull_of: dict[int, str]) -> Iterator[None]:
+    """Patch 5: within the block, every primitive that ``offscreen`` draws is drawn with the culling
+    ``cull_of[id(primitive)]`` (``"back"``, ``"front"`` or ``"none"``; missing: ``"none"``).
+
+    pyrender sets the culling state in ``Renderer._bind_and_draw_primitive`` and then draws with
+    ``glDrawElementsInstanced`` / ``glDrawArraysInstanced``: the state is set again right before
+    those calls, whatever pyrender chose, in every pass. Restored on exit.
+    """
+    from OpenGL.GL import GL_BACK, GL_CULL_FACE, GL_FRONT, glCullFace, glDisable, glEnable
+
+    module = pyrender.renderer
+    inner = offscreen._renderer
+    stock_bind = inner._bind_and_draw_primitive
+    stock_elements, stock_arrays = module.glDrawElementsInstanced, module.glDrawArraysInstanced
+    faces = {"back": GL_BACK, "front": GL_FRONT}
+    current = ["none"]
+
+    def apply() -> None:
+        face = faces.get(current[0])
+        if face is None:
+            glDisable(GL_CULL_FACE)
+        else:
+            glEnable(GL_CULL_FACE)
+            glCullFace(face)
+
+    def draw_elements(*args):
+        apply()
+        return stock_elements(*args)
+
+    def draw_arrays(*args):
+        apply()
+        return stock_arrays(*args)
+
+    def bind_and_draw(primitive, pose, program, flags):
+        current[0] = cull_of.get(id(primitive), "none")
+        return stock_bind(primitive=primitive, pose=pose, program=program, flags=flags)
+
+    module.glDrawElementsInstanced, module.glDrawArraysInstanced = draw_elements, draw_arrays
+    inner._bind_and_draw_primitive = bind_and_draw
+    try:
+        yield
+    finally:
+        module.glDrawElementsInstanced, module.glDrawArraysInstanced = stock_elements, stock_arrays
+        del inner._bind_and_draw_primitive
 
 
 def ordered_node_class(pyrender: Any) -> type:

@@ -62,7 +62,7 @@ from pipeline.render.noise import apply_noise
 from pipeline.render.rig import SensorModel, align_depth_to_color, fill_holes
 from pipeline.scene import Scene, SceneLight
 
-__all__ = ["Renderer", "RenderResult", "depth_resolution", "DEFAULT_ZNEAR", "DEFAULT_ZFAR"]
+__all__ = ["Renderer", "RenderResult", "camera_paths", "depth_resolution", "DEFAULT_ZNEAR", "DEFAULT_ZFAR"]
 
 DEFAULT_ZNEAR = 0.01
 DEFAULT_ZFAR = 100.0
@@ -225,7 +225,7 @@ class _CameraView:
     """
 
     def __init__(self, scene: Scene, intrinsics: Intrinsics, *, segmentation: bool, znear: float, zfar: float,
-                 cull_back_faces: bool):
+                 culling: tuple[str, ...]):
         cam_params = _conventions.pyrender_camera_params(intrinsics)   # OpenCV -> pyrender principal point
         os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
         import pyrender  # lazy: OpenGL picks its platform at import (see module docstring)
@@ -235,7 +235,11 @@ class _CameraView:
         self._pyrender = pyrender
         self._patches = pyrender_patches
         self.segmentation = segmentation
-        self.cull_back_faces = cull_back_faces
+        # Three ways to draw: stock pyrender culling everything (all "back"), two-sided everywhere
+        # (patch 3), or each mesh as it was given (patch 5).
+        self._way = ("culled" if all(m == "back" for m in culling) else
+                     "two-sided" if all(m == "none" for m in culling) else "per mesh")
+        self._cull_of: dict[int, str] = {}
         node_class = pyrender_patches.ordered_node_class(pyrender)
         order = itertools.count()   # insertion index = node hash: the same set order in every process
 
@@ -250,8 +254,9 @@ class _CameraView:
         default_material = pyrender.MetallicRoughnessMaterial(
             baseColorFactor=_UNTEXTURED_RGBA, metallicFactor=0.0, roughnessFactor=0.8)
         mesh_nodes = []
-        for scene_mesh in scene.meshes:
-            primitives = _mesh_primitives(pyrender, scene_mesh, default_material, not cull_back_faces)
+        for scene_mesh, mode in zip(scene.meshes, culling, strict=True):
+            primitives = _mesh_primitives(pyrender, scene_mesh, default_material, mode == "none")
+            self._cull_of.update((id(p), mode) for p in primitives)
             mesh_nodes.append(add_node(scene_mesh.T_world_mesh, name=scene_mesh.name,
                                        mesh=pyrender.Mesh(primitives=primitives, name=scene_mesh.name)))
         # Instance i + 1 encoded in the segmentation colour as (low byte, high byte, 0).
@@ -264,7 +269,7 @@ class _CameraView:
                 self._camera_lights.append((node, T_light))
         self._camera_node = add_node(np.eye(4), camera=pyrender.IntrinsicsCamera(znear=znear, zfar=zfar,
                                                                                  **cam_params))
-        self._flags = pyrender.RenderFlags.NONE if cull_back_faces else pyrender.RenderFlags.SKIP_CULL_FACES
+        self._flags = pyrender.RenderFlags.SKIP_CULL_FACES if self._way == "two-sided" else pyrender.RenderFlags.NONE
         self._offscreen = pyrender.OffscreenRenderer(viewport_width=intrinsics.width,
                                                      viewport_height=intrinsics.height)
         pyrender_patches.install(self._offscreen)
@@ -280,10 +285,13 @@ class _CameraView:
             self._pr_scene.set_pose(node, T_world_cam @ T_cam_light)   # lights have no camera-axis convention
 
     def _draw(self, flags: Any, **kwargs: Any) -> Any:
-        """One pyrender pass, with back-face culling as this view wants it in every pass."""
-        if self.cull_back_faces:
+        """One pyrender pass, with culling as this view wants it in every pass."""
+        if self._way == "culled":
             return self._offscreen.render(self._pr_scene, flags=flags, **kwargs)
-        with self._patches.culling_disabled(self._pyrender):
+        if self._way == "two-sided":
+            with self._patches.culling_disabled(self._pyrender):
+                return self._offscreen.render(self._pr_scene, flags=flags, **kwargs)
+        with self._patches.face_culling(self._pyrender, self._offscreen, self._cull_of):
             return self._offscreen.render(self._pr_scene, flags=flags, **kwargs)
 
     def frame(self, T_world_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
@@ -338,6 +346,11 @@ class Renderer:
         holes where an open surface or the inside of a mesh is seen from behind.
     sensor : SensorModel, optional
         The RGB-D sensor's stages; its rig's colour camera must be ``intrinsics``.
+    culling : sequence of str, optional
+        Per scene mesh, the faces to cull in every camera: ``"none"`` (two-sided), ``"back"`` or
+        ``"front"`` (:data:`pipeline.render.culling.CULL_MODES`); ``choose_culling`` over
+        :func:`camera_paths` gives the modes that change no pixel for given poses. Not with
+        ``cull_back_faces=True`` (which is ``"back"`` for every mesh).
 
     Examples
     --------
@@ -347,7 +360,8 @@ class Renderer:
 
     def __init__(self, scene_or_meshes: Scene | Sequence[trimesh.Trimesh], intrinsics: Intrinsics | None = None,
                  segmentation: bool = False, znear: float = DEFAULT_ZNEAR, zfar: float = DEFAULT_ZFAR,
-                 cull_back_faces: bool = False, sensor: SensorModel | None = None):
+                 cull_back_faces: bool = False, sensor: SensorModel | None = None,
+                 culling: Sequence[str] | None = None):
         scene = _as_scene(scene_or_meshes, intrinsics)
         intr = check_intrinsics(scene.camera if intrinsics is None else intrinsics)
         znear, zfar = float(znear), float(zfar)
@@ -365,6 +379,7 @@ class Renderer:
         self.segmentation = bool(segmentation)
         self.znear, self.zfar = znear, zfar
         self.cull_back_faces = bool(cull_back_faces)
+        self.culling = _check_culling(culling, len(scene.meshes), self.cull_back_faces)
         self.sensor = sensor
         self.rig = sensor.rig if sensor is not None else None
         self._color_lens = _lens_for(intr) if sensor is not None else None
@@ -377,7 +392,7 @@ class Renderer:
 
     def _view(self, intrinsics: Intrinsics, segmentation: bool) -> _CameraView:
         view = _CameraView(self.scene, intrinsics, segmentation=segmentation, znear=self.znear, zfar=self.zfar,
-                           cull_back_faces=self.cull_back_faces)
+                           culling=self.culling)
         self._views.append(view)
         return view
 
@@ -470,6 +485,39 @@ def _as_scene(scene_or_meshes: Any, intrinsics: Intrinsics | None) -> Scene:
     if len(scene.meshes) > 0xFFFF:
         raise ValueError(f"scene_or_meshes: at most 65535 meshes (uint16 instance ids), got {len(scene.meshes)}")
     return scene
+
+
+def _check_culling(culling: Sequence[str] | None, n_meshes: int, cull_back_faces: bool) -> tuple[str, ...]:
+    from pipeline.render.culling import CULL_MODES
+
+    if culling is None:
+        return ("back" if cull_back_faces else "none",) * n_meshes
+    if cull_back_faces:
+        raise ValueError("culling: give either culling or cull_back_faces=True, not both")
+    modes = tuple(culling) if not isinstance(culling, str) else (culling,)
+    if len(modes) != n_meshes or any(m not in CULL_MODES for m in modes):
+        raise ValueError(f"culling: must give one of {', '.join(CULL_MODES)} per scene mesh ({n_meshes}), "
+                         f"got {list(modes)!r}")
+    return modes
+
+
+def camera_paths(intrinsics: Intrinsics, sensor: SensorModel | None, T_world_cam: Any) -> list:
+    """The cameras a :class:`Renderer` with this colour camera and sensor draws, over the colour poses
+    ``T_world_cam`` (N, 4, 4): a list of :class:`pipeline.render.culling.CameraPath` (the colour
+    camera, then the depth camera at ``T_world_cam @ T_color_depth``), each with the pinhole it is
+    drawn with (a distorted camera's wider render)."""
+    from pipeline.render.culling import CameraPath
+    from pipeline.render.lens import render_intrinsics
+
+    def drawn(intr: Intrinsics) -> Intrinsics:
+        return render_intrinsics(intr) if sensor is not None and intr.distortion is not None else intr
+
+    poses = np.asarray(T_world_cam, dtype=np.float64).reshape(-1, 4, 4)
+    paths = [CameraPath(poses, drawn(intrinsics))]
+    if sensor is not None and sensor.rig is not None:
+        paths.append(CameraPath(poses @ np.asarray(sensor.rig.T_color_depth, dtype=np.float64),
+                                drawn(sensor.rig.depth)))
+    return paths
 
 
 def _lens_for(intrinsics: Intrinsics) -> LensResampler | None:
