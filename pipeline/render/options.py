@@ -58,7 +58,8 @@ class RenderOptions:
         Write the flythrough video.
     cull_back_faces : bool
         Cull back faces like stock OpenGL in every camera (faster; exact for closed meshes seen from
-        outside) instead of drawing two-sided surfaces as ``camloop compare`` ray-casts them.
+        outside) instead of drawing two-sided surfaces as ``camloop compare`` ray-casts them (but for
+        the side of a closed mesh no camera sees first, :mod:`pipeline.render.culling`).
     allow_missing_textures : bool
         Render the parts whose texture is missing or does not decode with their material colour
         instead of refusing the scene (recorded: it changes the frames).

@@ -30,7 +30,9 @@ Conventions
 - Surfaces are two-sided (back-face culling off in every pass), like the ray casting the project
   uses as ground truth: an open surface (a wall, a leaf) is seen and labelled from both sides,
   identically in the colour, depth and instance passes, and lit from both sides with its own normal
-  (:mod:`pipeline.render.pyrender_patches`, patches 2 and 3).
+  (:mod:`pipeline.render.pyrender_patches`, patches 2 and 3). ``culling`` may cull a side per mesh
+  in every pass (patch 5); :mod:`pipeline.render.culling` chooses the sides no camera sees first,
+  and the render job culls those.
 - Colour is deterministic, run to run and process to process (OSMesa software rasterisation,
   no multisampling, pyrender's node order pinned: patch 4). Textures and vertex colours are kept
   (``pyrender.Mesh.from_trimesh``); both are taken as sRGB (vertex colours are linearised like
