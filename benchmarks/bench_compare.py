@@ -24,6 +24,8 @@ import tempfile
 import time
 from pathlib import Path
 
+import benchrows
+
 REPO = Path(__file__).resolve().parents[1]
 
 
@@ -31,10 +33,11 @@ def _env(repo: Path = REPO) -> dict[str, str]:
     return {**os.environ, "PYTHONPATH": str(repo), "PYOPENGL_PLATFORM": "osmesa"}
 
 
-def _render(out: Path) -> Path:
+def _render(out: Path, frames: int | None = None) -> Path:
     seq = out / "default"
     subprocess.run([sys.executable, "-m", "pipeline", "render", str(REPO / "assets" / "default" / "scene.yaml"),
-                    "--out", str(seq)], check=True, env=_env(), capture_output=True)
+                    "--out", str(seq), *(["--frames", str(frames)] if frames else [])],
+                   check=True, env=_env(), capture_output=True)
     return seq
 
 
@@ -79,5 +82,15 @@ def main() -> None:
               f"({best['cpu']:.2f} s CPU over {os.cpu_count()} cores); phases (s): {phases}; target <= 5 s")
 
 
+def rows(quick: bool = False) -> list[dict]:
+    frames, rounds = (12, 1) if quick else (60, 3)
+    with tempfile.TemporaryDirectory(prefix="camloop-bench-compare-") as tmp:
+        seq = _render(Path(tmp), frames if quick else None)
+        _compare_once(seq, Path(tmp) / "warm")
+        best = min((_compare_once(seq, Path(tmp) / f"out{k}") for k in range(rounds)), key=lambda r: r["wall"])
+    return [benchrows.row(f"camloop compare, default sequence of {frames} frames (whole command)", "s wall",
+                          best["wall"], higher_is_better=False, target="<= 5 s at 60 frames")]
+
+
 if __name__ == "__main__":
-    main()
+    benchrows.run(main, rows)

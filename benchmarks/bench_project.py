@@ -17,6 +17,7 @@ import cv2
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import benchrows
 
 from pipeline.geometry.camera import Intrinsics, project
 
@@ -41,12 +42,15 @@ def copy_bandwidth(n_bytes: int = 256 * 2**20, repeats: int = 5) -> float:
     return 2 * n_bytes / best_time(lambda: np.copyto(dst, src), repeats)
 
 
-def main() -> None:
+def parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--points", type=int, default=1_000_000)
     parser.add_argument("--repeats", type=int, default=7)
-    args = parser.parse_args()
+    return parser
 
+
+def measure(args: argparse.Namespace) -> tuple[float, float, float, float]:
+    """``(t_ours, t_cv, max |uv difference|, copy bandwidth)``."""
     rng = np.random.default_rng(0)
     intr = Intrinsics(640, 480, 525.0, 525.0, 319.5, 239.5, distortion=(0.12, -0.21, -0.0015, 0.0021, 0.05))
     angle = rng.normal(size=3)
@@ -68,9 +72,23 @@ def main() -> None:
 
     t_ours = best_time(lambda: project(points_world, T_cam_world, intr), args.repeats)
     t_cv = best_time(lambda: cv2.projectPoints(points_world, rvec, tvec, K, dist), args.repeats)
-    bandwidth = copy_bandwidth()
-    bound = bandwidth / BYTES_PER_POINT
+    return t_ours, t_cv, max_diff, copy_bandwidth()
 
+
+def rows(quick: bool = False) -> list[dict]:
+    args = parser().parse_args(["--points", "300000" if quick else "1000000", "--repeats", "5" if quick else "7"])
+    t_ours, t_cv, _, bandwidth = measure(args)
+    n = args.points
+    return [benchrows.row(f"project {n:,} points, 5 distortion coefficients", "M points/s", n / t_ours / 1e6,
+                          peer=n / t_cv / 1e6, peer_name="cv2.projectPoints",
+                          limit=bandwidth / BYTES_PER_POINT / 1e6,
+                          limit_basis=f"copy bandwidth / {BYTES_PER_POINT} B per point")]
+
+
+def main() -> None:
+    args = parser().parse_args()
+    t_ours, t_cv, max_diff, bandwidth = measure(args)
+    bound = bandwidth / BYTES_PER_POINT
     n = args.points
     print(f"points: {n}, distortion: 5 coefficients, best of {args.repeats} (numpy {np.__version__}, "
           f"OpenCV {cv2.__version__})")
@@ -85,4 +103,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    benchrows.run(main, rows)

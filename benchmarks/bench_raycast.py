@@ -27,6 +27,7 @@ from collections.abc import Callable
 from functools import partial
 from pathlib import Path
 
+import benchrows
 import numba
 import numpy as np
 import trimesh
@@ -129,5 +130,28 @@ def main() -> None:
     print(f"\nload average at the end {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
 
 
+def rows(quick: bool = False) -> list[dict]:
+    """Rays/s of compare's cast (the frame scan) against Open3D's, per mesh."""
+    try:
+        import open3d as o3d
+    except ImportError:
+        o3d = None
+    n_px = VGA.width * VGA.height
+    dirs_cam = pixel_rays(VGA)
+    out = []
+    for name, mesh, T in _meshes():
+        caster = DepthCaster(mesh, VGA)
+        fns: dict[str, Callable[[], object]] = {"ours": partial(caster.cast, T)}
+        if o3d is not None:
+            fns["open3d"] = _open3d_cast(o3d, mesh, T, dirs_cam)[0]
+        best = _interleaved_best(fns, 4 if quick else 15)
+        out.append(benchrows.row(f"ray cast one VGA frame, {name} ({len(mesh.faces)} triangles), z float64",
+                                 "M rays/s", n_px / best["ours"] / 1e6,
+                                 peer=n_px / best["open3d"] / 1e6 if "open3d" in best else None,
+                                 peer_name="Open3D RaycastingScene (float32)" if "open3d" in best else None,
+                                 target=">= 1.5"))
+    return out
+
+
 if __name__ == "__main__":
-    main()
+    benchrows.run(main, rows)

@@ -126,5 +126,35 @@ def main() -> None:
           f"(target <= 0.5); load average now {load_average()}")
 
 
+def rows(quick: bool = False) -> list[dict]:
+    """The whole command against Open3D's integrate + extract (benchrows protocol)."""
+    import benchrows
+
+    frames, voxel, repeat = (12, 0.01, 1) if quick else (None, 0.004, 2)
+    with tempfile.TemporaryDirectory() as tmp:
+        seq = Path(tmp) / "default"
+        subprocess.run([sys.executable, "-m", "pipeline", "render", str(ROOT / "assets/default/scene.yaml"), "--out",
+                        str(seq), "--no-video", *(["--frames", str(frames)] if frames else [])], check=True,
+                       env=dict(os.environ, PYTHONPATH=str(ROOT)), stdout=subprocess.DEVNULL,
+                       stderr=subprocess.DEVNULL)
+        wall, metrics = run_camloop(seq, voxel, repeat, [])
+        try:
+            import open3d as o3d
+        except ImportError:
+            o3d = None
+        o3d_s = run_open3d(o3d, *load_frames(seq), voxel, repeat)[0] if o3d is not None else None
+    n = frames or 60
+    peak = metrics.get("peak_memory_gb")
+    out = [benchrows.row(f"camloop reconstruct, default room, {n} VGA frames, {voxel * 1000:g} mm (whole command)",
+                         "s wall", wall, peer=o3d_s, peer_name="Open3D VoxelBlockGrid integrate + extract",
+                         higher_is_better=False, target=">= 2 (whole command <= 0.5x)")]
+    if peak:
+        out.append(benchrows.row(f"camloop reconstruct, default room, {n} frames, {voxel * 1000:g} mm: peak memory",
+                                 "GB", peak, higher_is_better=False))
+    return out
+
+
 if __name__ == "__main__":
-    main()
+    import benchrows
+
+    benchrows.run(main, rows)

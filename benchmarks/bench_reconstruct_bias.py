@@ -195,5 +195,46 @@ def main() -> None:
         run_case("room", frames, room_cube(frames), o3d, cropped=True)
 
 
+def rows(quick: bool = False) -> list[dict]:
+    """Signed and unsigned medians per case (benchrows protocol); quick: the orbit with 12 views."""
+    import benchrows
+
+    try:
+        import open3d as o3d
+    except ImportError:
+        o3d = None
+    cases = []
+    if BUNNY.is_file():
+        bunny = bunny_1m()
+        cases.append(("orbit", Frames(render_views(bunny, sphere_poses(12 if quick else 40, 1.6, (-20, 70))), VGA,
+                                      bunny, 1.1 / 256), (np.full(3, -0.55), 256), False))
+        if not quick:
+            cases.append(("close", Frames(render_views(bunny, sphere_poses(24, 0.9, (-10, 60))), VGA, bunny, 0.004),
+                          (np.full(3, -0.6), 300), False))
+    if not quick:
+        frames = room_views(None)
+        cases.append(("room", frames, room_cube(frames), True))
+    out = []
+    for name, frames, cube, cropped in cases:
+        h = frames.voxel
+        bvh = TriangleBVH(frames.source.vertices, frames.source.faces)
+        margin = 4 * h if cropped else 0.0
+        inside = (cube[0] + margin, cube[0] + cube[1] * h - margin)
+        signed, unsigned = medians(bvh, camloop_mesh(frames, True, cube), inside)
+        peer = medians(bvh, open3d_mesh(o3d, frames, cube), inside) if o3d is not None else None
+        what = f"TSDF bias, {name} ({len(frames.views)} views, {h * 1000:.2f} mm voxels)"
+        out.append(benchrows.row(f"{what}: unsigned median distance", "mm", unsigned * 1000,
+                                 peer=None if peer is None else peer[1] * 1000,
+                                 peer_name="Open3D" if peer else None, higher_is_better=False,
+                                 target=">= 1.05 (<= 0.95x)"))
+        out.append(benchrows.row(f"{what}: |signed median|", "voxels", abs(signed) / h,
+                                 peer=None if peer is None else abs(peer[0]) / h,
+                                 peer_name="Open3D" if peer else None, higher_is_better=False,
+                                 target="camloop <= 0.01 voxel"))
+    return out
+
+
 if __name__ == "__main__":
-    main()
+    import benchrows
+
+    benchrows.run(main, rows)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import time
 
+import benchrows
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
@@ -29,12 +30,15 @@ def timed(fn, repeats: int) -> tuple[float, float]:
     return min(times), float(np.median(times))
 
 
-def main() -> None:
+def parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=1_000_000)
     parser.add_argument("--repeats", type=int, default=9)
-    args = parser.parse_args()
+    return parser
 
+
+def measure(args: argparse.Namespace) -> dict:
+    """Best and median seconds of ours and scipy's, the copy bandwidth and the agreement."""
     rng = np.random.default_rng(0)
     ends = Rotation.random(2, rng=rng)
     q0, q1 = ends.as_quat()[:, [3, 0, 1, 2]]  # scipy is scalar last, ours scalar first
@@ -55,6 +59,28 @@ def main() -> None:
     copy_best, _ = timed(lambda: np.copyto(dst, src), args.repeats)
     copy_bandwidth = 2 * src.nbytes / copy_best  # read + write
     least_bytes = args.samples * (t.itemsize + 4 * 8)
+    return dict(ours_best=ours_best, ours_median=ours_median, scipy_best=scipy_best, scipy_median=scipy_median,
+                copy_bandwidth=copy_bandwidth, least_bytes=least_bytes, disagreement=disagreement,
+                unit_error=unit_error)
+
+
+def rows(quick: bool = False) -> list[dict]:
+    args = parser().parse_args(["--samples", "200000" if quick else "1000000", "--repeats", "5" if quick else "9"])
+    m = measure(args)
+    n = args.samples
+    return [benchrows.row(f"slerp, {n:,} values of t", "M samples/s", n / m["ours_best"] / 1e6,
+                          peer=n / m["scipy_best"] / 1e6, peer_name="scipy Slerp",
+                          limit=benchrows.copy_bandwidth() / (m["least_bytes"] / n) / 1e6,
+                          limit_basis=f"copy bandwidth / {m['least_bytes'] / n:.0f} B per sample")]
+
+
+def main() -> None:
+    args = parser().parse_args()
+    m = measure(args)
+    ours_best, ours_median, scipy_best, scipy_median = (m[k] for k in ("ours_best", "ours_median", "scipy_best",
+                                                                      "scipy_median"))
+    copy_bandwidth, least_bytes = m["copy_bandwidth"], m["least_bytes"]
+    disagreement, unit_error = m["disagreement"], m["unit_error"]
     ours_bandwidth = least_bytes / ours_best
 
     print(f"slerp of one pair of rotations at {args.samples:,} values of t (best of {args.repeats})")
@@ -71,4 +97,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    benchrows.run(main, rows)

@@ -25,6 +25,7 @@ from pathlib import Path
 
 os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
 
+import benchrows
 import numpy as np
 import trimesh
 
@@ -205,5 +206,42 @@ def main() -> None:
                   f"median error {np.median(e_sp):.3f} mm", flush=True)
 
 
+VOXEL_BYTES = 22   # per voxel and frame, the least a dense update moves: tsdf, weight (float32) and RGB8 read + written
+
+
+def rows(quick: bool = False) -> list[dict]:
+    try:
+        import open3d as o3d
+    except ImportError:
+        o3d = None
+    n_frames, resolutions, repeat = (10, [256], 1) if quick else (40, [256, 512], 3)
+    mesh = bunny_1m()
+    intr = Intrinsics(640, 480, 525.0, 525.0, 319.5, 239.5)
+    poses = sphere_poses(n_frames, 1.6)
+    with Renderer([mesh], intr) as renderer:
+        frames = [(r.color, r.depth) for r in (renderer.render(T) for T in poses)]
+    length, dist, bandwidth = 1.1, SurfaceDistance(mesh), benchrows.copy_bandwidth()
+    out = []
+    for res in resolutions:
+        h = length / res
+        grid = Grid(origin=np.full(3, -length / 2), length=length, res=res, trunc=4.0 * h)
+        fps_ours, mesh_ours = run_camloop(frames, intr, poses, grid, repeat)
+        fps_sp, mesh_sp, _ = run_camloop_sparse(frames, intr, poses, grid, repeat)
+        fps_o3d, e_o3d = None, None
+        if o3d is not None:
+            fps_o3d, mesh_o3d = run_open3d(o3d, frames, intr, poses, grid, repeat)
+            e_o3d = float(np.median(dist(mesh_o3d.vertices))) * 1000
+        peer = "Open3D UniformTSDFVolume" if o3d is not None else None
+        what = f"TSDF integrate bunny, {res}^3, {n_frames} VGA frames"
+        out.append(benchrows.row(f"{what}, dense", "frames/s", fps_ours, peer=fps_o3d, peer_name=peer,
+                                 limit=bandwidth / (VOXEL_BYTES * res ** 3),
+                                 limit_basis=f"copy bandwidth / {VOXEL_BYTES} B per voxel"))
+        out.append(benchrows.row(f"{what}, sparse blocks", "frames/s", fps_sp, peer=fps_o3d, peer_name=peer))
+        out.append(benchrows.row(f"TSDF mesh of the bunny, {res}^3: median vertex distance", "mm",
+                                 float(np.median(dist(mesh_ours.vertices))) * 1000, peer=e_o3d, peer_name=peer,
+                                 higher_is_better=False))
+    return out
+
+
 if __name__ == "__main__":
-    main()
+    benchrows.run(main, rows)
