@@ -24,8 +24,8 @@ def add_render_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--root", help="confine mesh paths to this folder (for untrusted scene files)")
     parser.add_argument("--cull-back-faces", action="store_true",
                         help="cull back faces like stock OpenGL, in every camera (faster; exact for closed meshes "
-                             "seen from outside); default: two-sided surfaces, as `camloop compare` ray-casts them, but for the side "
-                             "of a closed mesh that no camera sees first")
+                             "seen from outside); default: two-sided surfaces, as `camloop compare` ray-casts them, "
+                             "but for the side of a closed mesh that no camera sees first")
     parser.add_argument("--allow-missing-textures", action="store_true",
                         help="render the parts whose texture is missing or does not decode with their material "
                              "colour instead of refusing the scene (recorded in manifest.json)")

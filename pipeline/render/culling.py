@@ -45,7 +45,7 @@ CULL_MODES = ("none", "back", "front")
 _SIDE = {"none": 0, "back": 1, "front": -1}
 _VOLUME_EPS = 1e-12     # relative to the bounding box volume: a flat closed sheet is not a solid
 _WINDING_TOL = 0.25     # distance from an integer beyond which a winding number is not trusted
-_CHUNK = 1 << 21        # point-triangle pairs per numpy block of the winding number
+_CHUNK = 1 << 18        # point-triangle pairs per numpy block (about 50 MB of temporaries)
 
 
 class CameraPath:
