@@ -120,6 +120,29 @@ def test_open_meshes_cameras_on_both_sides_and_near_planes_that_cut_the_surface_
         "back", "none", "back")
 
 
+def _open_bottom_box() -> trimesh.Trimesh:
+    """A unit box without its two bottom triangles (z = -0.5): an open surface, its hole facing down."""
+    box = _box()
+    bottom = np.all(np.isclose(box.triangles[:, :, 2], -0.5), axis=1)
+    assert bottom.sum() == 2
+    return trimesh.Trimesh(box.vertices, box.faces[~bottom], process=False)
+
+
+def test_an_open_mesh_whose_holes_no_camera_faces_is_culled_as_its_capped_surface():
+    from pipeline.render.culling import capped_surface
+
+    cup = _open_bottom_box()
+    vertices, faces, caps = capped_surface(cup.vertices, cup.faces)
+    assert len(faces) == 10 and len(caps) == 4                   # a fan from the hole's centroid
+    assert closed_orientation(vertices, np.concatenate([faces, caps])) == 1
+    above = _paths([2.5, 0.5, 1.5], [-2.0, -2.0, 1.0], [0.3, 2.5, 0.8])
+    assert choose_culling([cup], above, 0.01) == ("back",)
+    # A camera below looks into the hole, where the inside (back faces) shows: two-sided.
+    assert choose_culling([cup], _paths([0.2, 0.1, -2.0]), 0.01) == ("none",)
+    # Level with the hole's plane the cap is seen edge-on: not trusted.
+    assert choose_culling([cup], _paths([3.0, 0.0, -0.5]), 0.01) == ("none",)
+
+
 def test_culled_sides_and_the_manifest_record_round_trip():
     record = culling_record(("back", "none", "front"))
     assert record == {"back_faces": "per_mesh", "culled_faces": ["back", "none", "front"]}
@@ -164,8 +187,10 @@ def _write_room(folder) -> None:
 
 @pytest.mark.render
 def test_exact_culling_renders_the_two_sided_depth_and_colour_and_front_culling_is_the_inside(tmp_path):
+    """The culling chosen changes no pixel of the two-sided render, in a room with a closed crate and an
+    open panel and for an open-bottomed box seen from above; culling the wrong side shows."""
     from pipeline.render.renderer import Renderer, camera_paths
-    from pipeline.scene import load_scene, trajectory_from_spec
+    from pipeline.scene import Scene, load_scene, trajectory_from_spec
 
     _write_room(tmp_path)
     (tmp_path / "scene.yaml").write_text(ROOM_SCENE)
@@ -173,6 +198,15 @@ def test_exact_culling_renders_the_two_sided_depth_and_colour_and_front_culling_
     poses = trajectory_from_spec(scene.trajectory).T_world_cam
     modes = choose_culling(scene.world_meshes(), camera_paths(scene.camera, None, poses), 0.01)
     assert modes == ("back", "back", "none")
+    cup = Scene.from_meshes([_open_bottom_box()], INTR)
+    above = [look_at([2.0, 0.4, 1.2], [0, 0, 0]), look_at([-1.5, -1.5, 0.2], [0, 0, -0.2])]
+    assert choose_culling(cup.world_meshes(), camera_paths(INTR, None, np.stack(above)), 0.01) == ("back",)
+    with Renderer(cup) as two_sided, Renderer(cup, culling=("back",)) as culled:
+        for T in above:
+            a, b = two_sided.render(T), culled.render(T)
+            assert (a.depth > 0).mean() > 0.05
+            np.testing.assert_array_equal(b.depth, a.depth)
+            np.testing.assert_array_equal(b.color, a.color)
     with Renderer(scene, segmentation=True) as two_sided, \
             Renderer(scene, segmentation=True, culling=modes) as culled, \
             Renderer(scene, culling=("front", "back", "none")) as wrong:

@@ -38,7 +38,8 @@ from numpy.typing import NDArray
 from pipeline.geometry.camera import Intrinsics
 
 __all__ = ["CULL_MODES", "CameraPath", "closed_orientation", "near_plane_radius", "winding_numbers",
-           "surface_clearance", "choose_culling", "culled_sides", "culling_record", "recorded_culling"]
+           "surface_clearance", "capped_surface", "choose_culling", "culled_sides", "culling_record",
+           "recorded_culling"]
 
 CULL_MODES = ("none", "back", "front")
 """Per mesh: draw both sides, cull back faces, cull front faces (the camera is inside)."""
@@ -202,19 +203,90 @@ def _camera_regions(centres: NDArray[np.float64], radius: NDArray[np.float64], v
 
 def _mesh_culling(vertices: NDArray[np.float64], faces: NDArray[np.int64], centres: NDArray[np.float64],
                   radius: NDArray[np.float64]) -> str:
-    """One mesh's mode in :data:`CULL_MODES` for cameras at ``centres`` (P, 3) with near-plane radii."""
-    sign = closed_orientation(vertices, faces)
-    if sign == 0 or len(centres) == 0:
+    """One mesh's mode in :data:`CULL_MODES` for cameras at ``centres`` (P, 3) with near-plane radii.
+
+    An open mesh is decided as its capped surface (:func:`capped_surface`) when no camera can see a
+    cap from the side its mode would keep: then a ray's first crossing is never a cap, so it is on
+    the mesh itself, and the mesh's culled side is never the first hit (the holes stay unseen).
+    """
+    if len(centres) == 0:
         return "none"
-    w = _camera_regions(centres, radius, vertices, faces)
+    vertices, faces, caps = capped_surface(vertices, faces)
+    if faces is None:
+        return "none"
+    surface = np.concatenate([faces, caps])
+    sign = closed_orientation(vertices, surface)
+    if sign == 0:
+        return "none"
+    w = _camera_regions(centres, radius, vertices, surface)
     if w is None:
         return "none"
+    mode = "none"
     if np.all(w == 0):
-        return "back" if sign > 0 else "front"
+        mode = "back" if sign > 0 else "front"
     # Inside: the other extreme of w only when there is a single part to be inside of.
-    if np.all(w == sign) and _single_part(vertices, faces):
-        return "front" if sign > 0 else "back"
-    return "none"
+    elif np.all(w == sign) and _single_part(vertices, surface):
+        mode = "front" if sign > 0 else "back"
+    if mode != "none" and len(caps) and not _caps_unseen(vertices[caps], centres, radius, mode):
+        return "none"
+    return mode
+
+
+def capped_surface(vertices: NDArray[np.float64], faces: NDArray[np.int64]
+                   ) -> tuple[NDArray[np.float64], NDArray[np.int64] | None, NDArray[np.int64]]:
+    """``(vertices (U, 3), faces (F', 3), caps (C, 3))``: the welded surface (:func:`_welded`) and a fan
+    of triangles closing each hole, wound so that surface + caps is consistently wound where the
+    surface is; ``faces`` None when the surface is wound inconsistently or its boundary is not a set
+    of simple loops (a vertex with two boundary edges leaving it).
+    """
+    unique, f = _welded(np.asarray(vertices, dtype=np.float64).reshape(-1, 3),
+                        np.asarray(faces, dtype=np.int64).reshape(-1, 3))
+    none = np.zeros((0, 3), np.int64)
+    if len(f) == 0:
+        return unique, None, none
+    n = np.int64(len(unique))
+    directed = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    keys = np.sort(directed[:, 0] * n + directed[:, 1])
+    if np.any(keys[1:] == keys[:-1]):
+        return unique, None, none
+    open_edges = directed[~np.isin(directed[:, 1] * n + directed[:, 0], keys)]
+    if len(open_edges) == 0:
+        return unique, f, none
+    following = dict(zip(open_edges[:, 0].tolist(), open_edges[:, 1].tolist()))
+    if len(following) != len(open_edges):
+        return unique, None, none
+    caps, apexes = [], []
+    while following:
+        start, loop = next(iter(following)), []
+        vertex = start
+        while vertex in following:
+            loop.append(vertex)
+            vertex = following.pop(vertex)
+        if vertex != start:
+            return unique, None, none
+        # A fan from the loop's centroid (a new vertex): flat where the hole is, whatever its outline.
+        # The loop runs along the surface's edges; its caps hold each edge reversed.
+        apex = len(unique) + len(apexes)
+        apexes.append(unique[loop].mean(axis=0))
+        caps += [(apex, loop[(i + 1) % len(loop)], loop[i]) for i in range(len(loop))]
+    return (np.concatenate([unique, np.asarray(apexes)]), f,
+            np.asarray(caps, dtype=np.int64).reshape(-1, 3))
+
+
+def _caps_unseen(caps: NDArray[np.float64], centres: NDArray[np.float64], radius: NDArray[np.float64],
+                 mode: str) -> bool:
+    """Every camera sees every cap (C, 3, 3) from the side ``mode`` culls (beyond its near-plane radius):
+    then no cap can be a ray's first crossing. Caps without area are never crossed."""
+    normal = np.cross(caps[:, 1] - caps[:, 0], caps[:, 2] - caps[:, 0])
+    length = np.linalg.norm(normal, axis=1)
+    keep = length > 1e-12 * max(1.0, float(np.max(np.abs(caps)))) ** 2
+    if not np.any(keep):
+        return True
+    normal = normal[keep] / length[keep, None]
+    side = np.einsum("pck,ck->pc", centres[:, None, :] - caps[keep][None, :, 0, :], normal)
+    if mode == "back":       # the camera behind every cap: caps are back faces, never a first crossing
+        return bool(np.all(side < -radius[:, None]))
+    return bool(np.all(side > radius[:, None]))
 
 
 def _single_part(vertices: NDArray[np.float64], faces: NDArray[np.int64]) -> bool:
