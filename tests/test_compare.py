@@ -342,7 +342,9 @@ def test_cli_options_are_recorded_as_given_and_an_unset_plane_comes_from_the_man
                                         "edge_pixels", "out_of_range_pixels", "back_face_pixels", "checks", "ok"}
     assert report["frames"][0]["checks"]["iou"] == {"value": report["frames"][0]["silhouette"]["iou"], "ok": True}
     assert report["settings"]["sensor"] is None and "kinds" not in report["summary"]
-    assert report["settings"]["depth_sampling"] == "inverse_depth_bilinear" and report["settings"]["notes"] == []
+    # The closed room's back faces were culled (issue 14): compare says it leaves such pixels out.
+    assert report["settings"]["depth_sampling"] == "inverse_depth_bilinear"
+    assert report["settings"]["notes"] == ["back_faces_culled"]
 
 
 def test_compare_options_and_tolerances_are_validated_on_construction():
