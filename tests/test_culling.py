@@ -92,8 +92,14 @@ def test_near_plane_radius_reaches_the_image_corners():
 
 # ----------------------------------------------------------------------------- the decision
 
-def test_a_closed_outward_mesh_seen_from_outside_has_its_back_faces_culled():
+def test_a_closed_outward_mesh_seen_from_outside_has_its_back_faces_culled(monkeypatch):
+    from pipeline.render import culling
+
     assert choose_culling([_box()], _paths([3, 0.5, 1], [-2, -2, 1.5], [0.2, 3, -1]), 0.01) == ("back",)
+    # Large inputs take their clearances from the exact BVH distance: the same answers.
+    monkeypatch.setattr(culling, "_BRUTE_FORCE_PAIRS", 0)
+    assert choose_culling([_box()], _paths([3, 0.5, 1], [-2, -2, 1.5], [0.2, 3, -1]), 0.01) == ("back",)
+    assert choose_culling([_box()], _paths([0.505, 0.0, 0.0], target=(3.0, 0.0, 0.0)), 0.01) == ("none",)
 
 
 def test_a_camera_inside_a_closed_mesh_culls_the_side_it_cannot_see_first():

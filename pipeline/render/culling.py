@@ -46,6 +46,7 @@ CULL_MODES = ("none", "back", "front")
 _SIDE = {"none": 0, "back": 1, "front": -1}
 _VOLUME_EPS = 1e-12     # relative to the bounding box volume: a flat closed sheet is not a solid
 _WINDING_TOL = 0.25     # distance from an integer beyond which a winding number is not trusted
+_BRUTE_FORCE_PAIRS = 20_000_000   # camera-triangle pairs beyond which clearances come from a BVH
 _CHUNK = 1 << 18        # point-triangle pairs per numpy block (about 50 MB of temporaries)
 
 
@@ -186,10 +187,15 @@ def _camera_regions(centres: NDArray[np.float64], radius: NDArray[np.float64], v
     """(P,) winding number at every camera centre, or None when a surface may come within a camera's
     ``radius`` (its near plane may cut the surface) or a winding number is not near an integer.
 
-    Consecutive centres whose surface-free balls (:func:`surface_clearance`) overlap are in one
-    region: the winding number is computed once per run of them.
+    Consecutive centres whose surface-free balls (:func:`surface_clearance`, or the exact distance
+    for large inputs) overlap are in one region: the winding number is computed once per run of them.
     """
-    clearance = surface_clearance(centres, vertices, faces)
+    if len(centres) * len(faces) <= _BRUTE_FORCE_PAIRS:
+        clearance = surface_clearance(centres, vertices, faces)
+    else:   # a large mesh and a long trajectory: exact distances through a hierarchy instead
+        from pipeline.reconstruct.bvh import TriangleBVH
+
+        clearance = TriangleBVH(vertices, faces).query(centres)[0]
     if np.any(clearance <= radius):
         return None
     gap = np.linalg.norm(np.diff(centres, axis=0), axis=1)
