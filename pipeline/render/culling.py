@@ -94,7 +94,7 @@ def closed_orientation(vertices: NDArray[np.float64], faces: NDArray[np.int64]) 
     # Closed and consistently wound: every directed edge once, and its reverse once.
     if np.any(keys_sorted[1:] == keys_sorted[:-1]):
         return 0
-    if not np.all(np.isin(reverse, keys_sorted, assume_unique=False)):
+    if not np.all(_contains(keys_sorted, reverse)):
         return 0
     labels = _components(f, int(n))
     tri = unique[f] - unique.mean(axis=0)
@@ -107,6 +107,12 @@ def closed_orientation(vertices: NDArray[np.float64], faces: NDArray[np.int64]) 
     if np.all(per_part < -eps):
         return -1
     return 0
+
+
+def _contains(sorted_keys: NDArray[np.int64], keys: NDArray[np.int64]) -> NDArray[np.bool_]:
+    """(K,) bool: which ``keys`` are in ``sorted_keys`` (sorted, non-empty)."""
+    pos = np.minimum(np.searchsorted(sorted_keys, keys), len(sorted_keys) - 1)
+    return sorted_keys[pos] == keys
 
 
 def _welded(vertices: NDArray[np.float64], faces: NDArray[np.int64]) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
@@ -224,6 +230,9 @@ def _mesh_culling(vertices: NDArray[np.float64], faces: NDArray[np.int64], centr
     sign = closed_orientation(vertices, surface)
     if sign == 0:
         return "none"
+    if len(caps) and not (_caps_unseen(vertices[caps], centres, radius, "back")
+                          or _caps_unseen(vertices[caps], centres, radius, "front")):
+        return "none"      # some camera sees a hole (or a cap edge-on): whatever the mode, not exact
     w = _camera_regions(centres, radius, vertices, surface)
     if w is None:
         return "none"
@@ -255,7 +264,7 @@ def capped_surface(vertices: NDArray[np.float64], faces: NDArray[np.int64]
     keys = np.sort(directed[:, 0] * n + directed[:, 1])
     if np.any(keys[1:] == keys[:-1]):
         return unique, None, none
-    open_edges = directed[~np.isin(directed[:, 1] * n + directed[:, 0], keys)]
+    open_edges = directed[~_contains(keys, directed[:, 1] * n + directed[:, 0])]
     if len(open_edges) == 0:
         return unique, f, none
     following = dict(zip(open_edges[:, 0].tolist(), open_edges[:, 1].tolist()))
