@@ -425,11 +425,11 @@ def test_vertex_colours_show_as_authored_srgb():
 
 
 def test_back_faces_are_drawn_unless_culling_is_asked_for():
-    """Two-sided by default (as ray casting sees surfaces); cull_back_faces=True hides a plane's back."""
+    """Two-sided by default (as ray casting sees surfaces); culling="back" hides a plane's back."""
     plane = trimesh.Trimesh([[-5, -5, 0], [5, -5, 0], [5, 5, 0], [-5, 5, 0]], [[0, 1, 2], [0, 2, 3]])  # normal +Z
     below = look_at([0.3, 0.2, -2.0], [0.0, 0.0, 0.0])
     scene = Scene.from_meshes([plane], INTR)
-    with Renderer(scene) as two_sided, Renderer(scene, cull_back_faces=True) as culled:
+    with Renderer(scene) as two_sided, Renderer(scene, culling="back") as culled:
         seen = two_sided.render(below)
         hidden = culled.render(below)
         # The depth-only pass (which pyrender always culls) follows the renderer's choice too.
@@ -483,7 +483,7 @@ def test_back_face_culling_reaches_the_depth_camera_of_a_sensor():
     rig = DepthRig(INTR, depth_camera, transform_from(np.eye(3), [-0.025, 0.0, 0.0]))
     frames = {}
     for cull in (False, True):
-        with Renderer([plane], INTR, cull_back_faces=cull, sensor=SensorModel(rig=rig)) as renderer:
+        with Renderer([plane], INTR, culling="back" if cull else None, sensor=SensorModel(rig=rig)) as renderer:
             frames[cull] = renderer.render(below)
     seen, hidden = frames[False], frames[True]
     assert (seen.depth_gt > 0).all() and (seen.depth_raw > 0).all() and (seen.depth > 0).mean() > 0.8

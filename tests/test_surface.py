@@ -74,7 +74,7 @@ def test_face_ids_cover_the_depth_exactly_and_name_the_ray_cast_triangle():
 @pytest.mark.render
 def test_back_faces_culled_in_the_face_pass_as_in_colour():
     scene = Scene.from_meshes(_meshes(), INTR)
-    with Renderer(scene, INTR, cull_back_faces=True, outputs=("flow",)) as renderer:
+    with Renderer(scene, INTR, culling="back", outputs=("flow",)) as renderer:
         result = renderer.render(look_at([0.3, -0.2, 0.3], [1.0, 0.0, 0.3]))    # inside the box
         assert np.array_equal(result.face >= 0, result.depth > 0)
 

@@ -132,11 +132,13 @@ class FaceView:
         Drawn as a pinhole camera (the colour view's render camera).
     znear, zfar : float
         The colour view's clipping planes (the same clip coordinates, the same coverage).
-    cull_back_faces : bool
-        As the colour view.
+    culling : tuple of str
+        Per scene mesh, the faces culled (``"back"``, ``"front"``, ``"none"``): as the colour view, so that
+        the same triangle wins where two surfaces coincide.
     """
 
-    def __init__(self, scene: Scene, intrinsics: Intrinsics, *, znear: float, zfar: float, cull_back_faces: bool):
+    def __init__(self, scene: Scene, intrinsics: Intrinsics, *, znear: float, zfar: float,
+                 culling: tuple[str, ...]):
         cam_params = _conventions.pyrender_camera_params(intrinsics)
         os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
         import pyrender  # lazy, as in pipeline.render.renderer
@@ -145,8 +147,11 @@ class FaceView:
 
         self._pyrender = pyrender
         self._patches = pyrender_patches
-        self.cull_back_faces = cull_back_faces
+        self.culling = tuple(culling)
+        self._cull_of: dict[int, str] = {}
         self.intrinsics = intrinsics
+        self._way = ("culled" if all(m == "back" for m in self.culling) else
+                     "two-sided" if all(m == "none" for m in self.culling) else "per mesh")
         node_class = pyrender_patches.ordered_node_class(pyrender)
         order = itertools.count()
         self._pr_scene = pyrender.Scene(bg_color=np.zeros(4), ambient_light=np.zeros(3))
@@ -159,6 +164,7 @@ class FaceView:
             sizes = np.cumsum([0] + [len(p.vertices) for p in mesh.parts[:-1]])
             faces = np.concatenate([np.asarray(p.faces) + s for p, s in zip(mesh.parts, sizes)])
             primitive = pyrender.Primitive(positions=vertices, indices=faces.astype(np.uint32), mode=4)
+            self._cull_of[id(primitive)] = self.culling[len(self._seg_node_map)]
             node = node_class(next(order), matrix=mesh.T_world_mesh, mesh=pyrender.Mesh(primitives=[primitive]))
             self._pr_scene.add_node(node)
             self._seg_node_map[node] = (first & 0xFF, (first >> 8) & 0xFF, (first >> 16) & 0xFF)
@@ -167,7 +173,7 @@ class FaceView:
                                        camera=pyrender.IntrinsicsCamera(znear=znear, zfar=zfar, **cam_params))
         self._pr_scene.add_node(self._camera_node)
         flags = pyrender.RenderFlags.SEG
-        self._flags = flags if cull_back_faces else flags | pyrender.RenderFlags.SKIP_CULL_FACES
+        self._flags = flags | pyrender.RenderFlags.SKIP_CULL_FACES if self._way == "two-sided" else flags
         self._offscreen = pyrender.OffscreenRenderer(viewport_width=intrinsics.width,
                                                      viewport_height=intrinsics.height)
         pyrender_patches.install(self._offscreen)
@@ -184,10 +190,13 @@ class FaceView:
         """
         self._pr_scene.set_pose(self._camera_node, _conventions.opengl_from_opencv(T_world_cam))
         draw = self._patches.read_color_rgba
-        if self.cull_back_faces:
+        if self._way == "culled":
             rgba = draw(self._offscreen, self._pr_scene, self._flags, self._seg_node_map)
-        else:
+        elif self._way == "two-sided":
             with self._patches.culling_disabled(self._pyrender):
+                rgba = draw(self._offscreen, self._pr_scene, self._flags, self._seg_node_map)
+        else:
+            with self._patches.face_culling(self._pyrender, self._offscreen, self._cull_of):
                 rgba = draw(self._offscreen, self._pr_scene, self._flags, self._seg_node_map)
         ids = np.ascontiguousarray(rgba).view("<u4")[..., 0] & 0xFFFFFF
         return ids.astype(np.int32) - 1

@@ -156,7 +156,7 @@ def _renderer_key(task: FrameTask) -> tuple:
         scene = ("shared", task.scene.hex())
     sensor = None if plan.sensor is None else dataclasses.replace(plan.sensor, seed=0)
     # Pickled: the same content gives the same bytes (SensorModel compares by identity, a rig holds arrays).
-    return scene, pickle.dumps((plan.intrinsics, plan.options.cull_back_faces, sensor, plan.channels))
+    return scene, pickle.dumps((plan.intrinsics, plan.culling, sensor, plan.channels))
 
 
 def _task_scene(task: FrameTask) -> Any:

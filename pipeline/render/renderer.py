@@ -36,7 +36,9 @@ Conventions
 - Surfaces are two-sided (back-face culling off in every pass), like the ray casting the project
   uses as ground truth: an open surface (a wall, a leaf) is seen and labelled from both sides,
   identically in the colour, depth and instance passes, and lit from both sides with its own normal
-  (:mod:`pipeline.render.pyrender_patches`, patches 2 and 3).
+  (:mod:`pipeline.render.pyrender_patches`, patches 2 and 3). ``culling`` may cull a side per mesh
+  in every pass (patch 5); :mod:`pipeline.render.culling` chooses the sides no camera sees first,
+  and the render job culls those.
 - Colour is deterministic, run to run and process to process (OSMesa software rasterisation,
   no multisampling, pyrender's node order pinned: patch 4). Textures and vertex colours are kept
   (``pyrender.Mesh.from_trimesh``); both are taken as sRGB (vertex colours are linearised like
@@ -71,7 +73,7 @@ from pipeline.render.rig import SensorModel, align_depth_to_color, fill_holes
 from pipeline.render.surface import geometric_normals, resolve_faces, shading_normals
 from pipeline.scene import Scene, SceneLight
 
-__all__ = ["Renderer", "RenderResult", "depth_resolution", "DEFAULT_ZNEAR", "DEFAULT_ZFAR"]
+__all__ = ["Renderer", "RenderResult", "camera_paths", "depth_resolution", "DEFAULT_ZNEAR", "DEFAULT_ZFAR"]
 
 DEFAULT_ZNEAR = 0.01
 DEFAULT_ZFAR = 100.0
@@ -242,7 +244,7 @@ class _CameraView:
     """
 
     def __init__(self, scene: Scene, intrinsics: Intrinsics, *, segmentation: bool, znear: float, zfar: float,
-                 cull_back_faces: bool):
+                 culling: tuple[str, ...]):
         cam_params = _conventions.pyrender_camera_params(intrinsics)   # OpenCV -> pyrender principal point
         os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
         import pyrender  # lazy: OpenGL picks its platform at import (see module docstring)
@@ -252,7 +254,11 @@ class _CameraView:
         self._pyrender = pyrender
         self._patches = pyrender_patches
         self.segmentation = segmentation
-        self.cull_back_faces = cull_back_faces
+        # Three ways to draw: stock pyrender culling everything (all "back"), two-sided everywhere
+        # (patch 3), or each mesh as it was given (patch 5).
+        self._way = ("culled" if all(m == "back" for m in culling) else
+                     "two-sided" if all(m == "none" for m in culling) else "per mesh")
+        self._cull_of: dict[int, str] = {}
         node_class = pyrender_patches.ordered_node_class(pyrender)
         order = itertools.count()   # insertion index = node hash: the same set order in every process
 
@@ -267,8 +273,9 @@ class _CameraView:
         default_material = pyrender.MetallicRoughnessMaterial(
             baseColorFactor=_UNTEXTURED_RGBA, metallicFactor=0.0, roughnessFactor=0.8)
         mesh_nodes = []
-        for scene_mesh in scene.meshes:
-            primitives = _mesh_primitives(pyrender, scene_mesh, default_material, not cull_back_faces)
+        for scene_mesh, mode in zip(scene.meshes, culling, strict=True):
+            primitives = _mesh_primitives(pyrender, scene_mesh, default_material, mode == "none")
+            self._cull_of.update((id(p), mode) for p in primitives)
             mesh_nodes.append(add_node(scene_mesh.T_world_mesh, name=scene_mesh.name,
                                        mesh=pyrender.Mesh(primitives=primitives, name=scene_mesh.name)))
         # Instance i + 1 encoded in the segmentation colour as (low byte, high byte, 0).
@@ -281,7 +288,7 @@ class _CameraView:
                 self._camera_lights.append((node, T_light))
         self._camera_node = add_node(np.eye(4), camera=pyrender.IntrinsicsCamera(znear=znear, zfar=zfar,
                                                                                  **cam_params))
-        self._flags = pyrender.RenderFlags.NONE if cull_back_faces else pyrender.RenderFlags.SKIP_CULL_FACES
+        self._flags = pyrender.RenderFlags.SKIP_CULL_FACES if self._way == "two-sided" else pyrender.RenderFlags.NONE
         self._offscreen = pyrender.OffscreenRenderer(viewport_width=intrinsics.width,
                                                      viewport_height=intrinsics.height)
         pyrender_patches.install(self._offscreen)
@@ -297,10 +304,13 @@ class _CameraView:
             self._pr_scene.set_pose(node, T_world_cam @ T_cam_light)   # lights have no camera-axis convention
 
     def _draw(self, flags: Any, **kwargs: Any) -> Any:
-        """One pyrender pass, with back-face culling as this view wants it in every pass."""
-        if self.cull_back_faces:
+        """One pyrender pass, with culling as this view wants it in every pass."""
+        if self._way == "culled":
             return self._offscreen.render(self._pr_scene, flags=flags, **kwargs)
-        with self._patches.culling_disabled(self._pyrender):
+        if self._way == "two-sided":
+            with self._patches.culling_disabled(self._pyrender):
+                return self._offscreen.render(self._pr_scene, flags=flags, **kwargs)
+        with self._patches.face_culling(self._pyrender, self._offscreen, self._cull_of):
             return self._offscreen.render(self._pr_scene, flags=flags, **kwargs)
 
     def frame(self, T_world_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
@@ -348,11 +358,13 @@ class Renderer:
         the lens).
     znear, zfar : float
         Clipping planes in metres (0 < znear < zfar), of every camera; see :func:`depth_resolution`.
-    cull_back_faces : bool
-        False (default): surfaces are two-sided, as the ray casting of ``camloop compare`` sees
-        them. True: back faces are culled like stock pyrender/OpenGL, in every pass of every camera,
-        which is faster (less to rasterise) and exact for closed meshes seen from outside, but shows
-        holes where an open surface or the inside of a mesh is seen from behind.
+    culling : str or sequence of str, optional
+        The faces to cull in every pass of every camera, one mode for every mesh or one per scene mesh:
+        ``"none"`` (default: two-sided, as the ray casting of ``camloop compare`` sees surfaces),
+        ``"back"`` (stock pyrender/OpenGL culling: faster, exact for closed meshes seen from outside,
+        holes where an open surface or a mesh's inside is seen from behind) or ``"front"``
+        (:data:`pipeline.render.culling.CULL_MODES`); ``choose_culling`` over :func:`camera_paths` gives
+        the modes that change no pixel for given poses.
     sensor : SensorModel, optional
         The RGB-D sensor's stages; its rig's colour camera must be ``intrinsics``.
     outputs : sequence of str
@@ -367,7 +379,8 @@ class Renderer:
 
     def __init__(self, scene_or_meshes: Scene | Sequence[trimesh.Trimesh], intrinsics: Intrinsics | None = None,
                  segmentation: bool = False, znear: float = DEFAULT_ZNEAR, zfar: float = DEFAULT_ZFAR,
-                 cull_back_faces: bool = False, sensor: SensorModel | None = None, outputs: Sequence[str] = ()):
+                 culling: str | Sequence[str] | None = None, sensor: SensorModel | None = None,
+                 outputs: Sequence[str] = ()):
         scene = _as_scene(scene_or_meshes, intrinsics)
         intr = check_intrinsics(scene.camera if intrinsics is None else intrinsics)
         znear, zfar = float(znear), float(zfar)
@@ -384,7 +397,8 @@ class Renderer:
         self.intrinsics = intr
         self.segmentation = bool(segmentation)
         self.znear, self.zfar = znear, zfar
-        self.cull_back_faces = bool(cull_back_faces)
+        self.culling = _check_culling(culling, len(scene.meshes))
+        self.cull_back_faces = all(m == "back" for m in self.culling)
         self.sensor = sensor
         self.rig = sensor.rig if sensor is not None else None
         self._color_lens = _lens_for(intr) if sensor is not None else None
@@ -402,7 +416,7 @@ class Renderer:
         self._face_view = None
         if self.triangles is not None:
             self._face_view = FaceView(scene, self._color_lens.render if self._color_lens else intr, znear=znear,
-                                       zfar=zfar, cull_back_faces=self.cull_back_faces)
+                                       zfar=zfar, culling=self.culling)
             self._views.append(self._face_view)
 
     @property
@@ -414,7 +428,7 @@ class Renderer:
 
     def _view(self, intrinsics: Intrinsics, segmentation: bool) -> _CameraView:
         view = _CameraView(self.scene, intrinsics, segmentation=segmentation, znear=self.znear, zfar=self.zfar,
-                           cull_back_faces=self.cull_back_faces)
+                           culling=self.culling)
         self._views.append(view)
         return view
 
@@ -523,6 +537,37 @@ def _as_scene(scene_or_meshes: Any, intrinsics: Intrinsics | None) -> Scene:
     if len(scene.meshes) > 0xFFFF:
         raise ValueError(f"scene_or_meshes: at most 65535 meshes (uint16 instance ids), got {len(scene.meshes)}")
     return scene
+
+
+def _check_culling(culling: str | Sequence[str] | None, n_meshes: int) -> tuple[str, ...]:
+    from pipeline.render.culling import CULL_MODES
+
+    if culling is None:
+        return ("none",) * n_meshes
+    modes = tuple(culling) if not isinstance(culling, str) else (culling,) * n_meshes
+    if len(modes) != n_meshes or any(m not in CULL_MODES for m in modes):
+        raise ValueError(f"culling: must give one of {', '.join(CULL_MODES)} per scene mesh ({n_meshes}), "
+                         f"got {list(modes)!r}")
+    return modes
+
+
+def camera_paths(intrinsics: Intrinsics, sensor: SensorModel | None, T_world_cam: Any) -> list:
+    """The cameras a :class:`Renderer` with this colour camera and sensor draws, over the colour poses
+    ``T_world_cam`` (N, 4, 4): a list of :class:`pipeline.render.culling.CameraPath` (the colour
+    camera, then the depth camera at ``T_world_cam @ T_color_depth``), each with the pinhole it is
+    drawn with (a distorted camera's wider render)."""
+    from pipeline.render.culling import CameraPath
+    from pipeline.render.lens import render_intrinsics
+
+    def drawn(intr: Intrinsics) -> Intrinsics:
+        return render_intrinsics(intr) if sensor is not None and intr.distortion is not None else intr
+
+    poses = np.asarray(T_world_cam, dtype=np.float64).reshape(-1, 4, 4)
+    paths = [CameraPath(poses, drawn(intrinsics))]
+    if sensor is not None and sensor.rig is not None:
+        paths.append(CameraPath(poses @ np.asarray(sensor.rig.T_color_depth, dtype=np.float64),
+                                drawn(sensor.rig.depth)))
+    return paths
 
 
 def _lens_for(intrinsics: Intrinsics) -> LensResampler | None:
