@@ -145,7 +145,8 @@ def medians(bvh: TriangleBVH, mesh: trimesh.Trimesh, inside: tuple[np.ndarray, n
     return float(np.median(signed)), float(np.median(np.abs(signed)))
 
 
-def run_case(name: str, frames: Frames, cube: tuple[np.ndarray, int], o3d, cropped: bool = False) -> None:
+def run_case(name: str, frames: Frames, cube: tuple[np.ndarray, int], o3d, cropped: bool = False) -> list[dict]:
+    """Prints the case's medians and ratios; returns its rows (:func:`case_rows`)."""
     h = frames.voxel
     bvh = TriangleBVH(frames.source.vertices, frames.source.faces)
     print(f"{name}: {len(frames.views)} views {frames.intrinsics.width}x{frames.intrinsics.height}, voxel "
@@ -158,27 +159,37 @@ def run_case(name: str, frames: Frames, cube: tuple[np.ndarray, int], o3d, cropp
         print(f"    {label:22s} signed median {s * 1000:+.4f} mm ({s / h:+.4f} voxel), unsigned median "
               f"{u * 1000:.4f} mm", flush=True)
     if o3d is None:
-        return
+        return case_rows(name, h, ours, None)
     s, u = medians(bvh, open3d_mesh(o3d, frames, cube), inside)
     print(f"    {'Open3D':22s} signed median {s * 1000:+.4f} mm ({s / h:+.4f} voxel), unsigned median "
           f"{u * 1000:.4f} mm")
     ok = abs(ours[0]) <= 0.01 * h and ours[1] <= 0.95 * u
     print(f"    camloop/Open3D unsigned {ours[1] / u:.3f} (target <= 0.95), |signed| {abs(ours[0]) / h:.4f} voxel "
           f"(target <= 0.01): {'met' if ok else 'NOT met'}", flush=True)
+    return case_rows(name, h, ours, (s, u))
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--cases", nargs="+", default=["orbit", "close", "room"], choices=["orbit", "close", "room"])
-    ap.add_argument("--room-seq", type=Path, default=None, help="a render of assets/default/scene.yaml")
-    args = ap.parse_args()
+def case_rows(name: str, h: float, ours: tuple[float, float], peer: tuple[float, float] | None) -> list[dict]:
+    """Rows (work, camloop, peer, ratio, unit) of one case: unsigned median (mm; ratio camloop/Open3D)
+    and |signed median| (voxels; the ratio is to the 0.01-voxel target)."""
+    rows = [dict(work=f"TSDF {name}: unsigned median error", camloop=ours[1] * 1000,
+                 peer=None if peer is None else peer[1] * 1000,
+                 ratio=None if peer is None else ours[1] / peer[1], unit="mm"),
+            dict(work=f"TSDF {name}: |signed median error|", camloop=abs(ours[0]) / h,
+                 peer=None if peer is None else abs(peer[0]) / h, ratio=abs(ours[0]) / h / 0.01, unit="voxel")]
+    return rows
+
+
+def rows(cases: tuple[str, ...] = ("orbit", "close", "room"), room_seq: Path | None = None) -> list[dict]:
+    """Run the cases (printing each) and return their rows: work, camloop, peer, ratio, unit."""
     try:
         import open3d as o3d
     except ImportError as err:
         o3d = None
         print(f"Open3D unavailable ({err}); camloop's figures only")
     print(f"{os.cpu_count()} CPUs, load average {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
-    bunny_cases = [c for c in args.cases if c != "room"]
+    out: list[dict] = []
+    bunny_cases = [c for c in cases if c != "room"]
     if bunny_cases and not BUNNY.is_file():
         print(f"skipping {', '.join(bunny_cases)}: {BUNNY} not found")
         bunny_cases = []
@@ -186,13 +197,23 @@ def main() -> None:
         bunny = bunny_1m()
     if "orbit" in bunny_cases:
         frames = Frames(render_views(bunny, sphere_poses(40, 1.6, (-20, 70))), VGA, bunny, 1.1 / 256)
-        run_case("orbit", frames, (np.full(3, -0.55), 256), o3d)
+        out += run_case("orbit", frames, (np.full(3, -0.55), 256), o3d)
     if "close" in bunny_cases:
         frames = Frames(render_views(bunny, sphere_poses(24, 0.9, (-10, 60))), VGA, bunny, 0.004)
-        run_case("close", frames, (np.full(3, -0.6), 300), o3d)
-    if "room" in args.cases:
-        frames = room_views(args.room_seq)
-        run_case("room", frames, room_cube(frames), o3d, cropped=True)
+        out += run_case("close", frames, (np.full(3, -0.6), 300), o3d)
+    if "room" in cases:
+        frames = room_views(room_seq)
+        out += run_case("room", frames, room_cube(frames), o3d, cropped=True)
+    print(f"load average now {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--cases", nargs="+", default=["orbit", "close", "room"], choices=["orbit", "close", "room"])
+    ap.add_argument("--room-seq", type=Path, default=None, help="a render of assets/default/scene.yaml")
+    args = ap.parse_args()
+    rows(tuple(args.cases), args.room_seq)
 
 
 if __name__ == "__main__":

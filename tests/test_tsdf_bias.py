@@ -11,7 +11,8 @@ was), -0.0207 / -0.0337: the free ray's "+1, far from any surface" is false next
 a free voxel can lie any distance from the surface, and averaged in as a sample it pulled the surface
 inwards. Kept as a lower bound instead (:mod:`pipeline.reconstruct.tsdf`), -0.0037 / +0.0041; with
 the marching-cubes vertices moved to the root of a cubic along their edge (:mod:`pipeline.reconstruct.extract`; the
-straight line cuts the curved distance profile) -0.0004 / +0.0072.
+straight line cuts the curved distance profile) -0.0004 / +0.0072; with the incidence weights
+(interpolated samples weigh 1/cos of their angle to the surface, up to 2) -0.0004 bilinear.
 """
 from __future__ import annotations
 
@@ -167,3 +168,21 @@ def test_marching_cubes_vertices_sit_on_a_curved_surface_and_planes_stay_exact()
     inner = np.all(np.abs(v) < 0.12, axis=1)
     assert inner.sum() > 500
     np.testing.assert_allclose(v[inner] @ normal, 0.013, atol=1e-5 * h)
+
+
+def test_incidence_weights_lower_the_error_of_quantised_depth_on_curved_faces_not_flat_ones():
+    """Depth in the PNGs' 1/5000 m steps: on a face seen head-on a whole patch shares one rounding
+    error, which 1/cos weights (grazing views count more, pipeline.reconstruct.tsdf) average down on
+    the sphere (0.0172 -> 0.0154 voxel); the box's faces stay as they were, unbiased."""
+    def fused(shape, weighted):
+        depth_of, sdf = SHAPES[shape]
+        vol = TSDFVolume.dense(CENTRE - 0.35, CENTRE + 0.35, VOXEL, color=False, empty_is_free=True,
+                               incidence_weights=weighted)
+        for T in few_views():
+            vol.integrate((np.round(depth_of(T) * 5000) / 5000).astype(np.float32), INTR, T)
+        return sdf(vol.extract_mesh().vertices) / VOXEL
+
+    for shape, gain in (("sphere", 0.95), ("box", 1.01)):
+        weighted, plain = fused(shape, True), fused(shape, False)
+        assert np.median(np.abs(weighted)) < gain * np.median(np.abs(plain)), shape
+        assert abs(np.median(weighted)) <= 0.01

@@ -12,12 +12,24 @@ Integration (per frame, per voxel, projective)
     ``sdf = (d - P_z) * ||(x, y, 1)||`` (positive in front of the surface, ``(x, y) = P_xy / P_z``).
     Voxels with ``sdf < -truncation`` (hidden behind the surface) are left alone; the others get
     ``tsdf = min(1, sdf / truncation)`` folded into the running weighted average
-    ``F <- (W F + tsdf) / (W + 1)``, ``W <- min(W + 1, max_weight)``. Colour is averaged the same way,
+    ``F <- (W F + w tsdf) / (W + w)``, ``W <- min(W + w, max_weight)``. Colour is averaged the same way
+    (each sample weighing 1),
     with its own weight, only inside the band ``|sdf| < truncation`` (so an occluder's colour does not
     bleed onto the surface behind it). The depth ``d`` is interpolated bilinearly, in inverse depth
     (1/z is affine in (u, v) over a plane, so planes come out exact), between the four nearest pixels
     when all four are valid and within half a truncation of one another (a smooth surface); otherwise
     the nearest pixel's depth is used (edges, holes).
+Incidence weights
+    An interpolated sample weighs ``w = min(1 / cos a, 2)``, ``a`` the angle between its ray and the
+    surface normal of its 2x2 patch (exact on planes from the inverse-depth gradient); a nearest-pixel
+    one weighs 1. Why: a depth error e along z moves a view's zero crossing by ``e cos a`` along the
+    normal, and the projective distance of a view is stretched by ``1 / cos a``, so each view's share of
+    the fused crossing is ``w / cos a``; for depth errors independent of the angle (the 1/5000 m steps
+    of the PNGs, which on a face seen head-on are the same for a whole patch and never average out)
+    the least-variance choice is ``w = 1 / cos a``. Capped at 2: heavier grazing samples also weigh
+    up the ones seen from behind beside a silhouette (fins; tests/test_tsdf_bias.py). On the bunny
+    benchmarks (benchmarks/bench_reconstruct_bias.py) it cuts the unsigned median by 20-25 %; planes
+    stay exact (every view's zero crossing is on the plane, whatever its weight).
 Free rays
     With ``empty_is_free`` a pixel of depth 0 (a renderer's "nothing hit") is a free ray; without it
     (a real sensor's "no reading") it says nothing. Without that evidence, voxels just outside a
@@ -27,7 +39,10 @@ Free rays
     in by ~0.02-0.04 voxel on close-range scans, tests/test_tsdf_bias.py); it gives a lower bound on
     the voxel's distance: ``r Z / (f sqrt(1 + x^2 + y^2))``, ``r`` the pixels from the voxel's
     projection to the nearest non-empty pixel less half a pixel (an exact distance transform of the
-    frame, bilinear; where the silhouette lies on average), i.e. the distance to the nearest ray that
+    frame, bilinear; the silhouette lies 0-1 pixel beyond that pixel, 0.5 on average, so the bound is
+    overstated for half the silhouettes: on the orbit benchmark that pulls the surface in by ~0.014
+    voxel, while 0.6-1 pixel, which would not, leaves fins of 0.8-1 voxel beside a box's edges in
+    tests/test_reconstruct.py), i.e. the distance to the nearest ray that
     may hold a surface, and nothing at all where ``r <= 0``. The volume keeps the largest bound over
     frames (uint8, steps of 1/254 of the truncation, rounded down) and extraction uses
     ``max(tsdf, bound)``: where the depth samples already agree with the bound nothing changes, where
@@ -68,7 +83,13 @@ DEFAULT_TRUNCATION_VOXELS = 4.0
 DEFAULT_BLOCK_SIZE = 8
 # Stand-in for infinity inside the kernels: fastmath lets LLVM assume no infinities ever occur.
 _FAR = 1e30
-_MAX_WEIGHT = 65535.0  # weights are uint16 counts: beyond this many frames a voxel keeps a moving average
+# Weights are uint16 fixed point, _WEIGHT_UNIT per head-on sample: up to 65535 / 8 = 8191 such samples,
+# beyond that a voxel keeps a moving average.
+_WEIGHT_UNIT = 8
+_MAX_WEIGHT = 65535.0 / _WEIGHT_UNIT
+# Incidence weight 1 / cos(angle between the ray and the surface normal), capped (see the module
+# docstring); where the normal is unknown (nearest-pixel depth) a sample weighs 1.
+_MAX_INCIDENCE_WEIGHT = 2.0
 # A silhouette lies between its last non-empty pixel centre and the next one, half a pixel out on
 # average: the bound counts from there (a full pixel would be strict, but leaves fins along edges).
 _FREE_MARGIN_PX = 0.5
@@ -204,6 +225,25 @@ def _smooth_inverse_depth(inv_depth, u, v, interp_gap):
 
 
 @numba.njit(cache=True, fastmath=True, inline="always")
+def _incidence_cos(inv_depth, u, v, x, y, fx, fy, q):
+    """|cos| of the angle between the ray (x, y, 1) and the surface normal of a smooth 2x2 patch.
+
+    Over a plane n . P = c, 1/z = n . (x, y, 1) / c is affine in (x, y): its gradient (q_x, q_y) and
+    value q give n ~ (q_x, q_y, q - x q_x - y q_y), and n . (x, y, 1) = q (exact on planes).
+    """
+    u0 = int(math.floor(u))
+    v0 = int(math.floor(v))
+    q00 = inv_depth[v0, u0]
+    q01 = inv_depth[v0, u0 + 1]
+    q10 = inv_depth[v0 + 1, u0]
+    q11 = inv_depth[v0 + 1, u0 + 1]
+    qx = 0.5 * (q01 - q00 + q11 - q10) * fx
+    qy = 0.5 * (q10 - q00 + q11 - q01) * fy
+    nz = q - x * qx - y * qy
+    return q / math.sqrt((qx * qx + qy * qy + nz * nz) * (1.0 + x * x + y * y))
+
+
+@numba.njit(cache=True, fastmath=True, inline="always")
 def _bilinear_clamped(image, u, v):
     """Bilinear value of ``image`` at pixel position (u, v), clamped to the image."""
     height, width = image.shape
@@ -223,7 +263,7 @@ def _bilinear_clamped(image, u, v):
 @numba.njit(parallel=True, cache=True, fastmath=True, nogil=True)
 def _integrate(tsdf, weight, color, color_weight, free, blocks, h, R, t, cam, dist, has_dist, bounds,
                depth, inv_depth, tile_max, tile_empty, rgb, use_rgb, trunc, zfar, max_weight, interp_gap,
-               empty_is_free, free_px, free_scale):
+               empty_is_free, free_px, free_scale, free_margin, max_incidence_weight, max_color_weight):
     """One frame into every block (parallel over blocks); R, t are T_cam_world's rotation/translation.
 
     ``depth, inv_depth`` are :func:`_lookup_images` of the frame; inverse depth is what gets interpolated
@@ -299,7 +339,7 @@ def _integrate(tsdf, weight, color, color_weight, free, blocks, h, R, t, cam, di
                         # A free ray: the voxel is at least as far from any surface as from the rays of
                         # the nearest non-empty pixel. Kept as a bound (max over frames), never averaged
                         # in as a sample: an average with "+1" would pull surfaces in at silhouettes.
-                        r = _bilinear_clamped(free_px, u, v) - _FREE_MARGIN_PX
+                        r = _bilinear_clamped(free_px, u, v) - free_margin
                         if r > 0.0:  # nearer, the surface may reach the voxel: no bound at all
                             # r pixels at depth Zc, perpendicular to this ray (cos of its angle to the axis)
                             bound = min(1.0, r * Zc * free_scale / math.sqrt(1.0 + x * x + y * y))
@@ -310,6 +350,7 @@ def _integrate(tsdf, weight, color, color_weight, free, blocks, h, R, t, cam, di
                     if not d > 0.0:
                         continue
                     dz = d - Zc
+                    ws = float(_WEIGHT_UNIT)
                     if dz < -band:
                         continue  # hidden behind the surface, even after interpolation
                     if dz > band:
@@ -320,20 +361,24 @@ def _integrate(tsdf, weight, color, color_weight, free, blocks, h, R, t, cam, di
                             qb = _smooth_inverse_depth(inv_depth, u, v, interp_gap)
                             if qb > 0.0:
                                 dz = 1.0 / qb - Zc
+                                if max_incidence_weight > 1.0:
+                                    cos = _incidence_cos(inv_depth, u, v, x, y, fx, fy, qb)
+                                    ws = _WEIGHT_UNIT * min(1.0 / max(cos, 1e-6), max_incidence_weight)
                         # KinectFusion's signed distance along the ray, not along z.
                         sdf = dz * math.sqrt(1.0 + x * x + y * y)
                         if sdf < -trunc:
                             continue
                         value = sdf * inv_trunc if sdf < trunc else 1.0
+                    wq = float(int(ws + 0.5))  # whole weight units: integer sums, exact in uint16
                     w = np.float32(weight[m, i, j, k])
-                    tsdf[m, i, j, k] = (tsdf[m, i, j, k] * w + value) / (w + 1.0)
-                    weight[m, i, j, k] = np.uint16(min(w + 1.0, max_weight))
+                    tsdf[m, i, j, k] = (tsdf[m, i, j, k] * w + value * wq) / (w + wq)
+                    weight[m, i, j, k] = np.uint16(min(w + wq, max_weight))
                     if use_rgb and sdf < trunc:
                         cw = np.float32(color_weight[m, i, j, k])
                         for c in range(3):
                             mean = (np.float32(color[m, i, j, k, c]) * cw + rgb[iv, iu, c]) / (cw + 1.0)
                             color[m, i, j, k, c] = np.uint8(min(mean + 0.5, 255.0))  # rounded
-                        color_weight[m, i, j, k] = np.uint16(min(cw + 1.0, max_weight))
+                        color_weight[m, i, j, k] = np.uint16(min(cw + 1.0, max_color_weight))
 
 
 def blocks_near_points(points: ArrayLike, voxel_size: float, truncation: float,
@@ -398,8 +443,8 @@ class TSDFVolume:
     color : bool
         Keep a colour field.
     max_weight : float
-        Cap of the per-voxel weight (KinectFusion's W_max; inf = plain average over all frames, up to
-        65535 frames).
+        Cap of the per-voxel weight in head-on samples (KinectFusion's W_max; inf = plain average, up
+        to 8191 head-on samples).
     block_size : int
         Voxels per block edge.
     interpolate_depth : bool
@@ -408,11 +453,14 @@ class TSDFVolume:
         Pixels with depth exactly 0 mean "no surface along this ray" (a renderer's background) and
         update the voxels they see as free space (tsdf = +1). Off by default: a real sensor's 0 means
         "no measurement", which says nothing about the ray.
+    incidence_weights : bool
+        Weigh each interpolated sample by 1 / cos of the angle between its ray and the surface (see
+        the module docstring); False = every sample weighs 1.
     """
 
     def __init__(self, voxel_size: float, blocks: ArrayLike, truncation: float | None = None, *, color: bool = True,
                  max_weight: float = np.inf, block_size: int = DEFAULT_BLOCK_SIZE,
-                 interpolate_depth: bool = True, empty_is_free: bool = False) -> None:
+                 interpolate_depth: bool = True, empty_is_free: bool = False, incidence_weights: bool = True) -> None:
         self.voxel_size = check_voxel_size(voxel_size)
         if truncation is None:
             truncation = DEFAULT_TRUNCATION_VOXELS * self.voxel_size
@@ -428,6 +476,7 @@ class TSDFVolume:
         self.block_size = B = int(block_size)
         self.interpolate_depth = bool(interpolate_depth)
         self.empty_is_free = bool(empty_is_free)
+        self.incidence_weights = bool(incidence_weights)
         blocks = np.asarray(blocks, dtype=np.int64).reshape(-1, 3)
         keys = pack_keys(blocks)
         order = np.argsort(keys, kind="stable")
@@ -437,7 +486,7 @@ class TSDFVolume:
         self.blocks = np.ascontiguousarray(blocks[order])
         m = self.blocks.shape[0]
         # np.zeros is lazily committed by the OS, so untouched blocks cost no RAM until integrated.
-        # Integer weights (counts up to _MAX_WEIGHT) and a rounded 8-bit colour mean: half the bytes of
+        # Fixed-point weights (1/_WEIGHT_UNIT, up to _MAX_WEIGHT) and a rounded 8-bit colour mean: half the bytes of
         # float32 fields, so the volume grows with the surface at 12 bytes per voxel.
         self.tsdf = np.zeros((m, B, B, B), np.float32)
         self.weight = np.zeros((m, B, B, B), np.uint16)
@@ -529,7 +578,9 @@ class TSDFVolume:
         free_scale = 1.0 / (max(intrinsics.fx, intrinsics.fy) * self.truncation)
         _integrate(self.tsdf, self.weight, self.color, self.color_weight, self.free, self.blocks, self.voxel_size, R, t,
                    cam, dist, intrinsics.distortion is not None, bounds, z, inv, tile_max, tile_empty, rgb,
-                   use_rgb, self.truncation, zfar, self.max_weight, gap, self.empty_is_free, free_px, free_scale)
+                   use_rgb, self.truncation, zfar, self.max_weight * _WEIGHT_UNIT, gap, self.empty_is_free, free_px,
+                   free_scale, _FREE_MARGIN_PX, _MAX_INCIDENCE_WEIGHT if self.incidence_weights else 1.0,
+                   min(self.max_weight, 65535.0))
         self.frames_integrated += 1
 
     # -- lookups
@@ -544,7 +595,8 @@ class TSDFVolume:
 
     def values_at(self, ijk: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """(tsdf, weight) at lattice voxels ``ijk`` (M, 3): the field marching cubes sees (the fused tsdf
-        raised to its free-space bound) and the weight of the depth samples; unallocated voxels give (1, 0)."""
+        raised to its free-space bound) and the weight of the depth samples (1 per head-on sample);
+        unallocated voxels give (1, 0)."""
         ijk = np.asarray(ijk, dtype=np.int64).reshape(-1, 3)
         B = self.block_size
         ids = self._block_ids(ijk // B)
@@ -554,7 +606,7 @@ class TSDFVolume:
         weight = np.zeros(ijk.shape[0], np.float32)
         sel = (ids[ok], local[ok, 0], local[ok, 1], local[ok, 2])
         tsdf[ok], _ = self._field(self.tsdf[sel], self.weight[sel], self.free[sel] if self.empty_is_free else None, 0.0)
-        weight[ok] = self.weight[sel]
+        weight[ok] = self.weight[sel] / np.float32(_WEIGHT_UNIT)
         return tsdf, weight
 
     @staticmethod
@@ -562,9 +614,10 @@ class TSDFVolume:
                min_weight: float) -> tuple[np.ndarray, np.ndarray]:
         """(field, observed): the fused tsdf raised to its free-space bound, and where either exists.
 
-        ``tsdf`` any shape float32, ``weight`` the same shape uint16, ``free`` uint8 codes or None.
+        ``tsdf`` any shape float32, ``weight`` the same shape uint16 (``_WEIGHT_UNIT`` per head-on
+        sample), ``free`` uint8 codes or None; ``min_weight`` in head-on samples.
         """
-        hit = weight > min_weight
+        hit = weight > min_weight * _WEIGHT_UNIT
         field = np.where(hit, tsdf, np.float32(1))
         if free is None:
             return field, hit
