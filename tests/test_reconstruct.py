@@ -145,6 +145,31 @@ def test_accumulating_in_batches_equals_downsampling_all_at_once():
     np.testing.assert_allclose(acc.points, voxel_downsample(points, 0.03)[0], atol=1e-12)
 
 
+def test_point_accumulator_grows_and_takes_the_view_directions_from_the_camera_centre():
+    rng = np.random.default_rng(3)
+    points = rng.uniform(-0.2, 0.2, (4000, 3))
+    colors = rng.integers(0, 256, (4000, 3)).astype(np.uint8)
+    centre = np.array([0.5, -1.0, 2.0])
+    views = (centre - points) / np.linalg.norm(centre - points, axis=1, keepdims=True)
+    by_centre, given = PointAccumulator(0.02, capacity=16), PointAccumulator(0.02)
+    for chunk in np.array_split(np.arange(4000), 5):
+        by_centre.add(points[chunk], colors[chunk], camera_centre=centre)
+        given.add(points[chunk], colors[chunk], views[chunk])
+    ijk = np.floor(points / 0.02).astype(np.int64)  # the reference: a sort of the lattice indices
+    cells, inverse = np.unique(ijk, axis=0, return_inverse=True)
+    inverse = inverse.ravel()
+    n = np.bincount(inverse)[:, None]
+    down = np.stack([np.bincount(inverse, points[:, c]) for c in range(3)], axis=1) / n
+    down_colors = np.rint(np.stack([np.bincount(inverse, colors[:, c]) for c in range(3)], axis=1) / n)
+    assert len(by_centre) == len(cells) > 16  # grew past its 16 rows
+    order = np.lexsort(cells.T[::-1])  # x, then y, then z: the packed keys' order
+    np.testing.assert_array_equal(by_centre.ijk, cells[order])
+    np.testing.assert_allclose(by_centre.points, down[order], atol=1e-12)
+    np.testing.assert_array_equal(by_centre.colors, down_colors[order])
+    np.testing.assert_allclose(by_centre.view_dirs, given.view_dirs, atol=1e-12)
+    assert np.all(np.diff(by_centre.keys) > 0)
+
+
 def test_pca_normals_of_a_tilted_plane_point_to_the_camera_side():
     rng = np.random.default_rng(2)
     n_true = np.array([0.3, -0.2, 0.93])

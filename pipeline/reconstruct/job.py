@@ -51,7 +51,6 @@ from .voxels import (
 
 __all__ = ["Reconstruction", "Cloud", "Fusion", "reconstruct_sequence", "run_plan", "fuse_frames"]
 
-_CLOUD_BATCH = 8  # frames of points per PointAccumulator.add
 _NORMALS_NEIGHBOURS = 16
 _M_MMAP_THRESHOLD = -3  # glibc's mallopt parameter
 
@@ -238,20 +237,16 @@ def fuse_frames(plan: ReconstructPlan, progress: bool = False) -> Fusion:
     seq, intr, opts = plan.seq, plan.seq.intrinsics, plan.options
     depth_range = dict(min_depth=opts.min_depth, max_depth=opts.max_depth_m)
     t0 = time.perf_counter()
-    accumulator = PointAccumulator(plan.voxel_size, offset=plan.grid_offset)
+    rows = int(plan.estimate.cloud // PointAccumulator.estimate_bytes(1))  # the plan's estimate
+    accumulator = PointAccumulator(plan.voxel_size, offset=plan.grid_offset, capacity=rows)
     volume = _new_volume(plan)
     bar = progress_bar(len(plan.frames), "fuse", progress, leave=False)
-    batch: list = []
     t_tsdf = 0.0
-    for n, i in enumerate(plan.frames):
+    for i in plan.frames:
         depth, rgb, T = seq.load_depth(i), seq.load_rgb(i), seq.T_world_cam[i]
         bp = backproject_frames(depth, intr, T, rgb, **depth_range)
-        view = T[:3, 3] - bp.points
-        view /= np.maximum(np.linalg.norm(view, axis=1, keepdims=True), 1e-12)
-        batch.append((bp.points, bp.colors, view))
-        if len(batch) >= _CLOUD_BATCH or n == len(plan.frames) - 1:
-            accumulator.add(*(np.concatenate([b[k] for b in batch]) for k in range(3)))
-            batch = []
+        accumulator.add(bp.points, bp.colors, camera_centre=T[:3, 3])
+        del bp
         if volume is not None:
             ts = time.perf_counter()
             volume.integrate(depth, intr, T, rgb, **depth_range)

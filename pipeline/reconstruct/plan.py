@@ -31,13 +31,12 @@ from .metrics import GB, SKIP_NO_SCENE_FILE, SKIP_NOT_REQUESTED, SKIP_SCENE_FILE
 from .options import ReconstructOptions
 from .scoring import MAX_ACCURACY_POINTS, MAX_SOURCE_SAMPLES
 from .tsdf import DEFAULT_BLOCK_SIZE, TSDFVolume, blocks_near_points
-from .voxels import grid_bytes, pack_keys, unpack_keys
+from .voxels import PointAccumulator, grid_bytes, pack_keys, unpack_keys
 
 __all__ = ["OUT_NAME", "DepthExtent", "ReconstructPlan", "plan_reconstruction", "available_memory_bytes",
            "check_output_folder", "input_paths"]
 
 OUT_NAME = "reconstruction"
-_ACC_BYTES_PER_ROW = 160  # PointAccumulator row (88 B) + np.unique / bincount temporaries
 _PIXEL_BYTES = 96  # per-pixel working set of one frame (depth, colour, points, keys)
 _KEY_BATCH = 16  # frames of block keys merged per np.unique
 # Mesh size from the blocks near the surface: a surface crossing a block of B^3 voxels makes about
@@ -288,7 +287,7 @@ def _size_products(seq: Sequence, options: ReconstructOptions, extent: DepthExte
     n_dense = float(np.prod(np.floor((extent.hi + pad) / side) - np.floor((extent.lo - pad) / side) + 1))
     n_sparse = float(blocks.shape[0])
     estimate = MemoryEstimate(frame=float(seq.intrinsics.width * seq.intrinsics.height * _PIXEL_BYTES),
-                              cloud=n_sparse * B * B * _ACC_BYTES_PER_ROW)
+                              cloud=float(PointAccumulator.estimate_bytes(int(n_sparse) * B * B)))
     if options.method != "points":
         grid_shape = _grid_box(extent.lo, extent.hi, h)[1]
         estimate = replace(estimate, voxel_grid=float(grid_bytes(grid_shape, options.free_space)))

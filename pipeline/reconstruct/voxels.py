@@ -6,8 +6,9 @@ The lattice
     lattice, so a grid is an integer ``offset`` (``origin = offset * h``, the min corner) and a shape.
 Downsampling
     The points that fall into one voxel are replaced by their mean (position, colour, viewing
-    direction): one ``np.unique`` over packed integer keys plus ``np.bincount`` sums, so the result is
-    deterministic (sorted by key) and independent of point order up to floating-point summation.
+    direction): sums per packed integer key (``np.unique`` + ``np.bincount``, or the compiled hash
+    table of :class:`PointAccumulator` frame by frame), so the result is deterministic (sorted by key)
+    and independent of point order up to floating-point summation.
 Normals
     Principal component analysis of the k nearest neighbours (scipy cKDTree): the eigenvector of the
     smallest eigenvalue of the neighbourhood covariance, flipped to face the cameras that saw the point.
@@ -111,8 +112,10 @@ def voxel_keys(points: ArrayLike, voxel_size: float) -> np.ndarray:
 class PointAccumulator:
     """Running per-voxel means of points, colours and viewing directions (bounded by the voxel count).
 
-    Frames are added in batches; after each :meth:`add` the state holds one row per occupied voxel,
-    sorted by key, so memory grows with the surface area seen, not with the number of frames.
+    A compiled open-addressing hash table from packed lattice key to row: :meth:`add` folds a frame's
+    points into their voxels' sums in one pass (no sort, no per-batch temporaries), and the properties
+    give one row per occupied voxel sorted by key, so memory grows with the surface area seen, not
+    with the number of frames, and the result is deterministic for a given order of points.
 
     Parameters
     ----------
@@ -121,72 +124,149 @@ class PointAccumulator:
     offset : (3,) int, optional
         Lattice index subtracted before packing keys, so only the extent of the points (not their
         distance from the world origin) must fit the 21 bits per axis of :func:`pack_keys`.
+    capacity : int, optional
+        Rows to allocate up front (:meth:`estimate_bytes` sizes them); the table doubles when full.
     """
 
-    def __init__(self, voxel_size: float, offset: ArrayLike | None = None) -> None:
+    def __init__(self, voxel_size: float, offset: ArrayLike | None = None, capacity: int = 1024) -> None:
         self.voxel_size = check_voxel_size(voxel_size)
         self.offset = np.zeros(3, np.int64) if offset is None else np.asarray(offset, dtype=np.int64).reshape(3)
-        self.keys = np.zeros(0, np.int64)
-        self.count = np.zeros(0, np.float64)
-        self.sum_points = np.zeros((0, 3))
-        self.sum_colors = np.zeros((0, 3))
-        self.sum_views = np.zeros((0, 3))
+        self._n = 0
+        self._allocate(max(int(capacity), 16))
+
+    @staticmethod
+    def estimate_bytes(rows: int) -> int:
+        """Bytes of an accumulator of ``rows`` rows: key, count and nine float64 sums (88 B), two hash
+        slots (24 B), and the sorted copies the properties return (~56 B)."""
+        return int(rows) * (88 + 24 + 56)
+
+    def _allocate(self, rows: int) -> None:
+        old = (self._keys[:self._n], self._count[:self._n], self._sums[:self._n]) if self._n else None
+        self._keys = np.empty(rows, np.int64)
+        self._count = np.zeros(rows, np.float64)
+        self._sums = np.zeros((rows, 9), np.float64)
+        slots = 1 << int(np.ceil(np.log2(2 * rows)))
+        self._table = np.full(slots, -1, np.int64)
+        if old is not None:
+            self._keys[:self._n], self._count[:self._n], self._sums[:self._n] = old
+            _rehash(self._keys, self._n, self._table)
 
     def __len__(self) -> int:
-        return self.keys.size
+        return self._n
 
-    def add(self, points: ArrayLike, colors: ArrayLike | None = None, view_dirs: ArrayLike | None = None) -> None:
-        """Add points (world), optional colours (N, 3) uint8 and unit directions towards their camera."""
-        points = np.asarray(points, dtype=np.float64)
-        if points.shape[0] == 0:
+    def add(self, points: ArrayLike, colors: ArrayLike | None = None, view_dirs: ArrayLike | None = None, *,
+            camera_centre: ArrayLike | None = None) -> None:
+        """Add points (N, 3) world, optional colours (N, 3) uint8 and unit directions towards their
+        camera (or ``camera_centre`` (3,): the directions are computed from it)."""
+        points = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
+        n = points.shape[0]
+        if n == 0:
             return
-        # Reduce the batch to its voxels first (one sort of the batch), then merge into the sorted
-        # state with searchsorted: existing voxels add their sums in place, new ones are inserted.
-        keys, inverse = np.unique(pack_keys(voxel_indices(points, self.voxel_size) - self.offset),
-                                  return_inverse=True)
-        inverse = inverse.ravel()
-        m = keys.size
-        count = np.bincount(inverse, minlength=m).astype(np.float64)
-        columns = [points,
-                   np.zeros_like(points) if colors is None else np.asarray(colors, dtype=np.float64),
-                   np.zeros_like(points) if view_dirs is None else np.asarray(view_dirs, dtype=np.float64)]
-        sums = [np.stack([np.bincount(inverse, weights=col[:, c], minlength=m) for c in range(3)], axis=1)
-                for col in columns]
-        pos = np.searchsorted(self.keys, keys)
-        found = np.zeros(m, bool)
-        inside = pos < self.keys.size
-        found[inside] = self.keys[pos[inside]] == keys[inside]
-        old = pos[found]
-        self.count[old] += count[found]
-        for state, new in zip((self.sum_points, self.sum_colors, self.sum_views), sums):
-            state[old] += new[found]
-        fresh = ~found
-        at = pos[fresh]
-        self.keys = np.insert(self.keys, at, keys[fresh])
-        self.count = np.insert(self.count, at, count[fresh])
-        self.sum_points = np.insert(self.sum_points, at, sums[0][fresh], axis=0)
-        self.sum_colors = np.insert(self.sum_colors, at, sums[1][fresh], axis=0)
-        self.sum_views = np.insert(self.sum_views, at, sums[2][fresh], axis=0)
+        ijk = voxel_indices(points, self.voxel_size) - self.offset  # the same floor(p / h) as everywhere
+        if ijk.min() < -_KEY_BIAS or ijk.max() >= _KEY_BIAS:
+            pack_keys(ijk)  # raises with the range
+        rgb = np.zeros((1, 3), np.uint8) if colors is None else np.ascontiguousarray(colors, dtype=np.uint8)
+        views = np.zeros((1, 3)) if view_dirs is None else np.ascontiguousarray(view_dirs, dtype=np.float64)
+        centre = np.zeros(3) if camera_centre is None else np.asarray(camera_centre, dtype=np.float64).reshape(3)
+        mode = 2 if camera_centre is not None else (1 if view_dirs is not None else 0)
+        start = 0
+        while start < n:
+            start, self._n = _accumulate(points, ijk, rgb, colors is not None, views, mode, centre, start,
+                                         self._keys, self._count, self._sums, self._table, self._n)
+            if start < n:
+                self._allocate(2 * self._keys.size)
+
+    def _sorted(self) -> np.ndarray:
+        return np.argsort(self._keys[:self._n], kind="stable")
+
+    @property
+    def keys(self) -> np.ndarray:
+        """(M,) int64 packed keys of the occupied voxels, sorted."""
+        return self._keys[:self._n][self._sorted()]
+
+    def _mean(self, col: int) -> np.ndarray:
+        order = self._sorted()
+        return self._sums[order, col:col + 3] / self._count[order, None]
 
     @property
     def points(self) -> np.ndarray:
         """(M, 3) float64 mean position per occupied voxel."""
-        return self.sum_points / self.count[:, None]
+        return self._mean(0)
 
     @property
     def colors(self) -> np.ndarray:
         """(M, 3) uint8 mean colour per occupied voxel."""
-        return np.clip(np.rint(self.sum_colors / self.count[:, None]), 0, 255).astype(np.uint8)
+        return np.clip(np.rint(self._mean(3)), 0, 255).astype(np.uint8)
 
     @property
     def view_dirs(self) -> np.ndarray:
         """(M, 3) float64 mean direction from the points to the cameras that saw them (not normalised)."""
-        return self.sum_views / self.count[:, None]
+        return self._mean(6)
 
     @property
     def ijk(self) -> np.ndarray:
         """(M, 3) int64 lattice indices of the occupied voxels."""
         return unpack_keys(self.keys) + self.offset
+
+
+_HASH = np.uint64(0x9E3779B97F4A7C15)  # Fibonacci hashing
+
+
+@numba.njit(cache=True, inline="always")
+def _slot(key, mask):
+    return np.int64((np.uint64(key) * _HASH) >> np.uint64(40)) & mask
+
+
+@numba.njit(cache=True)
+def _rehash(keys, n, table):
+    """Insert rows 0..n-1 of ``keys`` into an empty ``table`` (-1 = free slot)."""
+    mask = table.size - 1
+    for r in range(n):
+        s = _slot(keys[r], mask)
+        while table[s] >= 0:
+            s = (s + 1) & mask
+        table[s] = r
+
+
+@numba.njit(cache=True)
+def _accumulate(points, ijk, rgb, has_rgb, views, mode, centre, start, keys, count, sums, table, n):
+    """Fold points ``start..`` into the rows; returns (next point, rows) - stops early when full.
+
+    ``mode``: 0 no directions, 1 ``views`` per point, 2 unit direction from the point to ``centre``.
+    """
+    mask = table.size - 1
+    bias = 1 << 20
+    for p in range(start, points.shape[0]):
+        key = ((ijk[p, 0] + bias) << 42) | ((ijk[p, 1] + bias) << 21) | (ijk[p, 2] + bias)
+        s = _slot(key, mask)
+        while table[s] >= 0 and keys[table[s]] != key:
+            s = (s + 1) & mask
+        r = table[s]
+        if r < 0:
+            if n == keys.size:
+                return p, n
+            r = n
+            keys[r] = key
+            table[s] = r
+            n += 1
+        count[r] += 1.0
+        for c in range(3):
+            sums[r, c] += points[p, c]
+        if has_rgb:
+            for c in range(3):
+                sums[r, 3 + c] += rgb[p, c]
+        if mode == 1:
+            for c in range(3):
+                sums[r, 6 + c] += views[p, c]
+        elif mode == 2:
+            dx = centre[0] - points[p, 0]
+            dy = centre[1] - points[p, 1]
+            dz = centre[2] - points[p, 2]
+            norm = max(np.sqrt(dx * dx + dy * dy + dz * dz), 1e-12)
+            sums[r, 6] += dx / norm
+            sums[r, 7] += dy / norm
+            sums[r, 8] += dz / norm
+    return points.shape[0], n
 
 
 def voxel_downsample(points: ArrayLike, voxel_size: float,
