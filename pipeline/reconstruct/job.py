@@ -85,8 +85,9 @@ class Cloud:
 
     @classmethod
     def of(cls, accumulator: PointAccumulator) -> Cloud:
-        return cls(points=accumulator.points, colors=accumulator.colors, view_dirs=accumulator.view_dirs,
-                   ijk=accumulator.ijk)
+        """The accumulator's means (it is emptied: its arrays are freed as the cloud's are made)."""
+        points, colors, view_dirs, ijk = accumulator.take()
+        return cls(points=points, colors=colors, view_dirs=view_dirs, ijk=ijk)
 
 
 @dataclass(frozen=True)
@@ -135,14 +136,14 @@ def run_plan(plan: ReconstructPlan, progress: bool = False) -> Reconstruction:
     create the output folder and write the products."""
     check_interrupt()
     _return_freed_arrays_to_the_os()
-    fusion = fuse_frames(plan, progress)
+    fused = [fuse_frames(plan, progress)]  # handed over, so the TSDF is freed once meshed
     with ownership.locked_output(plan.out_dir) as out:
         files = product_files(plan)
         record = check_output_folder(out, plan.overwrite, input_paths(plan.seq, plan.options), files)  # locked
         if record is not None:
             ownership.clear(out, record)
         ownership.write_record(out, "reconstruction", files)
-        return _write_products(plan, fusion, out, progress)
+        return _write_products(plan, fused, out, progress)
 
 
 def product_files(plan: ReconstructPlan) -> set[str]:
@@ -158,7 +159,10 @@ def product_files(plan: ReconstructPlan) -> set[str]:
     return files
 
 
-def _write_products(plan: ReconstructPlan, fusion: Fusion, out: Path, progress: bool) -> Reconstruction:
+def _write_products(plan: ReconstructPlan, fused: list[Fusion], out: Path, progress: bool) -> Reconstruction:
+    """Write every product; ``fused`` holds the one Fusion and is emptied (no reference to the TSDF
+    outlives marching cubes)."""
+    fusion = fused.pop()
     files: dict[str, str] = {}
     normals_s = _write_cloud(plan, fusion.cloud, out, files)
     grid, free_space_s = _write_voxels(plan, fusion.cloud, out, files, progress)

@@ -136,20 +136,22 @@ class PointAccumulator:
 
     @staticmethod
     def estimate_bytes(rows: int) -> int:
-        """Bytes of an accumulator of ``rows`` rows: key, count and nine float64 sums (88 B), two hash
-        slots (24 B), and the sorted copies the properties return (~56 B)."""
-        return int(rows) * (88 + 24 + 56)
+        """Bytes of an accumulator of ``rows`` rows: key, count, float64 point sums and float32 colour
+        and direction sums (60 B), two int32 hash slots (8 B); :meth:`take` frees them as it goes."""
+        return int(rows) * (60 + 8)
 
     def _allocate(self, rows: int) -> None:
-        old = (self._keys[:self._n], self._count[:self._n], self._sums[:self._n]) if self._n else None
+        n = self._n
+        old = (self._keys[:n], self._count[:n], self._sum_points[:n], self._sum_other[:n]) if n else None
         self._keys = np.empty(rows, np.int64)
-        self._count = np.zeros(rows, np.float64)
-        self._sums = np.zeros((rows, 9), np.float64)
+        self._count = np.zeros(rows, np.int32)
+        self._sum_points = np.zeros((rows, 3), np.float64)
+        self._sum_other = np.zeros((rows, 6), np.float32)  # colour sums (exact to 2^24 / 255 points), directions
         slots = 1 << int(np.ceil(np.log2(2 * rows)))
-        self._table = np.full(slots, -1, np.int64)
+        self._table = np.full(slots, -1, np.int32)
         if old is not None:
-            self._keys[:self._n], self._count[:self._n], self._sums[:self._n] = old
-            _rehash(self._keys, self._n, self._table)
+            self._keys[:n], self._count[:n], self._sum_points[:n], self._sum_other[:n] = old
+            _rehash(self._keys, n, self._table)
 
     def __len__(self) -> int:
         return self._n
@@ -171,8 +173,8 @@ class PointAccumulator:
         mode = 2 if camera_centre is not None else (1 if view_dirs is not None else 0)
         start = 0
         while start < n:
-            start, self._n = _accumulate(points, ijk, rgb, colors is not None, views, mode, centre, start,
-                                         self._keys, self._count, self._sums, self._table, self._n)
+            start, self._n = _accumulate(points, ijk, rgb, colors is not None, views, mode, centre, start, self._keys,
+                                         self._count, self._sum_points, self._sum_other, self._table, self._n)
             if start < n:
                 self._allocate(2 * self._keys.size)
 
@@ -184,29 +186,49 @@ class PointAccumulator:
         """(M,) int64 packed keys of the occupied voxels, sorted."""
         return self._keys[:self._n][self._sorted()]
 
-    def _mean(self, col: int) -> np.ndarray:
-        order = self._sorted()
-        return self._sums[order, col:col + 3] / self._count[order, None]
+    def _mean(self, sums: np.ndarray, order: np.ndarray) -> np.ndarray:
+        return sums[order] / self._count[order, None]
 
     @property
     def points(self) -> np.ndarray:
         """(M, 3) float64 mean position per occupied voxel."""
-        return self._mean(0)
+        return self._mean(self._sum_points, self._sorted())
 
     @property
     def colors(self) -> np.ndarray:
         """(M, 3) uint8 mean colour per occupied voxel."""
-        return np.clip(np.rint(self._mean(3)), 0, 255).astype(np.uint8)
+        return _mean_colors(self._mean(self._sum_other[:, :3], self._sorted()))
 
     @property
     def view_dirs(self) -> np.ndarray:
         """(M, 3) float64 mean direction from the points to the cameras that saw them (not normalised)."""
-        return self._mean(6)
+        return self._mean(self._sum_other[:, 3:], self._sorted()).astype(np.float64)
+
+    def take(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(points, colors, view_dirs, ijk) as the properties give them, freeing the accumulator's
+        arrays as each is made (peak: the state plus one output); the accumulator is empty after."""
+        order = self._sorted()
+        self._table = None
+        ijk = unpack_keys(self._keys[:self._n][order]) + self.offset
+        self._keys = None
+        points = self._mean(self._sum_points, order)
+        self._sum_points = None
+        colors = _mean_colors(self._mean(self._sum_other[:, :3], order))
+        views = self._mean(self._sum_other[:, 3:], order).astype(np.float64)
+        self._sum_other = self._count = None
+        self._n = 0
+        self._allocate(16)
+        return points, colors, views, ijk
 
     @property
     def ijk(self) -> np.ndarray:
         """(M, 3) int64 lattice indices of the occupied voxels."""
         return unpack_keys(self.keys) + self.offset
+
+
+def _mean_colors(mean: np.ndarray) -> np.ndarray:
+    """(M, 3) uint8 of mean colours (rounded to nearest)."""
+    return np.clip(np.rint(mean), 0, 255).astype(np.uint8)
 
 
 _HASH = np.uint64(0x9E3779B97F4A7C15)  # Fibonacci hashing
@@ -229,7 +251,8 @@ def _rehash(keys, n, table):
 
 
 @numba.njit(cache=True)
-def _accumulate(points, ijk, rgb, has_rgb, views, mode, centre, start, keys, count, sums, table, n):
+def _accumulate(points, ijk, rgb, has_rgb, views, mode, centre, start, keys, count, sum_points, sum_other, table,
+                n):
     """Fold points ``start..`` into the rows; returns (next point, rows) - stops early when full.
 
     ``mode``: 0 no directions, 1 ``views`` per point, 2 unit direction from the point to ``centre``.
@@ -247,25 +270,25 @@ def _accumulate(points, ijk, rgb, has_rgb, views, mode, centre, start, keys, cou
                 return p, n
             r = n
             keys[r] = key
-            table[s] = r
+            table[s] = np.int32(r)
             n += 1
-        count[r] += 1.0
+        count[r] += 1
         for c in range(3):
-            sums[r, c] += points[p, c]
+            sum_points[r, c] += points[p, c]
         if has_rgb:
             for c in range(3):
-                sums[r, 3 + c] += rgb[p, c]
+                sum_other[r, c] += rgb[p, c]
         if mode == 1:
             for c in range(3):
-                sums[r, 6 + c] += views[p, c]
+                sum_other[r, 3 + c] += views[p, c]
         elif mode == 2:
             dx = centre[0] - points[p, 0]
             dy = centre[1] - points[p, 1]
             dz = centre[2] - points[p, 2]
             norm = max(np.sqrt(dx * dx + dy * dy + dz * dz), 1e-12)
-            sums[r, 6] += dx / norm
-            sums[r, 7] += dy / norm
-            sums[r, 8] += dz / norm
+            sum_other[r, 3] += dx / norm
+            sum_other[r, 4] += dy / norm
+            sum_other[r, 5] += dz / norm
     return points.shape[0], n
 
 
