@@ -91,6 +91,35 @@ def _block_count(voxel: float) -> int:
     return int(min(2e6, max(2e4, 6 * 110 / (8 * voxel) ** 2)))
 
 
+def rows(seq: Path, voxel: float, repeat: int, camloop_args: list[str] = ()) -> list[dict]:
+    """Run both sides (printing each) and return the rows: work, camloop, peer, ratio, unit."""
+    print(f"{seq}: voxel {voxel * 1000:g} mm; {os.cpu_count()} CPUs, load average {load_average()}", flush=True)
+    wall, metrics = run_camloop(seq, voxel, repeat, list(camloop_args))
+    timings = metrics.get("timings_s", {})
+    eval_s = timings.get("evaluation_s") or 0.0
+    peak = metrics.get("peak_memory_gb")
+    print(f"camloop reconstruct: {wall:.2f} s whole command (best of {repeat}); evaluation {eval_s:.2f} s = "
+          f"{eval_s / wall:.0%} of it (target <= 20 %); steps "
+          + ", ".join(f"{k} {v:.2f}" for k, v in timings.items() if v)
+          + (f"; peak memory {peak:.3f} GB" if peak else ""), flush=True)
+    work = f"reconstruct default room, {voxel * 1000:g} mm"
+    out = [dict(work=f"{work}: evaluation share of the command", camloop=eval_s / wall, peer=None,
+                ratio=eval_s / wall / 0.2, unit="fraction"),
+           dict(work=f"{work}: peak memory", camloop=peak, peer=None, ratio=None, unit="GB")]
+    try:
+        import open3d as o3d
+    except ImportError as err:
+        print(f"Open3D unavailable ({err}); camloop's figures only")
+        return out + [dict(work=f"{work}: whole command", camloop=wall, peer=None, ratio=None, unit="s")]
+    intr, frames = load_frames(seq)
+    o3d_s, n_tri = run_open3d(o3d, intr, frames, voxel, repeat)
+    print(f"Open3D VoxelBlockGrid integrate + extract: {o3d_s:.2f} s ({len(frames)} frames, {n_tri} triangles)")
+    print(f"ratio camloop whole command / Open3D integrate + extract: {wall / o3d_s:.2f} "
+          f"(target <= 0.5); load average now {load_average()}", flush=True)
+    return out + [dict(work=f"{work}: whole command vs Open3D integrate + extract", camloop=wall, peer=o3d_s,
+                       ratio=wall / o3d_s, unit="s")]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seq", type=Path, default=None, help="a camloop sequence (default: render the default room)")
@@ -106,24 +135,7 @@ def main() -> None:
         subprocess.run([sys.executable, "-m", "pipeline", "render", str(ROOT / "assets/default/scene.yaml"), "--out",
                         str(seq), "--no-video"], check=True, env=dict(os.environ, PYTHONPATH=str(ROOT)),
                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    print(f"{seq}: voxel {args.voxel * 1000:g} mm; {os.cpu_count()} CPUs, load average {load_average()}", flush=True)
-    wall, metrics = run_camloop(seq, args.voxel, args.repeat, args.camloop_args)
-    timings = metrics.get("timings_s", {})
-    eval_s = timings.get("evaluation_s") or 0.0
-    peak = metrics.get("peak_memory_gb")
-    print(f"camloop reconstruct: {wall:.2f} s whole command (best of {args.repeat}); evaluation {eval_s:.2f} s = "
-          f"{eval_s / wall:.0%} of it; steps " + ", ".join(f"{k} {v:.2f}" for k, v in timings.items() if v)
-          + (f"; peak memory {peak:.3f} GB" if peak else ""), flush=True)
-    try:
-        import open3d as o3d
-    except ImportError as err:
-        print(f"Open3D unavailable ({err}); camloop's figures only")
-        return
-    intr, frames = load_frames(seq)
-    o3d_s, n_tri = run_open3d(o3d, intr, frames, args.voxel, args.repeat)
-    print(f"Open3D VoxelBlockGrid integrate + extract: {o3d_s:.2f} s ({len(frames)} frames, {n_tri} triangles)")
-    print(f"ratio camloop whole command / Open3D integrate + extract: {wall / o3d_s:.2f} "
-          f"(target <= 0.5); load average now {load_average()}")
+    rows(seq, args.voxel, args.repeat, args.camloop_args)
 
 
 if __name__ == "__main__":

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -72,15 +73,16 @@ class Cloud:
     points : (M, 3) float64
         Mean position of the points in the voxel, world metres.
     colors : (M, 3) uint8
-    view_dirs : (M, 3) float64
-        Mean unit direction towards the cameras that saw the voxel (not normalised).
+    view_dirs : (M, 3) float64 or None
+        Mean unit direction towards the cameras that saw the voxel (not normalised); None once the
+        cloud is written.
     ijk : (M, 3) int64
         Lattice index of the voxel.
     """
 
     points: np.ndarray
     colors: np.ndarray
-    view_dirs: np.ndarray
+    view_dirs: np.ndarray | None
     ijk: np.ndarray
 
     @classmethod
@@ -165,8 +167,9 @@ def _write_products(plan: ReconstructPlan, fused: list[Fusion], out: Path, progr
     fusion = fused.pop()
     files: dict[str, str] = {}
     normals_s = _write_cloud(plan, fusion.cloud, out, files)
+    fusion = replace(fusion, cloud=replace(fusion.cloud, view_dirs=None))  # only the normals needed them
     grid, free_space_s = _write_voxels(plan, fusion.cloud, out, files, progress)
-    voxel_centres = occupied_centres(grid, fusion.cloud.ijk) if grid is not None else None
+    voxel_centres = _centres_later(grid, fusion.cloud.ijk) if grid is not None else None
     sizes = _sizes(plan, fusion, grid)
     grid = None  # written; the dense grid is not needed past here
     t0 = time.perf_counter()
@@ -198,6 +201,17 @@ def _write_products(plan: ReconstructPlan, fused: list[Fusion], out: Path, progr
         peak_memory_gb=peak_memory_bytes() / GB)
     write_metrics(out / "metrics.json", metrics)
     return Reconstruction(out_dir=out, metrics=metrics)
+
+
+def _centres_later(grid: VoxelGrid, ijk: np.ndarray) -> Callable[[], np.ndarray]:
+    """:func:`~.voxels.occupied_centres` of ``grid``, made when called: (M, 3) float64 rows of ``ijk``.
+    Holds only ``ijk`` when every voxel lies in the grid (always, for the plan's grid), so the dense
+    grid and the centres are not alive at once through the evaluation."""
+    h, lo, hi = grid.voxel_size, grid.offset, grid.offset + np.asarray(grid.shape)
+    if ijk.size == 0 or (np.all(ijk.min(axis=0) >= lo) and np.all(ijk.max(axis=0) < hi)):
+        return lambda: (ijk + 0.5) * h
+    centres = occupied_centres(grid, ijk)
+    return lambda: centres
 
 
 def _return_freed_arrays_to_the_os() -> None:
@@ -242,7 +256,8 @@ def fuse_frames(plan: ReconstructPlan, progress: bool = False) -> Fusion:
     depth_range = dict(min_depth=opts.min_depth, max_depth=opts.max_depth_m)
     t0 = time.perf_counter()
     rows = int(plan.estimate.cloud // PointAccumulator.estimate_bytes(1))  # the plan's estimate
-    accumulator = PointAccumulator(plan.voxel_size, offset=plan.grid_offset, capacity=rows)
+    accumulator = PointAccumulator(plan.voxel_size, offset=plan.grid_offset, capacity=rows,
+                                   directions=plan.options.normals)  # only the normals use them
     volume = _new_volume(plan)
     bar = progress_bar(len(plan.frames), "fuse", progress, leave=False)
     t_tsdf = 0.0
@@ -291,11 +306,16 @@ def _write_voxels(plan: ReconstructPlan, cloud: Cloud, out: Path, files: dict[st
     """voxels.npz, voxel_centres.ply (and voxel_cubes.ply); returns the grid and the carving seconds."""
     if plan.options.method not in ("tsdf", "voxels"):
         return None, None
+    lo, hi = plan.grid_offset, plan.grid_offset + np.asarray(plan.grid_shape)
+    in_grid = cloud.ijk.size == 0 or (np.all(cloud.ijk.min(axis=0) >= lo) and np.all(cloud.ijk.max(axis=0) < hi))
+    if in_grid:  # the grid's rows are the cloud's (key order = row-major order): written before the grid exists
+        write_ply(out / "voxel_centres.ply", (cloud.ijk + 0.5) * plan.voxel_size, cloud.colors)
     grid = occupancy_from_points(cloud.ijk, plan.voxel_size, colors=cloud.colors, offset=plan.grid_offset,
                                  shape=plan.grid_shape)
     free_space_s = _carve(plan, grid, progress) if plan.options.free_space else None
     save_voxels(out / "voxels.npz", grid)
-    write_ply(out / "voxel_centres.ply", occupied_centres(grid, cloud.ijk), grid.colors)  # (rows of the grid)
+    if not in_grid:
+        write_ply(out / "voxel_centres.ply", occupied_centres(grid, cloud.ijk), grid.colors)  # (rows of the grid)
     files.update(voxels="voxels.npz", voxel_centres="voxel_centres.ply")
     if plan.options.cubes:
         cubes = voxel_cubes_mesh(grid)

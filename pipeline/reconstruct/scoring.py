@@ -7,6 +7,7 @@ re-rendered from up to 12 poses, and the best product is drawn in error.png.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -33,7 +34,6 @@ from .metrics import (
     SourceFigures,
     SurfaceFigures,
 )
-from .voxels import voxel_indices
 
 if TYPE_CHECKING:
     from .job import Cloud
@@ -95,7 +95,7 @@ class ErrorView:
 
 
 def evaluate_products(plan: ReconstructPlan, mesh: trimesh.Trimesh | None, cloud: Cloud,
-                      voxel_centres: np.ndarray | None) -> tuple[Evaluation, bytes | None]:
+                      voxel_centres: Callable[[], np.ndarray] | None) -> tuple[Evaluation, bytes | None]:
     """Accuracy / completeness / F-score of each product, re-rendered depth, and the error picture.
 
     Parameters
@@ -106,9 +106,9 @@ def evaluate_products(plan: ReconstructPlan, mesh: trimesh.Trimesh | None, cloud
         The TSDF mesh (method tsdf).
     cloud : Cloud
         The fused cloud (one point per occupied voxel, sorted by lattice key).
-    voxel_centres : (N, 3) float64 or None
-        The occupied voxels' centres (:func:`~.voxels.occupied_centres`; method tsdf or voxels), one per
-        cloud point, in the cloud's order.
+    voxel_centres : callable or None
+        Makes the occupied voxels' centres (N, 3) float64 (:func:`~.voxels.occupied_centres`; method tsdf
+        or voxels), one per cloud point, in the cloud's order: only when their turn comes.
 
     Returns
     -------
@@ -126,11 +126,13 @@ def evaluate_products(plan: ReconstructPlan, mesh: trimesh.Trimesh | None, cloud
         del to_mesh
     elif mesh is not None:
         figures.update(mesh=None, mesh_skipped=SKIP_NO_SURFACE)
-    for name, pts in (("cloud", cloud.points), ("voxels", voxel_centres)):
+    for name, make in (("cloud", lambda: cloud.points), ("voxels", voxel_centres)):
+        pts = make() if make is not None else None
         if pts is None or len(pts) == 0:
             continue
-        ijk = cloud.ijk if name == "cloud" else voxel_indices(pts, plan.voxel_size)  # a centre's own voxel
-        figures[name], points_view = _point_figures(plan, pts, ijk, source)
+        # a voxel centre lies in its own voxel: the cloud's rows (no second (M, 3) index array)
+        figures[name], points_view = _point_figures(plan, pts, cloud.ijk, source)
+        del pts
         view = view or points_view
     evaluation = Evaluation(scene_file=str(plan.scene_path), source=source.figures, **figures)
     picture = _picture(plan, mesh, source, view, evaluation.best()) if view is not None else None

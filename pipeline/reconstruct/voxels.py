@@ -126,10 +126,14 @@ class PointAccumulator:
         distance from the world origin) must fit the 21 bits per axis of :func:`pack_keys`.
     capacity : int, optional
         Rows to allocate up front (:meth:`estimate_bytes` sizes them); the table doubles when full.
+    directions : bool
+        Keep the viewing directions (False: :attr:`view_dirs` is all zero, 12 bytes a row less).
     """
 
-    def __init__(self, voxel_size: float, offset: ArrayLike | None = None, capacity: int = 1024) -> None:
+    def __init__(self, voxel_size: float, offset: ArrayLike | None = None, capacity: int = 1024,
+                 directions: bool = True) -> None:
         self.voxel_size = check_voxel_size(voxel_size)
+        self._columns = 6 if directions else 3
         self.offset = np.zeros(3, np.int64) if offset is None else np.asarray(offset, dtype=np.int64).reshape(3)
         self._n = 0
         self._allocate(max(int(capacity), 16))
@@ -137,7 +141,8 @@ class PointAccumulator:
     @staticmethod
     def estimate_bytes(rows: int) -> int:
         """Bytes of an accumulator of ``rows`` rows: key, count, float64 point sums and float32 colour
-        and direction sums (60 B), two int32 hash slots (8 B); :meth:`take` frees them as it goes."""
+        and direction sums (60 B; 48 without directions), two int32 hash slots (8 B); :meth:`take`
+        frees them as it goes."""
         return int(rows) * (60 + 8)
 
     def _allocate(self, rows: int) -> None:
@@ -146,7 +151,8 @@ class PointAccumulator:
         self._keys = np.empty(rows, np.int64)
         self._count = np.zeros(rows, np.int32)
         self._sum_points = np.zeros((rows, 3), np.float64)
-        self._sum_other = np.zeros((rows, 6), np.float32)  # colour sums (exact to 2^24 / 255 points), directions
+        # colour sums (exact to 2^24 / 255 points) and direction sums
+        self._sum_other = np.zeros((rows, self._columns), np.float32)
         slots = 1 << int(np.ceil(np.log2(2 * rows)))
         self._table = np.full(slots, -1, np.int32)
         if old is not None:
@@ -171,6 +177,8 @@ class PointAccumulator:
         views = np.zeros((1, 3)) if view_dirs is None else np.ascontiguousarray(view_dirs, dtype=np.float64)
         centre = np.zeros(3) if camera_centre is None else np.asarray(camera_centre, dtype=np.float64).reshape(3)
         mode = 2 if camera_centre is not None else (1 if view_dirs is not None else 0)
+        if self._columns == 3:
+            mode = 0
         start = 0
         while start < n:
             start, self._n = _accumulate(points, ijk, rgb, colors is not None, views, mode, centre, start, self._keys,
@@ -202,7 +210,12 @@ class PointAccumulator:
     @property
     def view_dirs(self) -> np.ndarray:
         """(M, 3) float64 mean direction from the points to the cameras that saw them (not normalised)."""
-        return self._mean(self._sum_other[:, 3:], self._sorted()).astype(np.float64)
+        return self._directions(self._sorted())
+
+    def _directions(self, order: np.ndarray) -> np.ndarray:
+        if self._columns == 3:
+            return np.zeros((order.size, 3))
+        return self._mean(self._sum_other[:, 3:], order).astype(np.float64)
 
     def take(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(points, colors, view_dirs, ijk) as the properties give them, freeing the accumulator's
@@ -214,7 +227,7 @@ class PointAccumulator:
         points = self._mean(self._sum_points, order)
         self._sum_points = None
         colors = _mean_colors(self._mean(self._sum_other[:, :3], order))
-        views = self._mean(self._sum_other[:, 3:], order).astype(np.float64)
+        views = self._directions(order)
         self._sum_other = self._count = None
         self._n = 0
         self._allocate(16)
