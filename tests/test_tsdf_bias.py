@@ -176,8 +176,8 @@ def test_incidence_weights_lower_the_error_of_quantised_depth_on_curved_faces_no
     the sphere (0.0172 -> 0.0154 voxel); the box's faces stay as they were, unbiased."""
     def fused(shape, weighted):
         depth_of, sdf = SHAPES[shape]
-        vol = TSDFVolume.dense(CENTRE - 0.35, CENTRE + 0.35, VOXEL, color=False, empty_is_free=True,
-                               incidence_weights=weighted)
+        vol = TSDFVolume.dense(CENTRE - 0.35, CENTRE + 0.35, VOXEL, color=False, empty_is_free=True)
+        vol.incidence_weights = weighted
         for T in few_views():
             vol.integrate((np.round(depth_of(T) * 5000) / 5000).astype(np.float32), INTR, T)
         return sdf(vol.extract_mesh().vertices) / VOXEL

@@ -453,14 +453,17 @@ class TSDFVolume:
         Pixels with depth exactly 0 mean "no surface along this ray" (a renderer's background) and
         update the voxels they see as free space (tsdf = +1). Off by default: a real sensor's 0 means
         "no measurement", which says nothing about the ray.
+
+    Attributes
+    ----------
     incidence_weights : bool
         Weigh each interpolated sample by 1 / cos of the angle between its ray and the surface (see
-        the module docstring); False = every sample weighs 1.
+        the module docstring); set False before integrating for every sample to weigh 1.
     """
 
     def __init__(self, voxel_size: float, blocks: ArrayLike, truncation: float | None = None, *, color: bool = True,
                  max_weight: float = np.inf, block_size: int = DEFAULT_BLOCK_SIZE,
-                 interpolate_depth: bool = True, empty_is_free: bool = False, incidence_weights: bool = True) -> None:
+                 interpolate_depth: bool = True, empty_is_free: bool = False) -> None:
         self.voxel_size = check_voxel_size(voxel_size)
         if truncation is None:
             truncation = DEFAULT_TRUNCATION_VOXELS * self.voxel_size
@@ -476,7 +479,7 @@ class TSDFVolume:
         self.block_size = B = int(block_size)
         self.interpolate_depth = bool(interpolate_depth)
         self.empty_is_free = bool(empty_is_free)
-        self.incidence_weights = bool(incidence_weights)
+        self.incidence_weights = True
         blocks = np.asarray(blocks, dtype=np.int64).reshape(-1, 3)
         keys = pack_keys(blocks)
         order = np.argsort(keys, kind="stable")
