@@ -56,10 +56,10 @@ def run(out_dir: Path, echo: Echo = print) -> SectionResult:
         f"TSDF: {volume.n_voxels} voxels of {VOXEL_M * 100:g} cm, {volume.nbytes / 1e6:.1f} MB; "
         f"mesh {len(mesh.vertices)} vertices, {len(mesh.faces)} triangles"
     )
-    accuracy = SurfaceDistance(scene.world_mesh(), spacing=0.005)(np.asarray(mesh.vertices))
+    accuracy = SurfaceDistance(scene.world_mesh())(np.asarray(mesh.vertices))
     observed = backproject_frames(depths, intr, poses).points
     observed = observed[in_box(observed, TABLE_BOX)][::10]
-    completeness = SurfaceDistance(mesh, spacing=0.005)(observed)
+    completeness = SurfaceDistance(mesh)(observed)
     page.say(
         f"accuracy (mesh vertices -> scene): median {np.median(accuracy) * 1000:.2f} mm, "
         f"p90 {np.percentile(accuracy, 90) * 1000:.2f} mm"

@@ -62,7 +62,7 @@ def run(out_dir: Path, echo: Echo = print) -> SectionResult:
     )
     keep = in_box(cloud.points, TABLE_BOX)
     points, point_colors = cloud.points[keep], cloud.colors[keep]
-    distance = SurfaceDistance(scene.world_mesh(), spacing=0.01)
+    distance = SurfaceDistance(scene.world_mesh())
     sample = points[:: max(1, len(points) // 20000)]
     d = distance(sample)
     page.say(
