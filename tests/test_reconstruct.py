@@ -145,6 +145,19 @@ def test_accumulating_in_batches_equals_downsampling_all_at_once():
     np.testing.assert_allclose(acc.points, voxel_downsample(points, 0.03)[0], atol=1e-12)
 
 
+def test_point_accumulator_refuses_to_grow_past_the_memory_available(monkeypatch):
+    from pipeline import checks
+    from pipeline.errors import CamloopError
+
+    acc = PointAccumulator(0.01, capacity=16)
+    monkeypatch.setattr(checks, "available_memory_bytes", lambda: PointAccumulator.estimate_bytes(40))
+    acc.add(np.arange(16)[:, None] * np.full(3, 0.01))  # fills the 16 rows
+    assert len(acc) == 16
+    with pytest.raises(CamloopError, match="more than the"):
+        acc.add(np.full((1, 3), 0.5))  # 32 + 16 rows > 40
+    assert len(acc) == 16
+
+
 def test_point_accumulator_grows_and_takes_the_view_directions_from_the_camera_centre():
     rng = np.random.default_rng(3)
     points = rng.uniform(-0.2, 0.2, (4000, 3))

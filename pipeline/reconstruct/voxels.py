@@ -31,6 +31,8 @@ import trimesh
 from numpy.typing import ArrayLike
 from scipy.spatial import cKDTree
 
+from pipeline import checks
+from pipeline.errors import CamloopError
 from pipeline.formats.io import atomic_write_bytes
 from pipeline.geometry.camera import Intrinsics
 from pipeline.geometry.conventions import pixel_rays
@@ -162,6 +164,18 @@ class PointAccumulator:
     def __len__(self) -> int:
         return self._n
 
+    def _grow(self) -> None:
+        """Double the rows, refused (CamloopError) before allocating when the memory is not there: the
+        old and the new arrays are alive together while the rows are copied."""
+        rows = 2 * self._keys.size
+        need = self.estimate_bytes(rows) + self.estimate_bytes(self._keys.size)
+        avail = checks.available_memory_bytes()
+        if need > avail:
+            raise CamloopError(f"the point cloud needs more voxels than planned ({self._n}); growing to {rows} rows "
+                               f"needs about {need / 1e9:.3g} GB, more than the {avail / 1e9:.3g} GB available; "
+                               f"use a larger --voxel", field="--voxel")
+        self._allocate(rows)
+
     def add(self, points: ArrayLike, colors: ArrayLike | None = None, view_dirs: ArrayLike | None = None, *,
             camera_centre: ArrayLike | None = None) -> None:
         """Add points (N, 3) world, optional colours (N, 3) uint8 and unit directions towards their
@@ -184,7 +198,7 @@ class PointAccumulator:
             start, self._n = _accumulate(points, ijk, rgb, colors is not None, views, mode, centre, start, self._keys,
                                          self._count, self._sum_points, self._sum_other, self._table, self._n)
             if start < n:
-                self._allocate(2 * self._keys.size)
+                self._grow()
 
     def _sorted(self) -> np.ndarray:
         return np.argsort(self._keys[:self._n], kind="stable")
