@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -51,7 +52,6 @@ from .voxels import (
 
 __all__ = ["Reconstruction", "Cloud", "Fusion", "reconstruct_sequence", "run_plan", "fuse_frames"]
 
-_CLOUD_BATCH = 8  # frames of points per PointAccumulator.add
 _NORMALS_NEIGHBOURS = 16
 _M_MMAP_THRESHOLD = -3  # glibc's mallopt parameter
 
@@ -73,21 +73,23 @@ class Cloud:
     points : (M, 3) float64
         Mean position of the points in the voxel, world metres.
     colors : (M, 3) uint8
-    view_dirs : (M, 3) float64
-        Mean unit direction towards the cameras that saw the voxel (not normalised).
+    view_dirs : (M, 3) float64 or None
+        Mean unit direction towards the cameras that saw the voxel (not normalised); None once the
+        cloud is written.
     ijk : (M, 3) int64
         Lattice index of the voxel.
     """
 
     points: np.ndarray
     colors: np.ndarray
-    view_dirs: np.ndarray
+    view_dirs: np.ndarray | None
     ijk: np.ndarray
 
     @classmethod
     def of(cls, accumulator: PointAccumulator) -> Cloud:
-        return cls(points=accumulator.points, colors=accumulator.colors, view_dirs=accumulator.view_dirs,
-                   ijk=accumulator.ijk)
+        """The accumulator's means (it is emptied: its arrays are freed as the cloud's are made)."""
+        points, colors, view_dirs, ijk = accumulator.take()
+        return cls(points=points, colors=colors, view_dirs=view_dirs, ijk=ijk)
 
 
 @dataclass(frozen=True)
@@ -136,14 +138,14 @@ def run_plan(plan: ReconstructPlan, progress: bool = False) -> Reconstruction:
     create the output folder and write the products."""
     check_interrupt()
     _return_freed_arrays_to_the_os()
-    fusion = fuse_frames(plan, progress)
+    fused = [fuse_frames(plan, progress)]  # handed over, so the TSDF is freed once meshed
     with ownership.locked_output(plan.out_dir) as out:
         files = product_files(plan)
         record = check_output_folder(out, plan.overwrite, input_paths(plan.seq, plan.options), files)  # locked
         if record is not None:
             ownership.clear(out, record)
         ownership.write_record(out, "reconstruction", files)
-        return _write_products(plan, fusion, out, progress)
+        return _write_products(plan, fused, out, progress)
 
 
 def product_files(plan: ReconstructPlan) -> set[str]:
@@ -159,11 +161,15 @@ def product_files(plan: ReconstructPlan) -> set[str]:
     return files
 
 
-def _write_products(plan: ReconstructPlan, fusion: Fusion, out: Path, progress: bool) -> Reconstruction:
+def _write_products(plan: ReconstructPlan, fused: list[Fusion], out: Path, progress: bool) -> Reconstruction:
+    """Write every product; ``fused`` holds the one Fusion and is emptied (no reference to the TSDF
+    outlives marching cubes)."""
+    fusion = fused.pop()
     files: dict[str, str] = {}
     normals_s = _write_cloud(plan, fusion.cloud, out, files)
+    fusion = replace(fusion, cloud=replace(fusion.cloud, view_dirs=None))  # only the normals needed them
     grid, free_space_s = _write_voxels(plan, fusion.cloud, out, files, progress)
-    voxel_centres = occupied_centres(grid, fusion.cloud.ijk) if grid is not None else None
+    voxel_centres = _centres_later(grid, fusion.cloud.ijk) if grid is not None else None
     sizes = _sizes(plan, fusion, grid)
     grid = None  # written; the dense grid is not needed past here
     t0 = time.perf_counter()
@@ -195,6 +201,17 @@ def _write_products(plan: ReconstructPlan, fusion: Fusion, out: Path, progress: 
         peak_memory_gb=peak_memory_bytes() / GB)
     write_metrics(out / "metrics.json", metrics)
     return Reconstruction(out_dir=out, metrics=metrics)
+
+
+def _centres_later(grid: VoxelGrid, ijk: np.ndarray) -> Callable[[], np.ndarray]:
+    """:func:`~.voxels.occupied_centres` of ``grid``, made when called: (M, 3) float64 rows of ``ijk``.
+    Holds only ``ijk`` when every voxel lies in the grid (always, for the plan's grid), so the dense
+    grid and the centres are not alive at once through the evaluation."""
+    h, lo, hi = grid.voxel_size, grid.offset, grid.offset + np.asarray(grid.shape)
+    if ijk.size == 0 or (np.all(ijk.min(axis=0) >= lo) and np.all(ijk.max(axis=0) < hi)):
+        return lambda: (ijk + 0.5) * h
+    centres = occupied_centres(grid, ijk)
+    return lambda: centres
 
 
 def _return_freed_arrays_to_the_os() -> None:
@@ -238,20 +255,17 @@ def fuse_frames(plan: ReconstructPlan, progress: bool = False) -> Fusion:
     seq, intr, opts = plan.seq, plan.seq.intrinsics, plan.options
     depth_range = dict(min_depth=opts.min_depth, max_depth=opts.max_depth_m)
     t0 = time.perf_counter()
-    accumulator = PointAccumulator(plan.voxel_size, offset=plan.grid_offset)
+    rows = int(plan.estimate.cloud // PointAccumulator.estimate_bytes(1))  # the plan's estimate
+    accumulator = PointAccumulator(plan.voxel_size, offset=plan.grid_offset, capacity=rows,
+                                   directions=plan.options.normals)  # only the normals use them
     volume = _new_volume(plan)
     bar = progress_bar(len(plan.frames), "fuse", progress, leave=False)
-    batch: list = []
     t_tsdf = 0.0
-    for n, i in enumerate(plan.frames):
+    for i in plan.frames:
         depth, rgb, T = seq.load_depth(i), seq.load_rgb(i), seq.T_world_cam[i]
         bp = backproject_frames(depth, intr, T, rgb, **depth_range)
-        view = T[:3, 3] - bp.points
-        view /= np.maximum(np.linalg.norm(view, axis=1, keepdims=True), 1e-12)
-        batch.append((bp.points, bp.colors, view))
-        if len(batch) >= _CLOUD_BATCH or n == len(plan.frames) - 1:
-            accumulator.add(*(np.concatenate([b[k] for b in batch]) for k in range(3)))
-            batch = []
+        accumulator.add(bp.points, bp.colors, camera_centre=T[:3, 3])
+        del bp
         if volume is not None:
             ts = time.perf_counter()
             volume.integrate(depth, intr, T, rgb, **depth_range)
@@ -292,11 +306,16 @@ def _write_voxels(plan: ReconstructPlan, cloud: Cloud, out: Path, files: dict[st
     """voxels.npz, voxel_centres.ply (and voxel_cubes.ply); returns the grid and the carving seconds."""
     if plan.options.method not in ("tsdf", "voxels"):
         return None, None
+    lo, hi = plan.grid_offset, plan.grid_offset + np.asarray(plan.grid_shape)
+    in_grid = cloud.ijk.size == 0 or (np.all(cloud.ijk.min(axis=0) >= lo) and np.all(cloud.ijk.max(axis=0) < hi))
+    if in_grid:  # the grid's rows are the cloud's (key order = row-major order): written before the grid exists
+        write_ply(out / "voxel_centres.ply", (cloud.ijk + 0.5) * plan.voxel_size, cloud.colors)
     grid = occupancy_from_points(cloud.ijk, plan.voxel_size, colors=cloud.colors, offset=plan.grid_offset,
                                  shape=plan.grid_shape)
     free_space_s = _carve(plan, grid, progress) if plan.options.free_space else None
     save_voxels(out / "voxels.npz", grid)
-    write_ply(out / "voxel_centres.ply", occupied_centres(grid, cloud.ijk), grid.colors)  # (rows of the grid)
+    if not in_grid:
+        write_ply(out / "voxel_centres.ply", occupied_centres(grid, cloud.ijk), grid.colors)  # (rows of the grid)
     files.update(voxels="voxels.npz", voxel_centres="voxel_centres.ply")
     if plan.options.cubes:
         cubes = voxel_cubes_mesh(grid)

@@ -6,8 +6,9 @@ The lattice
     lattice, so a grid is an integer ``offset`` (``origin = offset * h``, the min corner) and a shape.
 Downsampling
     The points that fall into one voxel are replaced by their mean (position, colour, viewing
-    direction): one ``np.unique`` over packed integer keys plus ``np.bincount`` sums, so the result is
-    deterministic (sorted by key) and independent of point order up to floating-point summation.
+    direction): sums per packed integer key (``np.unique`` + ``np.bincount``, or the compiled hash
+    table of :class:`PointAccumulator` frame by frame), so the result is deterministic (sorted by key)
+    and independent of point order up to floating-point summation.
 Normals
     Principal component analysis of the k nearest neighbours (scipy cKDTree): the eigenvector of the
     smallest eigenvalue of the neighbourhood covariance, flipped to face the cameras that saw the point.
@@ -30,6 +31,8 @@ import trimesh
 from numpy.typing import ArrayLike
 from scipy.spatial import cKDTree
 
+from pipeline import checks
+from pipeline.errors import CamloopError
 from pipeline.formats.io import atomic_write_bytes
 from pipeline.geometry.camera import Intrinsics
 from pipeline.geometry.conventions import pixel_rays
@@ -111,8 +114,10 @@ def voxel_keys(points: ArrayLike, voxel_size: float) -> np.ndarray:
 class PointAccumulator:
     """Running per-voxel means of points, colours and viewing directions (bounded by the voxel count).
 
-    Frames are added in batches; after each :meth:`add` the state holds one row per occupied voxel,
-    sorted by key, so memory grows with the surface area seen, not with the number of frames.
+    A compiled open-addressing hash table from packed lattice key to row: :meth:`add` folds a frame's
+    points into their voxels' sums in one pass (no sort, no per-batch temporaries), and the properties
+    give one row per occupied voxel sorted by key, so memory grows with the surface area seen, not
+    with the number of frames, and the result is deterministic for a given order of points.
 
     Parameters
     ----------
@@ -121,72 +126,197 @@ class PointAccumulator:
     offset : (3,) int, optional
         Lattice index subtracted before packing keys, so only the extent of the points (not their
         distance from the world origin) must fit the 21 bits per axis of :func:`pack_keys`.
+    capacity : int, optional
+        Rows to allocate up front (:meth:`estimate_bytes` sizes them); the table doubles when full.
+    directions : bool
+        Keep the viewing directions (False: :attr:`view_dirs` is all zero, 12 bytes a row less).
     """
 
-    def __init__(self, voxel_size: float, offset: ArrayLike | None = None) -> None:
+    def __init__(self, voxel_size: float, offset: ArrayLike | None = None, capacity: int = 1024,
+                 directions: bool = True) -> None:
         self.voxel_size = check_voxel_size(voxel_size)
+        self._columns = 6 if directions else 3
         self.offset = np.zeros(3, np.int64) if offset is None else np.asarray(offset, dtype=np.int64).reshape(3)
-        self.keys = np.zeros(0, np.int64)
-        self.count = np.zeros(0, np.float64)
-        self.sum_points = np.zeros((0, 3))
-        self.sum_colors = np.zeros((0, 3))
-        self.sum_views = np.zeros((0, 3))
+        self._n = 0
+        self._allocate(max(int(capacity), 16))
+
+    @staticmethod
+    def estimate_bytes(rows: int) -> int:
+        """Bytes of an accumulator of ``rows`` rows: key, count, float64 point sums and float32 colour
+        and direction sums (60 B; 48 without directions), two int32 hash slots (8 B); :meth:`take`
+        frees them as it goes."""
+        return int(rows) * (60 + 8)
+
+    def _allocate(self, rows: int) -> None:
+        n = self._n
+        old = (self._keys[:n], self._count[:n], self._sum_points[:n], self._sum_other[:n]) if n else None
+        self._keys = np.empty(rows, np.int64)
+        self._count = np.zeros(rows, np.int32)
+        self._sum_points = np.zeros((rows, 3), np.float64)
+        # colour sums (exact to 2^24 / 255 points) and direction sums
+        self._sum_other = np.zeros((rows, self._columns), np.float32)
+        slots = 1 << int(np.ceil(np.log2(2 * rows)))
+        self._table = np.full(slots, -1, np.int32)
+        if old is not None:
+            self._keys[:n], self._count[:n], self._sum_points[:n], self._sum_other[:n] = old
+            _rehash(self._keys, n, self._table)
 
     def __len__(self) -> int:
-        return self.keys.size
+        return self._n
 
-    def add(self, points: ArrayLike, colors: ArrayLike | None = None, view_dirs: ArrayLike | None = None) -> None:
-        """Add points (world), optional colours (N, 3) uint8 and unit directions towards their camera."""
-        points = np.asarray(points, dtype=np.float64)
-        if points.shape[0] == 0:
+    def _grow(self) -> None:
+        """Double the rows, refused (CamloopError) before allocating when the memory is not there: the
+        old and the new arrays are alive together while the rows are copied."""
+        rows = 2 * self._keys.size
+        need = self.estimate_bytes(rows) + self.estimate_bytes(self._keys.size)
+        avail = checks.available_memory_bytes()
+        if need > avail:
+            raise CamloopError(f"the point cloud needs more voxels than planned ({self._n}); growing to {rows} rows "
+                               f"needs about {need / 1e9:.3g} GB, more than the {avail / 1e9:.3g} GB available; "
+                               f"use a larger --voxel", field="--voxel")
+        self._allocate(rows)
+
+    def add(self, points: ArrayLike, colors: ArrayLike | None = None, view_dirs: ArrayLike | None = None, *,
+            camera_centre: ArrayLike | None = None) -> None:
+        """Add points (N, 3) world, optional colours (N, 3) uint8 and unit directions towards their
+        camera (or ``camera_centre`` (3,): the directions are computed from it)."""
+        points = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
+        n = points.shape[0]
+        if n == 0:
             return
-        # Reduce the batch to its voxels first (one sort of the batch), then merge into the sorted
-        # state with searchsorted: existing voxels add their sums in place, new ones are inserted.
-        keys, inverse = np.unique(pack_keys(voxel_indices(points, self.voxel_size) - self.offset),
-                                  return_inverse=True)
-        inverse = inverse.ravel()
-        m = keys.size
-        count = np.bincount(inverse, minlength=m).astype(np.float64)
-        columns = [points,
-                   np.zeros_like(points) if colors is None else np.asarray(colors, dtype=np.float64),
-                   np.zeros_like(points) if view_dirs is None else np.asarray(view_dirs, dtype=np.float64)]
-        sums = [np.stack([np.bincount(inverse, weights=col[:, c], minlength=m) for c in range(3)], axis=1)
-                for col in columns]
-        pos = np.searchsorted(self.keys, keys)
-        found = np.zeros(m, bool)
-        inside = pos < self.keys.size
-        found[inside] = self.keys[pos[inside]] == keys[inside]
-        old = pos[found]
-        self.count[old] += count[found]
-        for state, new in zip((self.sum_points, self.sum_colors, self.sum_views), sums):
-            state[old] += new[found]
-        fresh = ~found
-        at = pos[fresh]
-        self.keys = np.insert(self.keys, at, keys[fresh])
-        self.count = np.insert(self.count, at, count[fresh])
-        self.sum_points = np.insert(self.sum_points, at, sums[0][fresh], axis=0)
-        self.sum_colors = np.insert(self.sum_colors, at, sums[1][fresh], axis=0)
-        self.sum_views = np.insert(self.sum_views, at, sums[2][fresh], axis=0)
+        ijk = voxel_indices(points, self.voxel_size) - self.offset  # the same floor(p / h) as everywhere
+        if ijk.min() < -_KEY_BIAS or ijk.max() >= _KEY_BIAS:
+            pack_keys(ijk)  # raises with the range
+        rgb = np.zeros((1, 3), np.uint8) if colors is None else np.ascontiguousarray(colors, dtype=np.uint8)
+        views = np.zeros((1, 3)) if view_dirs is None else np.ascontiguousarray(view_dirs, dtype=np.float64)
+        centre = np.zeros(3) if camera_centre is None else np.asarray(camera_centre, dtype=np.float64).reshape(3)
+        mode = 2 if camera_centre is not None else (1 if view_dirs is not None else 0)
+        if self._columns == 3:
+            mode = 0
+        start = 0
+        while start < n:
+            start, self._n = _accumulate(points, ijk, rgb, colors is not None, views, mode, centre, start, self._keys,
+                                         self._count, self._sum_points, self._sum_other, self._table, self._n)
+            if start < n:
+                self._grow()
+
+    def _sorted(self) -> np.ndarray:
+        return np.argsort(self._keys[:self._n], kind="stable")
+
+    @property
+    def keys(self) -> np.ndarray:
+        """(M,) int64 packed keys of the occupied voxels, sorted."""
+        return self._keys[:self._n][self._sorted()]
+
+    def _mean(self, sums: np.ndarray, order: np.ndarray) -> np.ndarray:
+        return sums[order] / self._count[order, None]
 
     @property
     def points(self) -> np.ndarray:
         """(M, 3) float64 mean position per occupied voxel."""
-        return self.sum_points / self.count[:, None]
+        return self._mean(self._sum_points, self._sorted())
 
     @property
     def colors(self) -> np.ndarray:
         """(M, 3) uint8 mean colour per occupied voxel."""
-        return np.clip(np.rint(self.sum_colors / self.count[:, None]), 0, 255).astype(np.uint8)
+        return _mean_colors(self._mean(self._sum_other[:, :3], self._sorted()))
 
     @property
     def view_dirs(self) -> np.ndarray:
         """(M, 3) float64 mean direction from the points to the cameras that saw them (not normalised)."""
-        return self.sum_views / self.count[:, None]
+        return self._directions(self._sorted())
+
+    def _directions(self, order: np.ndarray) -> np.ndarray:
+        if self._columns == 3:
+            return np.zeros((order.size, 3))
+        return self._mean(self._sum_other[:, 3:], order).astype(np.float64)
+
+    def take(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(points, colors, view_dirs, ijk) as the properties give them, freeing the accumulator's
+        arrays as each is made (peak: the state plus one output); the accumulator is empty after."""
+        order = self._sorted()
+        self._table = None
+        ijk = unpack_keys(self._keys[:self._n][order]) + self.offset
+        self._keys = None
+        points = self._mean(self._sum_points, order)
+        self._sum_points = None
+        colors = _mean_colors(self._mean(self._sum_other[:, :3], order))
+        views = self._directions(order)
+        self._sum_other = self._count = None
+        self._n = 0
+        self._allocate(16)
+        return points, colors, views, ijk
 
     @property
     def ijk(self) -> np.ndarray:
         """(M, 3) int64 lattice indices of the occupied voxels."""
         return unpack_keys(self.keys) + self.offset
+
+
+def _mean_colors(mean: np.ndarray) -> np.ndarray:
+    """(M, 3) uint8 of mean colours (rounded to nearest)."""
+    return np.clip(np.rint(mean), 0, 255).astype(np.uint8)
+
+
+_HASH = np.uint64(0x9E3779B97F4A7C15)  # Fibonacci hashing
+
+
+@numba.njit(cache=True, inline="always")
+def _slot(key, mask):
+    return np.int64((np.uint64(key) * _HASH) >> np.uint64(40)) & mask
+
+
+@numba.njit(cache=True)
+def _rehash(keys, n, table):
+    """Insert rows 0..n-1 of ``keys`` into an empty ``table`` (-1 = free slot)."""
+    mask = table.size - 1
+    for r in range(n):
+        s = _slot(keys[r], mask)
+        while table[s] >= 0:
+            s = (s + 1) & mask
+        table[s] = r
+
+
+@numba.njit(cache=True)
+def _accumulate(points, ijk, rgb, has_rgb, views, mode, centre, start, keys, count, sum_points, sum_other, table,
+                n):
+    """Fold points ``start..`` into the rows; returns (next point, rows) - stops early when full.
+
+    ``mode``: 0 no directions, 1 ``views`` per point, 2 unit direction from the point to ``centre``.
+    """
+    mask = table.size - 1
+    bias = 1 << 20
+    for p in range(start, points.shape[0]):
+        key = ((ijk[p, 0] + bias) << 42) | ((ijk[p, 1] + bias) << 21) | (ijk[p, 2] + bias)
+        s = _slot(key, mask)
+        while table[s] >= 0 and keys[table[s]] != key:
+            s = (s + 1) & mask
+        r = table[s]
+        if r < 0:
+            if n == keys.size:
+                return p, n
+            r = n
+            keys[r] = key
+            table[s] = np.int32(r)
+            n += 1
+        count[r] += 1
+        for c in range(3):
+            sum_points[r, c] += points[p, c]
+        if has_rgb:
+            for c in range(3):
+                sum_other[r, c] += rgb[p, c]
+        if mode == 1:
+            for c in range(3):
+                sum_other[r, 3 + c] += views[p, c]
+        elif mode == 2:
+            dx = centre[0] - points[p, 0]
+            dy = centre[1] - points[p, 1]
+            dz = centre[2] - points[p, 2]
+            norm = max(np.sqrt(dx * dx + dy * dy + dz * dz), 1e-12)
+            sum_other[r, 3] += dx / norm
+            sum_other[r, 4] += dy / norm
+            sum_other[r, 5] += dz / norm
+    return points.shape[0], n
 
 
 def voxel_downsample(points: ArrayLike, voxel_size: float,
