@@ -91,7 +91,7 @@ def _block_count(voxel: float) -> int:
     return int(min(2e6, max(2e4, 6 * 110 / (8 * voxel) ** 2)))
 
 
-def rows(seq: Path, voxel: float, repeat: int, camloop_args: list[str] = ()) -> list[dict]:
+def measure(seq: Path, voxel: float, repeat: int, camloop_args: list[str] = ()) -> list[dict]:
     """Run both sides (printing each) and return the rows: work, camloop, peer, ratio, unit."""
     print(f"{seq}: voxel {voxel * 1000:g} mm; {os.cpu_count()} CPUs, load average {load_average()}", flush=True)
     wall, metrics = run_camloop(seq, voxel, repeat, list(camloop_args))
@@ -135,7 +135,7 @@ def main() -> None:
         subprocess.run([sys.executable, "-m", "pipeline", "render", str(ROOT / "assets/default/scene.yaml"), "--out",
                         str(seq), "--no-video"], check=True, env=dict(os.environ, PYTHONPATH=str(ROOT)),
                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    rows(seq, args.voxel, args.repeat, args.camloop_args)
+    measure(seq, args.voxel, args.repeat, args.camloop_args)
 
 
 def rows(quick: bool = False) -> list[dict]:

@@ -180,7 +180,7 @@ def case_rows(name: str, h: float, ours: tuple[float, float], peer: tuple[float,
     return rows
 
 
-def rows(cases: tuple[str, ...] = ("orbit", "close", "room"), room_seq: Path | None = None) -> list[dict]:
+def measure(cases: tuple[str, ...] = ("orbit", "close", "room"), room_seq: Path | None = None) -> list[dict]:
     """Run the cases (printing each) and return their rows: work, camloop, peer, ratio, unit."""
     try:
         import open3d as o3d
@@ -213,7 +213,7 @@ def main() -> None:
     ap.add_argument("--cases", nargs="+", default=["orbit", "close", "room"], choices=["orbit", "close", "room"])
     ap.add_argument("--room-seq", type=Path, default=None, help="a render of assets/default/scene.yaml")
     args = ap.parse_args()
-    rows(tuple(args.cases), args.room_seq)
+    measure(tuple(args.cases), args.room_seq)
 
 
 def rows(quick: bool = False) -> list[dict]:
