@@ -97,15 +97,13 @@ def timed_batch(tmp: Path, out: Path, frames: int, **options) -> float:
     return time.perf_counter() - start
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--frames", type=int, default=120)
-    parser.add_argument("--batch-frames", type=int, default=20)
-    parser.add_argument("--skip-ray", action="store_true")
-    args = parser.parse_args()
-    n = args.frames
+def measure(n: int, batch_frames: int, skip_ray: bool) -> list[dict]:
+    """Run the four measurements (printing each) and return their rows (benchrows protocol)."""
+    import benchrows
+
     cores = len(os.sched_getaffinity(0))
     print(f"{cores} cores, default scene 640x480, {n} frames, no video")
+    out = []
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         load = _load()
@@ -114,14 +112,20 @@ def main() -> None:
         print(f"--workers 1: {one:6.2f} s {n / one:5.1f} frames/s ({load})")
         print(f"--workers 2: {two:6.2f} s {n / two:5.1f} frames/s ({_load()})   ratio {one / two:.2f}x "
               "(target >= 1.15)")
+        out.append(benchrows.row(f"render {n} VGA frames, --workers 2 vs --workers 1", "frames/s", n / two,
+                                 peer=n / one, peer_name="camloop --workers 1", target=">= 1.15"))
         cpu, wall = single_thread_cpu(min(n, 60), tmp)
         print(f"one single-threaded worker: {1000 * cpu:.1f} ms CPU per frame ({1000 * wall:.1f} ms wall, "
               f"{_load()}) -> {1 / cpu:.1f} frames/s per free core; 1e6 frames in 1 h: "
               f"{1e6 * cpu / 3600:.0f} cores")
         print(f"  {cores} workers here: {n / two:.1f} frames/s = {n / two * cpu / cores:.2f} x {cores} x the "
               "single-thread rate (target >= 0.8 where the cores are free)")
-        if args.skip_ray:
-            return
+        out.append(benchrows.row(f"render, {cores} workers against {cores} x one single-threaded worker's rate",
+                                 "frames/s", n / two, limit=cores / cpu,
+                                 limit_basis=f"{cores} cores x 1 / ({1000 * cpu:.0f} ms CPU per frame)",
+                                 target="camloop >= 0.8 x limit"))
+        if skip_ray:
+            return out
         ray_cli = timed_cli(tmp / "rl", "render", str(SCENE), "--frames", str(n), "--ray", "local")
         local_cli = timed_cli(tmp / "lw", "render", str(SCENE), "--frames", str(n), "--workers", "2")
         print(f"CLI --ray local: {ray_cli:6.2f} s, --workers 2: {local_cli:6.2f} s ({_load()})   ratio "
@@ -135,15 +139,38 @@ def main() -> None:
             on_ray = timed_render(tmp / "ray", n, ray="auto")
             print(f"running cluster: {on_ray:6.2f} s vs --workers 2 {two:6.2f} s ({_load()})   ratio "
                   f"{two / on_ray:.2f}x (target >= 0.9)")
-            batch_ray = timed_batch(tmp, tmp / "bray", args.batch_frames, ray="auto")
-            batch_local = timed_batch(tmp, tmp / "blocal", args.batch_frames, workers=2)
-            frames = 4 * args.batch_frames
-            print(f"batch 4 x {args.batch_frames}: Ray {batch_ray:6.2f} s ({frames / batch_ray:.1f} frames/s), "
+            out.append(benchrows.row(f"render {n} VGA frames on a running Ray cluster vs --workers 2", "s",
+                                     on_ray, peer=two, peer_name="camloop --workers 2", higher_is_better=False,
+                                     target=">= 0.9"))
+            batch_ray = timed_batch(tmp, tmp / "bray", batch_frames, ray="auto")
+            batch_local = timed_batch(tmp, tmp / "blocal", batch_frames, workers=2)
+            frames = 4 * batch_frames
+            print(f"batch 4 x {batch_frames}: Ray {batch_ray:6.2f} s ({frames / batch_ray:.1f} frames/s), "
                   f"--workers 2 {batch_local:6.2f} s ({frames / batch_local:.1f} frames/s) ({_load()})   ratio "
                   f"{batch_local / batch_ray:.2f}x")
+            out.append(benchrows.row(f"batch 4 x {batch_frames} frames on Ray vs --workers 2", "s", batch_ray,
+                                     peer=batch_local, peer_name="camloop batch --workers 2",
+                                     higher_is_better=False))
         finally:
             ray.shutdown()
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=120)
+    parser.add_argument("--batch-frames", type=int, default=20)
+    parser.add_argument("--skip-ray", action="store_true")
+    args = parser.parse_args()
+    measure(args.frames, args.batch_frames, args.skip_ray)
+
+
+def rows(quick: bool = False) -> list[dict]:
+    """The benchrows protocol: quick = 30 frames and a 4 x 10 batch."""
+    return measure(30, 10, False) if quick else measure(120, 20, False)
 
 
 if __name__ == "__main__":
-    main()
+    import benchrows
+
+    benchrows.run(main, rows)
