@@ -49,7 +49,9 @@ from pipeline.render.channels import FlowPass, check_channels, frame_channel_ima
 from pipeline.render.options import RenderOptions
 from pipeline.render.renderer import DEFAULT_ZFAR, DEFAULT_ZNEAR, Renderer
 from pipeline.render.rig import ALIGNMENT, SensorModel
+from pipeline.render.stereo import StereoSequenceWriter, check_stereo, finish_right_flow, stereo_images
 from pipeline.scene import NOISE_MODELS, HoleFilling, NoiseSpec, Scene, Trajectory, load_scene, trajectory_from_spec
+from pipeline.scene.schema_capture import CaptureSpec
 
 JOB_FILE = ".camloop-job.json"
 VIDEO_NAME = "flythrough.mp4"
@@ -78,6 +80,8 @@ class RenderPlan:
         The camera.json blocks that describe the sensor.
     channels : tuple of str
         The optional channels (``--outputs``, else the scene's ``outputs:``; pipeline.render.channels).
+    capture : CaptureSpec
+        The scene's stereo pair, exposure and rolling shutter (pipeline.render.stereo, pipeline.render.exposure).
     """
 
     scene_path: Path
@@ -89,6 +93,7 @@ class RenderPlan:
     sensor: SensorModel | None = None
     camera_extra: dict | None = None
     channels: tuple[str, ...] = ()
+    capture: CaptureSpec = CaptureSpec()
 
     @property
     def depth_rig(self) -> DepthRig | None:
@@ -118,6 +123,7 @@ def plan_render(scene_path: str | os.PathLike, out_dir: str | os.PathLike, optio
     _check_lenses(scene, intrinsics, scene_path.name)
     sensor = _sensor(scene, intrinsics, options.seed)
     check_channels(scene, options.channels(scene.outputs), scene_path.name)
+    check_stereo(scene, intrinsics, scene_path.name)
     job = {
         **options.recorded(),
         "scene_sha256": hashlib.sha256(scene_path.read_bytes()).hexdigest(),
@@ -128,7 +134,8 @@ def plan_render(scene_path: str | os.PathLike, out_dir: str | os.PathLike, optio
     out_dir = Path(out_dir)
     _check_out_dir(out_dir, job, overwrite=options.overwrite, resume=options.resume)
     plan = RenderPlan(scene_path.resolve(), out_dir, options, intrinsics, trajectory, job, sensor=sensor,
-                      camera_extra=_camera_extra(scene, sensor), channels=options.channels(scene.outputs))
+                      camera_extra=_camera_extra(scene, sensor), channels=options.channels(scene.outputs),
+                      capture=scene.capture)
     return plan, scene
 
 
@@ -159,6 +166,9 @@ def render_sequence(scene_path: str | os.PathLike, out_dir: str | os.PathLike, o
             _render_in_workers(plan, todo, bar)
     bar.close()
     flow.finish(threads=plan.options.workers)
+    if plan.capture.stereo is not None:
+        finish_right_flow(out, plan.channels, plan.intrinsics, plan.trajectory.T_world_cam, plan.capture.stereo, scene,
+                          threads=plan.options.workers)
     if plan.options.video:
         _write_video(out, writer, n, plan.trajectory)
     writer.finish(plan.trajectory.timestamps, plan.trajectory.T_world_cam, scene_file=plan.scene_path,
@@ -315,6 +325,9 @@ def _start_job(plan: RenderPlan) -> Path:
 
 
 def _writer(plan: RenderPlan) -> SequenceWriter:
+    if plan.capture.stereo is not None:
+        return StereoSequenceWriter(plan.out_dir, plan.intrinsics, plan.capture.stereo, depth_rig=plan.depth_rig,
+                                    camera_extra=plan.camera_extra, channels=plan.channels)
     return SequenceWriter(plan.out_dir, plan.intrinsics, depth_rig=plan.depth_rig, camera_extra=plan.camera_extra,
                           channels=plan.channels)
 
@@ -326,9 +339,14 @@ def _renderer(plan: RenderPlan, scene: Scene) -> Renderer:
 
 def _render_frame(renderer: Renderer, plan: RenderPlan, i: int) -> tuple[tuple, dict]:
     """Frame i rendered, as the arguments of ``writer.write_frame``: ``(args, kwargs)``."""
-    result = renderer.render(plan.trajectory.T_world_cam[i], frame=i)
-    return (i, result.color, result.depth), {"depth_gt": result.depth_gt, "depth_raw": result.depth_raw,
-                                             "channels": frame_channel_images(result, plan.channels)}
+    T = plan.trajectory.T_world_cam[i]
+    result = renderer.render(T, frame=i)
+    kwargs = {"depth_gt": result.depth_gt, "depth_raw": result.depth_raw,
+              "channels": frame_channel_images(result, plan.channels)}
+    if plan.capture.stereo is not None:
+        kwargs["stereo"] = stereo_images(renderer, T, i, result, plan.capture.stereo,
+                                         lambda r: frame_channel_images(r, plan.channels))
+    return (i, result.color, result.depth), kwargs
 
 
 def _render_in_process(plan: RenderPlan, scene: Scene, writer: SequenceWriter, todo: Iterable[int], bar,

@@ -35,6 +35,7 @@ from pipeline.formats.channels import channels_from_outputs
 from pipeline.geometry.camera import Intrinsics
 from pipeline.geometry.rig import DepthRig
 from pipeline.scene.schema import DEFAULT_AMBIENT, DEFAULT_BACKGROUND, validate_scene_file, validate_trajectory
+from pipeline.scene.schema_capture import CaptureSpec
 from pipeline.scene.specs import (
     TRAJECTORY_TYPES,
     DepthSensorSpec,
@@ -136,6 +137,9 @@ class Scene:
     outputs : tuple of str
         The optional ground-truth channels the ``outputs:`` key asks for
         (:data:`pipeline.formats.channels.CHANNELS`), ``()`` without it.
+    capture : CaptureSpec
+        ``stereo:``, ``camera.exposure``/``exposure_samples``/``rolling_shutter``
+        (:mod:`pipeline.scene.schema_capture`); ``CaptureSpec()`` (nothing) without them.
     """
 
     meshes: list[SceneMesh]
@@ -150,6 +154,7 @@ class Scene:
     depth_sensor: DepthSensorSpec | None = None
     noise: NoiseSpec = field(default_factory=NoiseSpec)
     outputs: tuple[str, ...] = ()
+    capture: CaptureSpec = field(default_factory=CaptureSpec)
 
     def __post_init__(self) -> None:
         if not isinstance(self.camera, Intrinsics):
@@ -372,4 +377,5 @@ def load_scene(path: str | Path, root: str | Path | None = None) -> Scene:
     meshes = [_build_mesh(m, i, p, names, file) for i, (m, p) in enumerate(zip(spec.meshes, resolved))]
     return Scene(path=path.resolve(), meshes=meshes, camera=spec.camera, trajectory=spec.trajectory,
                  lights=list(spec.lights), background=spec.background, ambient=spec.ambient, raw=raw,
-                 depth_rig=spec.depth_rig, depth_sensor=spec.depth_sensor, noise=spec.noise, outputs=spec.outputs)
+                 depth_rig=spec.depth_rig, depth_sensor=spec.depth_sensor, noise=spec.noise, outputs=spec.outputs,
+                 capture=spec.capture)

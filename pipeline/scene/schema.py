@@ -36,6 +36,7 @@ from pipeline.geometry.rotations import matrix_from_quaternion
 from pipeline.geometry.transforms import check_rigid_transform, transform_from
 from pipeline.render.lens import check_distortion_folds
 from pipeline.scene.presets import DEPTH_SENSOR_PRESETS, NOISE_PRESETS
+from pipeline.scene.schema_capture import Exposure, ExposureSamples, RollingShutter, Stereo, capture_spec
 from pipeline.scene.schema_errors import error_from_validation, first_message, key_error, unknown_key_error
 from pipeline.scene.schema_outputs import Outputs
 from pipeline.scene.specs import (
@@ -213,6 +214,9 @@ class _Camera(_Section):
     cy: Num | None = None
     skew: Num = 0.0
     distortion: list[Num] | None = None
+    exposure: Exposure | None = None                 # the capture keys: pipeline.scene.schema_capture
+    exposure_samples: ExposureSamples | None = None
+    rolling_shutter: RollingShutter | None = None
 
     @field_validator("distortion")
     @classmethod
@@ -665,6 +669,7 @@ class _SceneFile(_Section):
     depth_sensor: _DepthSensor | None = None
     noise: _Noise | None = None
     outputs: Outputs | None = None
+    stereo: Stereo | None = None
     description: Str | None = None
 
 
@@ -695,4 +700,6 @@ def validate_scene_file(data: dict[str, Any], file: str | None = None) -> SceneF
         depth_sensor=depth_sensor,
         noise=NoiseSpec() if model.noise is None else model.noise.spec(),
         outputs=tuple(model.outputs or ()),
+        capture=capture_spec(model.stereo, model.camera.exposure, model.camera.exposure_samples,
+                             model.camera.rolling_shutter),
     )

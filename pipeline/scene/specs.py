@@ -20,6 +20,7 @@ import numpy as np
 from pipeline.checks import format_literal
 from pipeline.geometry.camera import Intrinsics
 from pipeline.geometry.rig import DepthRig
+from pipeline.scene.schema_capture import CaptureSpec
 
 __all__ = [
     "Keyframe",
@@ -370,7 +371,8 @@ class SceneFileSpec:
 
     ``depth_rig`` and ``depth_sensor`` are both None without a ``depth_sensor:`` section;
     ``lights`` are :func:`~pipeline.scene.specs.default_lights` without a ``lights:`` section;
-    ``outputs`` are the optional channels asked for (:mod:`pipeline.scene.schema_outputs`), ``()`` for none.
+    ``outputs`` are the optional channels asked for (:mod:`pipeline.scene.schema_outputs`), ``()`` for none;
+    ``capture`` the stereo, exposure and rolling-shutter keys (:mod:`pipeline.scene.schema_capture`).
     """
 
     meshes: tuple[MeshSpec, ...]
@@ -383,3 +385,4 @@ class SceneFileSpec:
     depth_sensor: DepthSensorSpec | None
     noise: NoiseSpec
     outputs: tuple[str, ...]
+    capture: CaptureSpec = CaptureSpec()

@@ -1,0 +1,124 @@
+"""The scene file's capture keys: a stereo pair, the exposure (motion blur) and a rolling shutter.
+
+``stereo: {baseline: 0.12}`` (metres > 0, along the colour camera's +x) adds a right camera;
+``camera.exposure`` (seconds >= 0, default 0), ``camera.exposure_samples`` (integer >= 1, default 8) and
+``camera.rolling_shutter: {readout: 0.03, rows_per_band: 4}`` (seconds >= 0 from the first row to the
+last; integer >= 1) say how each frame is exposed. Together they become :class:`CaptureSpec`
+(``SceneFileSpec.capture`` / ``Scene.capture``); without any of them ``CaptureSpec()``, which changes
+nothing. Schema types of :mod:`pipeline.scene.schema`, kept apart to keep that module small; the
+rendering is :mod:`pipeline.render.stereo` and :mod:`pipeline.render.exposure` (docs/CONVENTIONS.md
+"Stereo, motion blur and rolling shutter").
+"""
+from __future__ import annotations
+
+import difflib
+from dataclasses import dataclass
+from typing import Annotated, Any
+
+from pydantic import BaseModel, ConfigDict, Field, Strict, model_validator
+
+from pipeline.scene.schema_errors import unknown_key_error
+
+__all__ = ["CaptureSpec", "StereoSpec", "RollingShutterSpec", "Stereo", "RollingShutter", "capture_spec",
+           "DEFAULT_EXPOSURE_SAMPLES", "DEFAULT_ROWS_PER_BAND"]
+
+DEFAULT_EXPOSURE_SAMPLES = 8
+DEFAULT_ROWS_PER_BAND = 4
+MAX_EXPOSURE_SAMPLES = 256
+
+_PosNum = Annotated[float, Strict(), Field(gt=0)]
+_NonNeg = Annotated[float, Strict(), Field(ge=0)]
+_PosInt = Annotated[int, Strict(), Field(ge=1)]
+
+
+class _Keys(BaseModel):
+    """A mapping whose unknown keys are errors with a did-you-mean hint (like the schema's sections)."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _reject_unknown_keys(cls, data: Any) -> Any:
+        if isinstance(data, dict):
+            allowed = list(cls.model_fields)
+            for key in data:
+                if key not in allowed:
+                    close = difflib.get_close_matches(str(key), allowed, n=1)
+                    hint = f" (did you mean {close[0]!r}?)" if close else f" (allowed: {', '.join(allowed)})"
+                    raise unknown_key_error(str(key), hint)
+        return data
+
+
+class Stereo(_Keys):
+    """``stereo:``: the right camera ``baseline`` metres along the colour camera's +x."""
+
+    baseline: _PosNum
+
+
+class RollingShutter(_Keys):
+    """``camera.rolling_shutter:``: ``readout`` seconds from the first row to the last, bands of rows."""
+
+    readout: _NonNeg
+    rows_per_band: _PosInt = DEFAULT_ROWS_PER_BAND
+
+
+ExposureSamples = Annotated[int, Strict(), Field(ge=1, le=MAX_EXPOSURE_SAMPLES)]
+Exposure = _NonNeg
+
+
+@dataclass(frozen=True)
+class StereoSpec:
+    """A rectified stereo pair: the right camera at ``T_left_right = [I | (baseline, 0, 0)]``, metres."""
+
+    baseline: float
+
+
+@dataclass(frozen=True)
+class RollingShutterSpec:
+    """Row r of an H-row image is exposed at ``t + r readout / (H - 1)``; rendered ``rows_per_band`` rows at a time."""
+
+    readout: float
+    rows_per_band: int = DEFAULT_ROWS_PER_BAND
+
+
+@dataclass(frozen=True)
+class CaptureSpec:
+    """How each frame is captured beyond one instantaneous pinhole image.
+
+    Attributes
+    ----------
+    stereo : StereoSpec or None
+        A right camera (None: mono).
+    exposure : float
+        Shutter time in seconds, centred on the frame time (0: a sharp image).
+    exposure_samples : int
+        Sub-frames averaged over the exposure.
+    rolling_shutter : RollingShutterSpec or None
+        None: a global shutter.
+    """
+
+    stereo: StereoSpec | None = None
+    exposure: float = 0.0
+    exposure_samples: int = DEFAULT_EXPOSURE_SAMPLES
+    rolling_shutter: RollingShutterSpec | None = None
+
+    @property
+    def blurred(self) -> bool:
+        """True when colour is the mean of sub-frames (an exposure > 0 and more than one sample)."""
+        return self.exposure > 0 and self.exposure_samples > 1
+
+    @property
+    def rolling(self) -> bool:
+        """True when rows are exposed at different instants."""
+        return self.rolling_shutter is not None and self.rolling_shutter.readout > 0
+
+
+def capture_spec(stereo: Stereo | None, exposure: float | None, exposure_samples: int | None,
+                 rolling_shutter: RollingShutter | None) -> CaptureSpec:
+    """The validated keys (None: absent) as a :class:`CaptureSpec`."""
+    return CaptureSpec(
+        stereo=None if stereo is None else StereoSpec(float(stereo.baseline)),
+        exposure=0.0 if exposure is None else float(exposure),
+        exposure_samples=DEFAULT_EXPOSURE_SAMPLES if exposure_samples is None else int(exposure_samples),
+        rolling_shutter=None if rolling_shutter is None else RollingShutterSpec(float(rolling_shutter.readout),
+                                                                                int(rolling_shutter.rows_per_band)))
