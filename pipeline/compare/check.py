@@ -11,7 +11,8 @@ Per frame (:func:`~pipeline.compare.frame.compare_frame`)
     3. best-fit sub-pixel displacement of the rendered image (names half-pixel and whole-pixel shifts);
     4. projected surface points: ``camera.project``, z-test against the depth PNG, residual of z;
     5. with an RGB-D sensor, the aligned and raw depth (:mod:`pipeline.compare.sensor_check`);
-    6. the ground-truth channels (normals, flow and its masks: :mod:`pipeline.compare.channel_check`).
+    6. the ground-truth channels (normals, flow and its masks: :mod:`pipeline.compare.channel_check`);
+    7. a stereo pair: the right camera and the disparity (:mod:`pipeline.compare.stereo_check`).
 Verdict (:mod:`pipeline.compare.verdict`)
     every check of :class:`~pipeline.compare.options.Tolerances` holds on every frame (and the pooled
     displacement is small).
@@ -40,6 +41,7 @@ from pipeline.compare.options import CompareOptions, resolve_tolerances
 from pipeline.compare.raycast import DepthCaster
 from pipeline.compare.report import CompareReport, write_report
 from pipeline.compare.sensor_check import SensorCheck
+from pipeline.compare.stereo_check import compare_stereo
 from pipeline.compare.summary import kind_summaries, summarize
 from pipeline.compare.verdict import CHECKS, SENSOR_CHECKS, Verdict, frame_checks, sequence_checks
 from pipeline.errors import CamloopError
@@ -84,6 +86,7 @@ def compare_sequence(seq_dir: str | Path, options: CompareOptions | None = None,
     t_setup = time.perf_counter()
     frames, shifts, raw_shifts, kept = _compare_frames(run, options.progress)
     channel_check, channels = _compare_channels(run, options.progress)
+    stereo = compare_stereo(run.seq, run.ctx, run.picture_set)
     t_frames = time.perf_counter()
 
     pooled = combine_shift_estimates(shifts)
@@ -92,10 +95,15 @@ def compare_sequence(seq_dir: str | Path, options: CompareOptions | None = None,
         frames = _with_channels(frames, channels)
         checks += channels.checks
         failed_kinds += channels.failed
+    if stereo is not None:
+        checks += stereo.checks
+        failed_kinds += stereo.failed
     agrees = not failed_kinds
     causes = find_causes(frames, pooled, strict, run.ctx, run.seq.T_world_cam, run.load_strict, run.mesh)
     if channels is not None:
         causes += channel_causes(channel_check, channels)
+    if stereo is not None:
+        causes += stereo.causes
     if not agrees and run.picture_set:
         worst = strict.worst.get("iou", next(iter(strict.worst.values()), None))
         if worst is not None and worst not in kept:    # the worst failing frame always gets a picture
@@ -118,7 +126,7 @@ def compare_sequence(seq_dir: str | Path, options: CompareOptions | None = None,
         timings_s={"setup": t_setup - t_start, "frames": t_frames - t_setup,
                    "per_frame": (t_frames - t_setup) / len(frames), "causes_and_pictures_data": t_end - t_frames},
         out_dir=run.out if options.write else None, pictures=pictures,
-        channel_pictures=_channel_pictures(channels))
+        channel_pictures=_channel_pictures(channels), stereo=stereo)
     report.timings_s["total_before_writing"] = time.perf_counter() - t_start
     if options.write:
         write_report(report, run.out)

@@ -58,6 +58,7 @@ class CompareReport:
     pictures: list[FramePicture] = field(default_factory=list, repr=False)
     picture_files: dict[str, Any] = field(default_factory=dict)
     channel_pictures: dict[int, tuple[dict, dict]] = field(default_factory=dict, repr=False)
+    stereo: Any = field(default=None, repr=False)     # pipeline.compare.stereo_check.StereoResults
 
     @property
     def verdict(self) -> str:
@@ -107,6 +108,7 @@ def report_json(report: CompareReport) -> dict[str, Any]:
         "checks": report.checks, "causes": report.causes, "summary": report.summary,
         "tolerances": report.tolerances, "options": report.options, "settings": report.settings,
         "timings_s": report.timings_s, "pictures": report.picture_files, "frames": report.frames,
+        **({"stereo": report.stereo.summary()} if report.stereo is not None else {}),
     })
 
 
@@ -147,8 +149,17 @@ def write_report(report: CompareReport, out_dir: str | Path) -> Path:
         name = channels_picture_name(i)
         atomic_write_bytes(out / name, channels_figure(i, arrays, figures))
         files["channels"][str(i)] = name
-    written = set(files["frames"].values()) | set(files.get("channels", {}).values())
-    for stale in [*out.glob("frame_*.png"), *out.glob("channels_*.png")]:
+    if report.stereo is not None and report.stereo.arrays:
+        from pipeline.compare.stereo_pictures import stereo_figure, stereo_picture_name
+
+        files["stereo"] = {}
+        for i, arrays in sorted(report.stereo.arrays.items()):
+            figure = stereo_figure(i, arrays, report.stereo.disparity[i].figures)
+            atomic_write_bytes(out / stereo_picture_name(i), figure)
+            files["stereo"][str(i)] = stereo_picture_name(i)
+    written = (set(files["frames"].values()) | set(files.get("channels", {}).values())
+               | set(files.get("stereo", {}).values()))
+    for stale in [*out.glob("frame_*.png"), *out.glob("channels_*.png"), *out.glob("stereo_*.png")]:
         if stale.name not in written:
             stale.unlink()
     report.picture_files = files
@@ -169,6 +180,10 @@ def _num(x: Any, unit: str = "") -> str:
 def markdown(report: CompareReport) -> str:
     """report.md: verdict, checks, causes, summary figures, pictures, per-frame table."""
     lines = _md_head(report) + _md_checks(report) + _md_summary(report) + _md_kinds(report) + _md_channels(report)
+    if report.stereo is not None:
+        from pipeline.compare.stereo_pictures import stereo_markdown
+
+        lines += stereo_markdown(report.stereo)
     for note in report.settings.notes:
         lines += [f"Note: {NOTES.get(note, note)}.", ""]
     lines += ["## Over the sequence", "", "![per-frame figures](sequence.png)", ""]
@@ -177,6 +192,8 @@ def markdown(report: CompareReport) -> str:
         lines += [f"## Frame {i}", "", f"![frame {i}]({name})", ""]
         if i in channel_pictures:
             lines += [f"![frame {i}: ground-truth channels]({channel_pictures[i]})", ""]
+        if i in report.picture_files.get("stereo", {}):
+            lines += [f"![frame {i}: stereo pair]({report.picture_files['stereo'][i]})", ""]
     return "\n".join(lines + _md_frames(report)) + "\n"
 
 
