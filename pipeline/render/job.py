@@ -46,6 +46,7 @@ from pipeline.geometry.camera import Intrinsics
 from pipeline.geometry.rig import DepthRig
 from pipeline.progress import progress_bar
 from pipeline.render.channels import FlowPass, check_channels, frame_channel_images, remove_scratch
+from pipeline.render.exposure import blurred_color, exposure_block, subframe_poses
 from pipeline.render.options import RenderOptions
 from pipeline.render.renderer import DEFAULT_ZFAR, DEFAULT_ZNEAR, Renderer
 from pipeline.render.rig import ALIGNMENT, SensorModel
@@ -82,6 +83,8 @@ class RenderPlan:
         The optional channels (``--outputs``, else the scene's ``outputs:``; pipeline.render.channels).
     capture : CaptureSpec
         The scene's stereo pair, exposure and rolling shutter (pipeline.render.stereo, pipeline.render.exposure).
+    sub_poses : (N, S, 4, 4) float64 or None
+        The sub-frame poses of a blurred sequence (pipeline.render.exposure), None for sharp frames.
     """
 
     scene_path: Path
@@ -94,6 +97,7 @@ class RenderPlan:
     camera_extra: dict | None = None
     channels: tuple[str, ...] = ()
     capture: CaptureSpec = CaptureSpec()
+    sub_poses: np.ndarray | None = None
 
     @property
     def depth_rig(self) -> DepthRig | None:
@@ -134,8 +138,9 @@ def plan_render(scene_path: str | os.PathLike, out_dir: str | os.PathLike, optio
     out_dir = Path(out_dir)
     _check_out_dir(out_dir, job, overwrite=options.overwrite, resume=options.resume)
     plan = RenderPlan(scene_path.resolve(), out_dir, options, intrinsics, trajectory, job, sensor=sensor,
-                      camera_extra=_camera_extra(scene, sensor), channels=options.channels(scene.outputs),
-                      capture=scene.capture)
+                      camera_extra=_with_capture(_camera_extra(scene, sensor), scene.capture),
+                      channels=options.channels(scene.outputs), capture=scene.capture,
+                      sub_poses=subframe_poses(trajectory.T_world_cam, trajectory.timestamps, scene.capture))
     return plan, scene
 
 
@@ -285,6 +290,12 @@ def _camera_extra(scene: Scene, sensor: SensorModel | None) -> dict | None:
     return extra
 
 
+def _with_capture(extra: dict | None, capture: CaptureSpec) -> dict | None:
+    """camera.json's blocks plus ``exposure`` for a blurred sequence."""
+    block = exposure_block(capture)
+    return extra if block is None else {**(extra or {}), "exposure": block}
+
+
 def _depth_sensor_block(rig: DepthRig, preset: str | None, hole_filling: HoleFilling | None) -> dict:
     """camera.json ``depth_sensor``: the depth camera's intrinsics, K, pose, folder and processing."""
     block = rig.depth.to_dict()
@@ -341,12 +352,14 @@ def _render_frame(renderer: Renderer, plan: RenderPlan, i: int) -> tuple[tuple, 
     """Frame i rendered, as the arguments of ``writer.write_frame``: ``(args, kwargs)``."""
     T = plan.trajectory.T_world_cam[i]
     result = renderer.render(T, frame=i)
+    color = result.color if plan.sub_poses is None else blurred_color(renderer, plan.sub_poses[i], i)
     kwargs = {"depth_gt": result.depth_gt, "depth_raw": result.depth_raw,
               "channels": frame_channel_images(result, plan.channels)}
     if plan.capture.stereo is not None:
         kwargs["stereo"] = stereo_images(renderer, T, i, result, plan.capture.stereo,
-                                         lambda r: frame_channel_images(r, plan.channels))
-    return (i, result.color, result.depth), kwargs
+                                         lambda r: frame_channel_images(r, plan.channels),
+                                         None if plan.sub_poses is None else plan.sub_poses[i])
+    return (i, color, result.depth), kwargs
 
 
 def _render_in_process(plan: RenderPlan, scene: Scene, writer: SequenceWriter, todo: Iterable[int], bar,

@@ -67,7 +67,8 @@ def _exact_depth(result: RenderResult) -> NDArray[np.float32]:
 
 
 def stereo_images(renderer: Renderer, T_world_cam: NDArray[np.float64], frame: int, left: RenderResult,
-                  stereo: StereoSpec, channel_images: Any = None) -> dict[str, NDArray]:
+                  stereo: StereoSpec, channel_images: Any = None,
+                  sub_poses: NDArray[np.float64] | None = None) -> dict[str, NDArray]:
     """The right camera's images and the left image's disparity of one frame, by name.
 
     Parameters
@@ -79,6 +80,8 @@ def stereo_images(renderer: Renderer, T_world_cam: NDArray[np.float64], frame: i
     stereo : the pair.
     channel_images : callable ``RenderResult -> dict | None``: the channel images of a render
         (:func:`pipeline.render.channels.frame_channel_images` with the sequence's channels).
+    sub_poses : (S, 4, 4) the left camera's sub-frame poses of a blurred frame
+        (:mod:`pipeline.render.exposure`): the right colour is then the mean over the same instants.
 
     Returns
     -------
@@ -89,8 +92,13 @@ def stereo_images(renderer: Renderer, T_world_cam: NDArray[np.float64], frame: i
     """
     right = renderer.render(np.asarray(T_world_cam, dtype=np.float64) @ T_left_right(stereo.baseline), frame=frame)
     fx = renderer.intrinsics.fx
+    color = right.color
+    if sub_poses is not None:
+        from pipeline.render.exposure import blurred_color
+
+        color = blurred_color(renderer, np.asarray(sub_poses) @ T_left_right(stereo.baseline), frame)
     out: dict[str, NDArray] = {
-        RIGHT_RGB: right.color,
+        RIGHT_RGB: color,
         RIGHT_DEPTH: _exact_depth(right),
         DISPARITY: encode_disparity(disparity_from_depth(_exact_depth(left), fx, stereo.baseline)),
     }
