@@ -12,7 +12,8 @@ Per frame (:func:`~pipeline.compare.frame.compare_frame`)
     4. projected surface points: ``camera.project``, z-test against the depth PNG, residual of z;
     5. with an RGB-D sensor, the aligned and raw depth (:mod:`pipeline.compare.sensor_check`);
     6. the ground-truth channels (normals, flow and its masks: :mod:`pipeline.compare.channel_check`);
-    7. a stereo pair: the right camera and the disparity (:mod:`pipeline.compare.stereo_check`).
+    7. a stereo pair: the right camera and the disparity (:mod:`pipeline.compare.stereo_check`);
+    8. motion blur: rgb/ against the mean of sharp sub-frame renders (:mod:`pipeline.compare.exposure_check`).
 Verdict (:mod:`pipeline.compare.verdict`)
     every check of :class:`~pipeline.compare.options.Tolerances` holds on every frame (and the pooled
     displacement is small).
@@ -34,6 +35,7 @@ import trimesh
 from pipeline.compare.causes import find_causes
 from pipeline.compare.channel_causes import channel_causes
 from pipeline.compare.channel_check import ChannelCheck, ChannelResults
+from pipeline.compare.exposure_check import compare_exposure
 from pipeline.compare.figures import FrameMetrics, Planes, SequenceCheck, Settings
 from pipeline.compare.frame import FrameArrays, FrameContext, FramePicture, compare_frame
 from pipeline.compare.metrics import ShiftEstimate, combine_shift_estimates
@@ -87,6 +89,7 @@ def compare_sequence(seq_dir: str | Path, options: CompareOptions | None = None,
     frames, shifts, raw_shifts, kept = _compare_frames(run, options.progress)
     channel_check, channels = _compare_channels(run, options.progress)
     stereo = compare_stereo(run.seq, run.ctx, run.picture_set)
+    exposure = compare_exposure(run.seq, run.scene_path)
     t_frames = time.perf_counter()
 
     pooled = combine_shift_estimates(shifts)
@@ -95,15 +98,15 @@ def compare_sequence(seq_dir: str | Path, options: CompareOptions | None = None,
         frames = _with_channels(frames, channels)
         checks += channels.checks
         failed_kinds += channels.failed
-    if stereo is not None:
-        checks += stereo.checks
-        failed_kinds += stereo.failed
+    for extra in (stereo, exposure):
+        if extra is not None:
+            checks += extra.checks
+            failed_kinds += extra.failed
     agrees = not failed_kinds
     causes = find_causes(frames, pooled, strict, run.ctx, run.seq.T_world_cam, run.load_strict, run.mesh)
     if channels is not None:
         causes += channel_causes(channel_check, channels)
-    if stereo is not None:
-        causes += stereo.causes
+    causes += [c for extra in (stereo, exposure) if extra is not None for c in extra.causes]
     if not agrees and run.picture_set:
         worst = strict.worst.get("iou", next(iter(strict.worst.values()), None))
         if worst is not None and worst not in kept:    # the worst failing frame always gets a picture
@@ -126,7 +129,7 @@ def compare_sequence(seq_dir: str | Path, options: CompareOptions | None = None,
         timings_s={"setup": t_setup - t_start, "frames": t_frames - t_setup,
                    "per_frame": (t_frames - t_setup) / len(frames), "causes_and_pictures_data": t_end - t_frames},
         out_dir=run.out if options.write else None, pictures=pictures,
-        channel_pictures=_channel_pictures(channels), stereo=stereo)
+        channel_pictures=_channel_pictures(channels), stereo=stereo, exposure=exposure)
     report.timings_s["total_before_writing"] = time.perf_counter() - t_start
     if options.write:
         write_report(report, run.out)

@@ -59,6 +59,7 @@ class CompareReport:
     picture_files: dict[str, Any] = field(default_factory=dict)
     channel_pictures: dict[int, tuple[dict, dict]] = field(default_factory=dict, repr=False)
     stereo: Any = field(default=None, repr=False)     # pipeline.compare.stereo_check.StereoResults
+    exposure: Any = field(default=None, repr=False)   # pipeline.compare.exposure_check.ExposureResults
 
     @property
     def verdict(self) -> str:
@@ -109,6 +110,7 @@ def report_json(report: CompareReport) -> dict[str, Any]:
         "tolerances": report.tolerances, "options": report.options, "settings": report.settings,
         "timings_s": report.timings_s, "pictures": report.picture_files, "frames": report.frames,
         **({"stereo": report.stereo.summary()} if report.stereo is not None else {}),
+        **({"exposure": report.exposure.summary()} if report.exposure is not None else {}),
     })
 
 

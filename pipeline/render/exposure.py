@@ -61,8 +61,10 @@ def poses_at(T_world_cam: NDArray[np.float64], timestamps: NDArray[np.float64],
     if inside.any():
         centres[inside] = catmull_rom(positions, f[inside], 0.5)
     out = np.asarray(transform_from(matrix_from_quaternion(q), centres), dtype=np.float64).reshape(-1, 4, 4)
-    on_frame = inside & (u == 0)
-    out[on_frame] = T[seg[on_frame]]
+    # At a frame time (to rounding of the timestamps), the frame pose itself.
+    nearest = np.rint(f)
+    on_frame = inside & (np.abs(f - nearest) < 1e-9)
+    out[on_frame] = T[nearest[on_frame].astype(np.intp)]
     return out
 
 
