@@ -45,8 +45,16 @@ from pipeline.formats.sequence import SequenceWriter
 from pipeline.geometry.camera import Intrinsics
 from pipeline.geometry.rig import DepthRig
 from pipeline.progress import progress_bar
+from pipeline.render.capture import (
+    CapturePoses,
+    FramePoses,
+    check_capture,
+    render_frame,
+    rolling_block,
+    write_row_poses,
+)
 from pipeline.render.channels import FlowPass, check_channels, frame_channel_images, remove_scratch
-from pipeline.render.exposure import blurred_color, exposure_block, subframe_poses
+from pipeline.render.exposure import exposure_block
 from pipeline.render.options import RenderOptions
 from pipeline.render.renderer import DEFAULT_ZFAR, DEFAULT_ZNEAR, Renderer
 from pipeline.render.rig import ALIGNMENT, SensorModel
@@ -83,8 +91,8 @@ class RenderPlan:
         The optional channels (``--outputs``, else the scene's ``outputs:``; pipeline.render.channels).
     capture : CaptureSpec
         The scene's stereo pair, exposure and rolling shutter (pipeline.render.stereo, pipeline.render.exposure).
-    sub_poses : (N, S, 4, 4) float64 or None
-        The sub-frame poses of a blurred sequence (pipeline.render.exposure), None for sharp frames.
+    poses : CapturePoses or None
+        The poses every frame is rendered at (pipeline.render.capture); None: the trajectory's.
     """
 
     scene_path: Path
@@ -97,7 +105,7 @@ class RenderPlan:
     camera_extra: dict | None = None
     channels: tuple[str, ...] = ()
     capture: CaptureSpec = CaptureSpec()
-    sub_poses: np.ndarray | None = None
+    poses: CapturePoses | None = None
 
     @property
     def depth_rig(self) -> DepthRig | None:
@@ -128,6 +136,7 @@ def plan_render(scene_path: str | os.PathLike, out_dir: str | os.PathLike, optio
     sensor = _sensor(scene, intrinsics, options.seed)
     check_channels(scene, options.channels(scene.outputs), scene_path.name)
     check_stereo(scene, intrinsics, scene_path.name)
+    check_capture(scene, options.channels(scene.outputs), scene_path.name)
     job = {
         **options.recorded(),
         "scene_sha256": hashlib.sha256(scene_path.read_bytes()).hexdigest(),
@@ -138,9 +147,10 @@ def plan_render(scene_path: str | os.PathLike, out_dir: str | os.PathLike, optio
     out_dir = Path(out_dir)
     _check_out_dir(out_dir, job, overwrite=options.overwrite, resume=options.resume)
     plan = RenderPlan(scene_path.resolve(), out_dir, options, intrinsics, trajectory, job, sensor=sensor,
-                      camera_extra=_with_capture(_camera_extra(scene, sensor), scene.capture),
+                      camera_extra=_with_capture(_camera_extra(scene, sensor), scene.capture, intrinsics.height),
                       channels=options.channels(scene.outputs), capture=scene.capture,
-                      sub_poses=subframe_poses(trajectory.T_world_cam, trajectory.timestamps, scene.capture))
+                      poses=CapturePoses.plan(trajectory.T_world_cam, trajectory.timestamps, scene.capture,
+                                              intrinsics.height))
     return plan, scene
 
 
@@ -174,6 +184,8 @@ def render_sequence(scene_path: str | os.PathLike, out_dir: str | os.PathLike, o
     if plan.capture.stereo is not None:
         finish_right_flow(out, plan.channels, plan.intrinsics, plan.trajectory.T_world_cam, plan.capture.stereo, scene,
                           threads=plan.options.workers)
+    write_row_poses(out, plan.trajectory.T_world_cam, plan.trajectory.timestamps, plan.capture,
+                    plan.intrinsics.height)
     if plan.options.video:
         _write_video(out, writer, n, plan.trajectory)
     writer.finish(plan.trajectory.timestamps, plan.trajectory.T_world_cam, scene_file=plan.scene_path,
@@ -290,10 +302,11 @@ def _camera_extra(scene: Scene, sensor: SensorModel | None) -> dict | None:
     return extra
 
 
-def _with_capture(extra: dict | None, capture: CaptureSpec) -> dict | None:
-    """camera.json's blocks plus ``exposure`` for a blurred sequence."""
-    block = exposure_block(capture)
-    return extra if block is None else {**(extra or {}), "exposure": block}
+def _with_capture(extra: dict | None, capture: CaptureSpec, height: int) -> dict | None:
+    """camera.json's blocks plus ``exposure`` (a blurred sequence) and ``rolling_shutter``."""
+    blocks = {"exposure": exposure_block(capture), "rolling_shutter": rolling_block(capture, height)}
+    blocks = {k: v for k, v in blocks.items() if v is not None}
+    return {**(extra or {}), **blocks} if blocks else extra
 
 
 def _depth_sensor_block(rig: DepthRig, preset: str | None, hole_filling: HoleFilling | None) -> dict:
@@ -350,16 +363,15 @@ def _renderer(plan: RenderPlan, scene: Scene) -> Renderer:
 
 def _render_frame(renderer: Renderer, plan: RenderPlan, i: int) -> tuple[tuple, dict]:
     """Frame i rendered, as the arguments of ``writer.write_frame``: ``(args, kwargs)``."""
-    T = plan.trajectory.T_world_cam[i]
-    result = renderer.render(T, frame=i)
-    color = result.color if plan.sub_poses is None else blurred_color(renderer, plan.sub_poses[i], i)
+    poses = plan.poses.frame(i) if plan.poses is not None else FramePoses(plan.trajectory.T_world_cam[i])
+    result = render_frame(renderer, poses, i)
     kwargs = {"depth_gt": result.depth_gt, "depth_raw": result.depth_raw,
               "channels": frame_channel_images(result, plan.channels)}
     if plan.capture.stereo is not None:
-        kwargs["stereo"] = stereo_images(renderer, T, i, result, plan.capture.stereo,
-                                         lambda r: frame_channel_images(r, plan.channels),
-                                         None if plan.sub_poses is None else plan.sub_poses[i])
-    return (i, color, result.depth), kwargs
+        kwargs["stereo"] = stereo_images(lambda offset: render_frame(renderer, poses, i, offset),
+                                         plan.intrinsics.fx, result, plan.capture.stereo,
+                                         lambda r: frame_channel_images(r, plan.channels))
+    return (i, result.color, result.depth), kwargs
 
 
 def _render_in_process(plan: RenderPlan, scene: Scene, writer: SequenceWriter, todo: Iterable[int], bar,

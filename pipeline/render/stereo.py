@@ -4,7 +4,8 @@ The scene's ``stereo: {baseline: b}`` (:class:`pipeline.scene.schema_capture.Ste
 camera with the colour camera's intrinsics at ``T_world_right = T_world_cam @ T_left_right``,
 ``T_left_right = [I | (b, 0, 0)]`` (:mod:`pipeline.formats.stereo`, docs/CONVENTIONS.md "Stereo").
 The frame renderer draws it with the same pyrender scene and GL context as the left camera (only the
-camera node moves), so colour, lighting and channels are those of the left camera's model.
+camera node moves), exposed like it (:func:`pipeline.render.capture.render_frame`), so colour,
+lighting, blur, rolling shutter and channels are those of the left camera's model.
 
 :func:`stereo_images` is part of the per-frame render: it returns the right camera's images and the
 disparity as named arrays, which :class:`StereoSequenceWriter` writes before the left frame's own
@@ -13,7 +14,7 @@ flow is computed from its triangle images when every frame is on disk (:func:`fi
 """
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -35,7 +36,7 @@ from pipeline.formats.stereo import (
     stereo_files,
 )
 from pipeline.geometry.camera import Intrinsics
-from pipeline.render.renderer import Renderer, RenderResult
+from pipeline.render.renderer import RenderResult
 from pipeline.scene import Scene
 from pipeline.scene.schema_capture import StereoSpec
 
@@ -66,22 +67,20 @@ def _exact_depth(result: RenderResult) -> NDArray[np.float32]:
     return result.depth_gt if result.depth_gt is not None else result.depth
 
 
-def stereo_images(renderer: Renderer, T_world_cam: NDArray[np.float64], frame: int, left: RenderResult,
-                  stereo: StereoSpec, channel_images: Any = None,
-                  sub_poses: NDArray[np.float64] | None = None) -> dict[str, NDArray]:
+def stereo_images(render: Callable[[NDArray[np.float64]], RenderResult], fx: float, left: RenderResult,
+                  stereo: StereoSpec, channel_images: Any = None) -> dict[str, NDArray]:
     """The right camera's images and the left image's disparity of one frame, by name.
 
     Parameters
     ----------
-    renderer : the frame's renderer (the left camera's).
-    T_world_cam : (4, 4) the left camera's pose.
-    frame : the frame index (noise streams of a sensor render).
+    render : callable ``offset (4, 4) -> RenderResult``: the frame rendered as its capture renders it
+        (:func:`pipeline.render.capture.render_frame`) with every pose moved by ``offset``; called once,
+        with ``T_left_right``, so the right camera is exposed like the left one (blur, rolling shutter).
+    fx : the focal length of the disparity, px.
     left : the left camera's render of this frame.
     stereo : the pair.
     channel_images : callable ``RenderResult -> dict | None``: the channel images of a render
         (:func:`pipeline.render.channels.frame_channel_images` with the sequence's channels).
-    sub_poses : (S, 4, 4) the left camera's sub-frame poses of a blurred frame
-        (:mod:`pipeline.render.exposure`): the right colour is then the mean over the same instants.
 
     Returns
     -------
@@ -90,15 +89,9 @@ def stereo_images(renderer: Renderer, T_world_cam: NDArray[np.float64], frame: i
         (H, W) uint16 (:func:`pipeline.formats.stereo.encode_disparity`), and ``right/<channel>`` for
         each channel image of the right camera.
     """
-    right = renderer.render(np.asarray(T_world_cam, dtype=np.float64) @ T_left_right(stereo.baseline), frame=frame)
-    fx = renderer.intrinsics.fx
-    color = right.color
-    if sub_poses is not None:
-        from pipeline.render.exposure import blurred_color
-
-        color = blurred_color(renderer, np.asarray(sub_poses) @ T_left_right(stereo.baseline), frame)
+    right = render(T_left_right(stereo.baseline))
     out: dict[str, NDArray] = {
-        RIGHT_RGB: color,
+        RIGHT_RGB: right.color,
         RIGHT_DEPTH: _exact_depth(right),
         DISPARITY: encode_disparity(disparity_from_depth(_exact_depth(left), fx, stereo.baseline)),
     }
