@@ -13,7 +13,9 @@ Per frame (:func:`~pipeline.compare.frame.compare_frame`)
     5. with an RGB-D sensor, the aligned and raw depth (:mod:`pipeline.compare.sensor_check`);
     6. the ground-truth channels (normals, flow and its masks: :mod:`pipeline.compare.channel_check`);
     7. a stereo pair: the right camera and the disparity (:mod:`pipeline.compare.stereo_check`);
-    8. motion blur: rgb/ against the mean of sharp sub-frame renders (:mod:`pipeline.compare.exposure_check`).
+    8. motion blur: rgb/ against the mean of sharp sub-frame renders (:mod:`pipeline.compare.exposure_check`);
+    9. a rolling shutter: every row against the ray cast at its own pose (:mod:`pipeline.compare.rolling_check`),
+       in place of 1.-4. and of 6. (whose single pose per image does not hold).
 Verdict (:mod:`pipeline.compare.verdict`)
     every check of :class:`~pipeline.compare.options.Tolerances` holds on every frame (and the pooled
     displacement is small).
@@ -42,6 +44,7 @@ from pipeline.compare.metrics import ShiftEstimate, combine_shift_estimates
 from pipeline.compare.options import CompareOptions, resolve_tolerances
 from pipeline.compare.raycast import DepthCaster
 from pipeline.compare.report import CompareReport, write_report
+from pipeline.compare.rolling_check import compare_rolling
 from pipeline.compare.sensor_check import SensorCheck
 from pipeline.compare.stereo_check import compare_stereo
 from pipeline.compare.summary import kind_summaries, summarize
@@ -87,18 +90,21 @@ def compare_sequence(seq_dir: str | Path, options: CompareOptions | None = None,
     run = _open(seq_dir, options)
     t_setup = time.perf_counter()
     frames, shifts, raw_shifts, kept = _compare_frames(run, options.progress)
-    channel_check, channels = _compare_channels(run, options.progress)
+    rolling = compare_rolling(run.seq, run.ctx)
+    channel_check, channels = _compare_channels(run, options.progress) if rolling is None else (None, None)
     stereo = compare_stereo(run.seq, run.ctx, run.picture_set)
     exposure = compare_exposure(run.seq, run.scene_path)
     t_frames = time.perf_counter()
 
     pooled = combine_shift_estimates(shifts)
     strict, checks, failed_kinds = _verdicts(run, frames, pooled, raw_shifts)
+    if rolling is not None:     # one pose per image does not hold: the row-wise checks replace the strict ones
+        strict, checks, failed_kinds = Verdict(), [], []
     if channels is not None:
         frames = _with_channels(frames, channels)
         checks += channels.checks
         failed_kinds += channels.failed
-    for extra in (stereo, exposure):
+    for extra in (rolling, stereo, exposure):
         if extra is not None:
             checks += extra.checks
             failed_kinds += extra.failed
@@ -106,7 +112,7 @@ def compare_sequence(seq_dir: str | Path, options: CompareOptions | None = None,
     causes = find_causes(frames, pooled, strict, run.ctx, run.seq.T_world_cam, run.load_strict, run.mesh)
     if channels is not None:
         causes += channel_causes(channel_check, channels)
-    causes += [c for extra in (stereo, exposure) if extra is not None for c in extra.causes]
+    causes += [c for extra in (rolling, stereo, exposure) if extra is not None for c in extra.causes]
     if not agrees and run.picture_set:
         worst = strict.worst.get("iou", next(iter(strict.worst.values()), None))
         if worst is not None and worst not in kept:    # the worst failing frame always gets a picture
@@ -129,7 +135,8 @@ def compare_sequence(seq_dir: str | Path, options: CompareOptions | None = None,
         timings_s={"setup": t_setup - t_start, "frames": t_frames - t_setup,
                    "per_frame": (t_frames - t_setup) / len(frames), "causes_and_pictures_data": t_end - t_frames},
         out_dir=run.out if options.write else None, pictures=pictures,
-        channel_pictures=_channel_pictures(channels), stereo=stereo, exposure=exposure)
+        channel_pictures=_channel_pictures(channels), stereo=stereo, exposure=exposure,
+        rolling=rolling)
     report.timings_s["total_before_writing"] = time.perf_counter() - t_start
     if options.write:
         write_report(report, run.out)

@@ -60,6 +60,7 @@ class CompareReport:
     channel_pictures: dict[int, tuple[dict, dict]] = field(default_factory=dict, repr=False)
     stereo: Any = field(default=None, repr=False)     # pipeline.compare.stereo_check.StereoResults
     exposure: Any = field(default=None, repr=False)   # pipeline.compare.exposure_check.ExposureResults
+    rolling: Any = field(default=None, repr=False)    # pipeline.compare.rolling_check.RollingResults
 
     @property
     def verdict(self) -> str:
@@ -111,6 +112,7 @@ def report_json(report: CompareReport) -> dict[str, Any]:
         "timings_s": report.timings_s, "pictures": report.picture_files, "frames": report.frames,
         **({"stereo": report.stereo.summary()} if report.stereo is not None else {}),
         **({"exposure": report.exposure.summary()} if report.exposure is not None else {}),
+        **({"rolling_shutter": report.rolling.summary()} if report.rolling is not None else {}),
     })
 
 

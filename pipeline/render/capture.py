@@ -16,8 +16,9 @@ Motion blur
     :mod:`pipeline.render.exposure`.
 
 Not combined (refused by :func:`check_capture` before anything is written): a rolling shutter with
-motion blur, with optical flow (flow assumes one pose per image) or with a depth sensor (its own
-image has other rows); motion blur is combined with everything else.
+motion blur, with optical flow (flow assumes one pose per image), with a depth sensor (its own
+image has other rows) or with a stereo pair (compare's proof of the pair assumes one pose per
+image); motion blur is combined with everything else.
 """
 from __future__ import annotations
 
@@ -148,6 +149,8 @@ def check_capture(scene: Scene, channels: Sequence[str], file: str) -> None:
                            file=file, field=field)
     if scene.depth_rig is not None:
         raise CamloopError("a rolling shutter with a depth_sensor is not supported", file=file, field=field)
+    if capture.stereo is not None:
+        raise CamloopError("a rolling shutter with a stereo pair is not supported", file=file, field=field)
 
 
 def row_poses_file(i: int) -> str:
