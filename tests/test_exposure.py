@@ -188,7 +188,8 @@ def test_blurred_stereo_pair_blurs_the_right_camera_too_and_resumes(tmp_path, mo
     sharp = render_sequence(make_scene(tmp_path / "sharp", camera=CAMERA, stereo={"baseline": 0.1}),
                             tmp_path / "sharp_seq", video=False)
     assert not np.array_equal(read_png(reference / "right/rgb/000001.png"), read_png(sharp / "right/rgb/000001.png"))
-    assert (reference / "disparity/000001.png").read_bytes() == (sharp / "disparity/000001.png").read_bytes()
+    for name in ("disparity/000001.png", "depth/000001.png", "right/depth/000001.png"):   # the frame's instant
+        assert (reference / name).read_bytes() == (sharp / name).read_bytes(), name
 
     stock = StereoSequenceWriter.write_frame
     calls = []

@@ -129,10 +129,14 @@ def render_frame(renderer: Renderer, poses: FramePoses, frame: int,
     offset = np.eye(4) if offset is None else np.asarray(offset, dtype=np.float64)
     if poses.bands is not None:
         return _banded(renderer, poses.bands @ offset, poses.band_rows, frame)
-    result = renderer.render(poses.T_world_cam @ offset, frame=frame)
-    if poses.sub is not None:
-        result = dataclasses.replace(result, color=blurred_color(renderer, poses.sub @ offset, frame))
-    return result
+    T = poses.T_world_cam @ offset
+    if poses.sub is None:
+        return renderer.render(T, frame=frame)
+    color = blurred_color(renderer, poses.sub @ offset, frame)
+    if renderer.sensor is None and renderer.triangles is None and not renderer.segmentation:
+        # Only the depth is needed at the frame's own instant: the depth-only pass, not a shaded one.
+        return RenderResult(color=color, depth=renderer.render_depth(T))
+    return dataclasses.replace(renderer.render(T, frame=frame), color=color)
 
 
 def check_capture(scene: Scene, channels: Sequence[str], file: str) -> None:
