@@ -15,6 +15,9 @@
     channels      the ground-truth channels against the ray cast: normals, flow, validity masks
     channel_check the channels over a sequence (checks, summary); channel_causes: their named causes
     channel_pictures  the channels' pictures (normals as RGB, flow in the Middlebury colour coding)
+    stereo_check  a stereo pair: the right camera and the disparity (stereo_pictures: its picture)
+    exposure_check  motion blur against the mean of sharp sub-frame renders
+    rolling_check a rolling shutter row by row against ray casts at each row's pose
     check         compare_sequence: the steps above over a sequence folder
     pictures      matplotlib figures (per frame and over the sequence)
     report        CompareReport, its one serialiser (report.json), report.md and the PNGs in SEQ_DIR/compare/

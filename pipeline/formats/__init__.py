@@ -5,6 +5,7 @@
     nerfstudio  transforms.json (OpenGL camera axes, corner-origin principal point)
     sequence    the RGB-D sequence folder of docs/CONVENTIONS.md: SequenceWriter, read_sequence
     channels    the optional ground-truth channels: normal PNGs, Middlebury .flo flow, validity masks
+    stereo      the stereo pair: right/ folders, KITTI disparity PNGs, camera.json stereo
     ply         point clouds and meshes as PLY
     video       fly-through mp4 / GIF: colour beside colour-mapped depth
 

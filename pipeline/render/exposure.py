@@ -5,7 +5,7 @@
 ``t + E ((k + 0.5) / S - 0.5)`` (evenly spaced, midpoint rule), its pose from :func:`poses_at`, and the
 frame's colour is the mean of the S sharp colour renders' 8-bit values, rounded half to even. Depth,
 normals and flow stay those of the frame's own instant (camera.json ``exposure`` says so). E = 0
-renders exactly as without the key. docs/CONVENTIONS.md "Motion blur".
+renders exactly as without the key. docs/CONVENTIONS.md "Stereo, motion blur and rolling shutter".
 
 The continuous trajectory (:func:`poses_at`) runs through every frame pose: rotation by slerp between
 consecutive frames, position on the centripetal Catmull-Rom curve through the frame positions (the

@@ -78,10 +78,16 @@ Keys (``*`` = required)
     and backward optical flow with validity masks), ``flow_forward``, ``flow_backward``; default none
     (``camloop render --outputs`` overrides it). -> ``Scene.outputs``, the channel tuple
     (:mod:`pipeline.formats.channels`, docs/CONVENTIONS.md "Ground-truth channels").
+``stereo`` : ``{baseline * (> 0, metres along the colour camera's +x)}``: a right camera and the
+    disparity; ``camera.exposure`` (seconds >= 0, default 0), ``camera.exposure_samples`` (1 .. 256,
+    default 8): motion blur; ``camera.rolling_shutter {readout * (>= 0 s), rows_per_band (>= 1, default 4)}``.
+    -> ``Scene.capture`` (:mod:`pipeline.scene.schema_capture`,
+    docs/CONVENTIONS.md "Stereo, motion blur and rolling shutter").
 ``description`` : free text.
 
 Meshes and their up axis: :mod:`pipeline.scene.loader`. Modules: ``yaml_io`` (reading the YAML),
-``schema`` (the checks and the one defaults table; ``schema_outputs`` its ``outputs:`` type),
+``schema`` (the checks and the one defaults table; ``schema_outputs`` its ``outputs:`` type,
+``schema_capture`` the capture keys),
 ``schema_errors`` (their wording), ``specs`` (the typed sections), ``presets``, ``loader``,
 ``trajectory`` (pose samplers), ``targets`` (the checkerboard calibration target and its scene).
 """
