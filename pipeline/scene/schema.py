@@ -36,7 +36,7 @@ from pipeline.geometry.rotations import matrix_from_quaternion
 from pipeline.geometry.transforms import check_rigid_transform, transform_from
 from pipeline.render.lens import check_distortion_folds
 from pipeline.scene.presets import DEPTH_SENSOR_PRESETS, NOISE_PRESETS
-from pipeline.scene.schema_capture import Exposure, ExposureSamples, RollingShutter, Stereo, capture_spec
+from pipeline.scene.schema_capture import CameraCaptureKeys, SceneCaptureKeys, capture_spec
 from pipeline.scene.schema_errors import error_from_validation, first_message, key_error, unknown_key_error
 from pipeline.scene.schema_outputs import Outputs
 from pipeline.scene.specs import (
@@ -205,7 +205,7 @@ class _Mesh(_Section):
                         T_world_mesh=T_world_mesh, up=self.up, color=_tuple(self.color))
 
 
-class _Camera(_Section):
+class _Camera(_Section, CameraCaptureKeys):
     width: Side
     height: Side
     fx: PosNum
@@ -214,9 +214,6 @@ class _Camera(_Section):
     cy: Num | None = None
     skew: Num = 0.0
     distortion: list[Num] | None = None
-    exposure: Exposure | None = None                 # the capture keys: pipeline.scene.schema_capture
-    exposure_samples: ExposureSamples | None = None
-    rolling_shutter: RollingShutter | None = None
 
     @field_validator("distortion")
     @classmethod
@@ -659,7 +656,7 @@ def validate_noise(section: Any, file: str | None = None) -> NoiseSpec:
 # ----------------------------------------------------------------------------- the whole file
 
 
-class _SceneFile(_Section):
+class _SceneFile(_Section, SceneCaptureKeys):
     meshes: Annotated[list[_Mesh], Field(min_length=1)]
     camera: _Camera
     trajectory: dict[str, Any]
@@ -669,7 +666,6 @@ class _SceneFile(_Section):
     depth_sensor: _DepthSensor | None = None
     noise: _Noise | None = None
     outputs: Outputs | None = None
-    stereo: Stereo | None = None
     description: Str | None = None
 
 
@@ -700,6 +696,5 @@ def validate_scene_file(data: dict[str, Any], file: str | None = None) -> SceneF
         depth_sensor=depth_sensor,
         noise=NoiseSpec() if model.noise is None else model.noise.spec(),
         outputs=tuple(model.outputs or ()),
-        capture=capture_spec(model.stereo, model.camera.exposure, model.camera.exposure_samples,
-                             model.camera.rolling_shutter),
+        capture=capture_spec(model.stereo, model.camera),
     )

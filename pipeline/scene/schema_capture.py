@@ -20,6 +20,7 @@ from pydantic import BaseModel, ConfigDict, Field, Strict, model_validator
 from pipeline.scene.schema_errors import unknown_key_error
 
 __all__ = ["CaptureSpec", "StereoSpec", "RollingShutterSpec", "Stereo", "RollingShutter", "capture_spec",
+           "CameraCaptureKeys", "SceneCaptureKeys",
            "DEFAULT_EXPOSURE_SAMPLES", "DEFAULT_ROWS_PER_BAND"]
 
 DEFAULT_EXPOSURE_SAMPLES = 8
@@ -64,6 +65,20 @@ class RollingShutter(_Keys):
 
 ExposureSamples = Annotated[int, Strict(), Field(ge=1, le=MAX_EXPOSURE_SAMPLES)]
 Exposure = _NonNeg
+
+
+class CameraCaptureKeys(BaseModel):
+    """The ``camera:`` section's capture keys (a base of the schema's camera model)."""
+
+    exposure: Exposure | None = None
+    exposure_samples: ExposureSamples | None = None
+    rolling_shutter: RollingShutter | None = None
+
+
+class SceneCaptureKeys(BaseModel):
+    """The scene file's top-level capture key (a base of the schema's file model)."""
+
+    stereo: Stereo | None = None
 
 
 @dataclass(frozen=True)
@@ -113,9 +128,9 @@ class CaptureSpec:
         return self.rolling_shutter is not None and self.rolling_shutter.readout > 0
 
 
-def capture_spec(stereo: Stereo | None, exposure: float | None, exposure_samples: int | None,
-                 rolling_shutter: RollingShutter | None) -> CaptureSpec:
+def capture_spec(stereo: Stereo | None, camera: CameraCaptureKeys) -> CaptureSpec:
     """The validated keys (None: absent) as a :class:`CaptureSpec`."""
+    exposure, exposure_samples, rolling_shutter = camera.exposure, camera.exposure_samples, camera.rolling_shutter
     return CaptureSpec(
         stereo=None if stereo is None else StereoSpec(float(stereo.baseline)),
         exposure=0.0 if exposure is None else float(exposure),
