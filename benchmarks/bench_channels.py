@@ -9,7 +9,7 @@ the figure; the process CPU time (every thread, llvmpipe's included) is printed 
 
 Then the capture keys (docs/CONVENTIONS.md "Stereo, motion blur and rolling shutter") on the same
 scene: a stereo pair (baseline 0.12 m), motion blur (exposure 0.01 s, 8 sub-frames) and a rolling
-shutter (readout 0.03 s, 4 rows per band; on a sixth of the frames: it renders 120 bands per frame),
+shutter (readout 0.03 s, 4 rows per band; on a twentieth of the frames: it renders 120 bands per frame),
 each as a multiple of colour + depth.
 
 Targets (issue 12): normals <= +15 %, flow <= +25 % per frame; stereo <= 2.1x, motion blur <= S x + 10 %.
@@ -33,7 +33,7 @@ RUNS = ((), ("normal",), ("normal_shading",), ("flow",), ("normal", "flow"), ())
 
 CAPTURE_RUNS = (("stereo", {"stereo": {"baseline": 0.12}}, 1),
                 ("motion blur S=8", {"camera": {"exposure": 0.01, "exposure_samples": 8}}, 1),
-                ("rolling shutter B=4", {"camera": {"rolling_shutter": {"readout": 0.03, "rows_per_band": 4}}}, 6))
+                ("rolling shutter B=4", {"camera": {"rolling_shutter": {"readout": 0.03, "rows_per_band": 4}}}, 20))
 
 
 def capture_scene(folder: Path, changes: dict) -> Path:
