@@ -96,6 +96,11 @@ def test_render_writes_row_poses_and_bands_of_rows_at_their_instants(rolling, tm
         assert t[0] == pytest.approx(seq.timestamps[i], abs=1e-6) and t[-1] == pytest.approx(t[0] + 0.03, abs=1e-6)
         assert np.allclose(T[0], seq.T_world_cam[i], atol=2e-9)        # row 0 at the frame time
         assert not np.allclose(T[-1], T[0], atol=1e-3)
+    from pipeline.formats.sequence import checksum_files
+
+    # Every file the capture adds is listed for the job's ownership record, and nothing else is there.
+    listed = capture.capture_files(3, ("normal",), load_scene(rolling.parent / "scene.yaml").capture)
+    assert listed == {f"row_poses/{i:06d}.txt" for i in range(3)} <= set(checksum_files(rolling))
     # A global shutter gives other images.
     sharp = read_sequence(render_sequence(make_scene(tmp_path, camera=CAMERA, outputs=["normal"]), tmp_path / "g",
                                           video=False))

@@ -115,8 +115,11 @@ def test_render_writes_the_right_camera_and_the_disparity_and_records_them(good)
     assert block["right_channels"] == ["normal", "flow_forward", "flow_backward"]
     manifest = json.loads((good / "manifest.json").read_text())
     assert manifest["stereo_baseline_m"] == 0.12
-    for name in st.stereo_files(3, block["right_channels"]):
-        assert (good / name).is_file() and name in manifest["files"], name
+    from pipeline.render.capture import capture_files
+
+    listed = capture_files(3, block["right_channels"], load_scene(good.parent / "scene.yaml").capture)
+    assert listed == set(st.stereo_files(3, block["right_channels"]))
+    assert {f for f in manifest["files"] if f.startswith(("right/", "disparity/"))} == listed
     assert not (good / "right" / ".camloop-faces").exists()
     files = st.StereoFiles.from_camera(good, camera)
     mesh = load_scene(good.parent / "scene.yaml").world_mesh()

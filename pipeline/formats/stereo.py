@@ -153,9 +153,9 @@ class StereoFiles:
         if block is None:
             return None
         where = str(Path(root) / "camera.json")
-        baseline, fx = block.get("baseline_m") if isinstance(block, Mapping) else None, None
-        if isinstance(block, Mapping):
-            fx = block.get("disparity_focal_px", (camera or {}).get("fx"))
+        if not isinstance(block, Mapping):
+            raise CamloopError(f"must be a mapping, got {block!r}", file=where, field="stereo")
+        baseline, fx = block.get("baseline_m"), block.get("disparity_focal_px", (camera or {}).get("fx"))
         for name, value in (("baseline_m", baseline), ("disparity_focal_px", fx)):
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
                 raise CamloopError(f"must be a number > 0, got {value!r}", file=where, field=f"stereo.{name}")

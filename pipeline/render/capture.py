@@ -39,7 +39,7 @@ from pipeline.scene import Scene
 from pipeline.scene.schema_capture import CaptureSpec, RollingShutterSpec
 
 __all__ = ["FramePoses", "CapturePoses", "render_frame", "check_capture", "band_rows", "row_times",
-           "write_row_poses", "rolling_block", "row_poses_file", "ROW_POSES_DIR"]
+           "write_row_poses", "rolling_block", "row_poses_file", "capture_files", "ROW_POSES_DIR"]
 
 ROW_POSES_DIR = "row_poses"
 _ROW_HEADER = ("# row poses of one frame: T_world_cam of each image row (row 0 first) at its own instant",
@@ -175,6 +175,15 @@ def write_row_poses(root: str | Path, T_world_cam: NDArray[np.float64], timestam
                           header=_ROW_HEADER)
         written.append(row_poses_file(i))
     return written
+
+
+def capture_files(n: int, channels: Sequence[str], capture: CaptureSpec) -> set[str]:
+    """Every file the capture keys add to an ``n``-frame sequence with ``channels`` (relative paths): the
+    stereo pair's and the row poses; for the job's ownership record."""
+    from pipeline.formats.stereo import stereo_files
+
+    files = set(stereo_files(n, channels)) if capture.stereo is not None else set()
+    return files | ({row_poses_file(i) for i in range(n)} if capture.rolling else set())
 
 
 def rolling_block(capture: CaptureSpec, height: int) -> dict | None:
