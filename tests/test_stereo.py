@@ -232,3 +232,20 @@ def test_interrupted_two_worker_and_overwritten_stereo_runs_give_the_same_bytes(
     mono = make_scene(tmp_path / "mono", stereo=None, outputs=["normal", "flow"])
     render_sequence(mono, tmp_path / "resumed", video=False, overwrite=True)
     assert not (tmp_path / "resumed" / "right").exists() and not (tmp_path / "resumed" / "disparity").exists()
+
+
+@pytest.mark.render
+@pytest.mark.slow
+def test_a_sensor_scene_gets_an_exact_right_depth_and_compare_agrees(tmp_path):
+    from pipeline.compare import compare_sequence
+    from pipeline.render.job import render_sequence
+
+    # A depth sensor with noise: depth/ is the noisy aligned measurement, the pair stays exact.
+    scene = make_scene(tmp_path, depth_sensor={"preset": "kinect_v1"}, noise={"preset": "kinect_v1"},
+                       camera={**SCENE["camera"], "exposure": 0.02, "exposure_samples": 3})
+    seq = render_sequence(scene, tmp_path / "seq", video=False, frames=2)
+    camera = json.loads((seq / "camera.json").read_text())
+    assert "depth_sensor" in camera and "noise" in camera and "stereo" in camera and "exposure" in camera
+    report = compare_sequence(seq, pictures=0, write=False)
+    mine = [c for c in report.checks if c.depth_kind in ("right", "disparity", "exposure")]
+    assert len(mine) >= 11 and all(c.ok for c in mine), [c.message for c in mine if not c.ok]
