@@ -120,6 +120,7 @@ def test_compare_proves_the_rows_and_states_the_band_bound(rolling, tmp_path):
     assert {c.name for c in mine} >= {"rolling.depth_median_mm", "rolling.depth_p99_mm", "rolling.iou",
                                       "rolling.row_poses_mm", "rolling.row_times_s", "rolling.normal_p99_deg"}
     assert report.agrees, report.reasons
+    assert report.summary.frames_ok == 3 and all(f.ok for f in report.frames)   # by the row-wise checks
     data = json.loads((seq / "compare" / "report.json").read_text())["rolling_shutter"]
     assert data["band_bound_s"] == pytest.approx(1.5 * 0.03 / 47) and data["band_motion_mm_max"] > 0
     # Against each row's own pose the banded depth is off by what the band bound allows, not more.

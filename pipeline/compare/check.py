@@ -100,6 +100,7 @@ def compare_sequence(seq_dir: str | Path, options: CompareOptions | None = None,
     strict, checks, failed_kinds = _verdicts(run, frames, pooled, raw_shifts)
     if rolling is not None:     # one pose per image does not hold: the row-wise checks replace the strict ones
         strict, checks, failed_kinds = Verdict(), [], []
+        frames = [dataclasses.replace(f, ok=rolling.frame_ok[f.frame]) for f in frames]
     if channels is not None:
         frames = _with_channels(frames, channels)
         checks += channels.checks

@@ -84,6 +84,7 @@ class RollingResults:
     band_bound_s: float
     band_motion_mm: float
     band_motion_deg: float
+    frame_ok: dict[int, bool]
 
     def summary(self) -> dict[str, Any]:
         own = [f.own_p99_mm for f in self.figures if f.own_p99_mm is not None]
@@ -243,7 +244,8 @@ def compare_rolling(seq: Any, ctx: Any) -> RollingResults | None:
     bound = (frames.rows_per_band - 1) / 2.0 * frames.readout / max(frames.height - 1, 1)
     motion_mm, motion_deg = _band_motion(frames, bound)
     return RollingResults(figures=figures, checks=checks, failed=failed, causes=causes, band_bound_s=bound,
-                          band_motion_mm=motion_mm, band_motion_deg=motion_deg)
+                          band_motion_mm=motion_mm, band_motion_deg=motion_deg,
+                          frame_ok={e.frame: e.ok for e in entries})
 
 
 def _load_normals(seq: Any, n: int, i: int) -> tuple[np.ndarray, np.ndarray]:
