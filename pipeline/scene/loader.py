@@ -41,6 +41,7 @@ from pipeline.geometry.camera import Intrinsics
 from pipeline.geometry.rig import DepthRig
 from pipeline.scene.mesh_files import RecordingResolver, held_image_problems, reference_problems
 from pipeline.scene.schema import DEFAULT_AMBIENT, DEFAULT_BACKGROUND, validate_scene_file, validate_trajectory
+from pipeline.scene.schema_capture import CaptureSpec
 from pipeline.scene.specs import (
     TRAJECTORY_TYPES,
     DepthSensorSpec,
@@ -146,6 +147,9 @@ class Scene:
     outputs : tuple of str
         The optional ground-truth channels the ``outputs:`` key asks for
         (:data:`pipeline.formats.channels.CHANNELS`), ``()`` without it.
+    capture : CaptureSpec
+        ``stereo:``, ``camera.exposure``/``exposure_samples``/``rolling_shutter``
+        (:mod:`pipeline.scene.schema_capture`); ``CaptureSpec()`` (nothing) without them.
     """
 
     meshes: list[SceneMesh]
@@ -161,6 +165,7 @@ class Scene:
     noise: NoiseSpec = field(default_factory=NoiseSpec)
     source_files: tuple[Path, ...] = ()
     outputs: tuple[str, ...] = ()
+    capture: CaptureSpec = field(default_factory=CaptureSpec)
 
     def __post_init__(self) -> None:
         if not isinstance(self.camera, Intrinsics):
@@ -436,4 +441,4 @@ def load_scene(path: str | Path, root: str | Path | None = None, *, allow_missin
     return Scene(path=path.resolve(), meshes=meshes, camera=spec.camera, trajectory=spec.trajectory,
                  lights=list(spec.lights), background=spec.background, ambient=spec.ambient, raw=raw,
                  depth_rig=spec.depth_rig, depth_sensor=spec.depth_sensor, noise=spec.noise,
-                 source_files=tuple(dict.fromkeys(sources)), outputs=spec.outputs)
+                 source_files=tuple(dict.fromkeys(sources)), outputs=spec.outputs, capture=spec.capture)
