@@ -120,3 +120,21 @@ def test_overwrite_removes_the_stereo_folders_and_nothing_else(tmp_path):
         "notes.txt", "right/rgb/mine.txt"]
     left.pop("manifest.json"), expected.pop("manifest.json")
     assert left == expected
+
+
+@pytest.mark.slow
+def test_verify_expects_the_stereo_files_and_the_row_poses(tmp_path, capsys):
+    stereo = make_scene(tmp_path / "scene", camera=CAMERA, outputs=["normal"])
+    rolling = make_scene(tmp_path / "scene", "rolling.yaml", stereo=None, outputs=None,
+                         camera={**CAMERA, "rolling_shutter": {"readout": 0.05}})
+    for scene, left_out in ((stereo, "right/normal/000001.png"), (rolling, "row_poses/000002.txt")):
+        out = tmp_path / f"seq_{scene.stem}"
+        assert main(["render", str(scene), "--out", str(out), "--no-video"]) == 0
+        capsys.readouterr()
+        assert main(["verify", str(out)]) == 0, capsys.readouterr().err
+        manifest_path = out / "manifest.json"
+        manifest = json.loads(manifest_path.read_text())
+        del manifest["files"][left_out]          # a manifest that left one of them out
+        manifest_path.write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+        assert main(["verify", str(out)]) == 2
+        assert f"camloop: {out}/{left_out}: not listed in manifest.json" in capsys.readouterr().err.splitlines()

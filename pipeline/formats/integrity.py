@@ -214,7 +214,8 @@ def verify_sequence(seq_dir: str | os.PathLike) -> Verification:
     Every listed file is present with its sha256 (PNGs also intact); the manifest's frame count matches
     the frames it lists; nothing camloop writes in such a sequence is missing from the list (the text
     files, camera.json, transforms.json, every frame of rgb/ and depth/, depth_gt/ and depth_raw/ when
-    camera.json has them, the channel files of the manifest's ``channels``, scene.yaml and flythrough.mp4
+    camera.json has them, the channel files of the manifest's ``channels``, the stereo pair's and the row
+    poses when camera.json has ``stereo`` / ``rolling_shutter``, scene.yaml and flythrough.mp4
     when the manifest records them). A folder that passes is then opened as compare and reconstruct
     open it (the strict reader).
 
@@ -275,6 +276,25 @@ def _completeness(root: Path, manifest: dict, frames: int, listed: dict[str, str
             yield Problem(rel, f"listed in manifest.json beyond its frame count (frames: {frames})")
 
 
+def _capture_files(camera: dict | None, frames: int) -> set[str]:
+    """The files camera.json's ``stereo`` and ``rolling_shutter`` blocks say the sequence has."""
+    from pipeline.formats.channels import CHANNELS
+    from pipeline.formats.stereo import stereo_files
+
+    out: set[str] = set()
+    stereo = (camera or {}).get("stereo")
+    if isinstance(stereo, dict):
+        channels = stereo.get("right_channels", [])
+        if isinstance(channels, list) and all(c in CHANNELS for c in channels):
+            out |= set(stereo_files(frames, channels))
+    rolling = (camera or {}).get("rolling_shutter")
+    if isinstance(rolling, dict):
+        folder = rolling.get("row_poses_dir")
+        if isinstance(folder, str) and _inside(folder):
+            out |= {f"{folder}/{i:06d}.txt" for i in range(frames)}
+    return out
+
+
 def _expected_files(root: Path, manifest: dict, frames: int, listed: dict[str, str]) -> set[str]:
     from pipeline.formats.channels import CHANNELS, channel_files
     from pipeline.formats.sequence import DEPTH_DIR, DEPTH_RAW_DIR, RGB_DIR
@@ -298,6 +318,7 @@ def _expected_files(root: Path, manifest: dict, frames: int, listed: dict[str, s
     channels = manifest.get("channels")
     if isinstance(channels, list) and all(c in CHANNELS for c in channels):
         expected |= set(channel_files(channels, frames))
+    expected |= _capture_files(camera, frames)
     if manifest.get("scene_file") is not None:
         expected.add("scene.yaml")
     options = manifest.get("render_options")
