@@ -63,6 +63,9 @@ class CompareReport:
     pictures: list[FramePicture] = field(default_factory=list, repr=False)
     picture_files: dict[str, Any] = field(default_factory=dict)
     channel_pictures: dict[int, tuple[dict, dict]] = field(default_factory=dict, repr=False)
+    stereo: Any = field(default=None, repr=False)     # pipeline.compare.stereo_check.StereoResults
+    exposure: Any = field(default=None, repr=False)   # pipeline.compare.exposure_check.ExposureResults
+    rolling: Any = field(default=None, repr=False)    # pipeline.compare.rolling_check.RollingResults
 
     @property
     def verdict(self) -> str:
@@ -112,6 +115,9 @@ def report_json(report: CompareReport) -> dict[str, Any]:
         "checks": report.checks, "causes": report.causes, "summary": report.summary,
         "tolerances": report.tolerances, "options": report.options, "settings": report.settings,
         "timings_s": report.timings_s, "pictures": report.picture_files, "frames": report.frames,
+        **({"stereo": report.stereo.summary()} if report.stereo is not None else {}),
+        **({"exposure": report.exposure.summary()} if report.exposure is not None else {}),
+        **({"rolling_shutter": report.rolling.summary()} if report.rolling is not None else {}),
     })
 
 
@@ -157,7 +163,9 @@ def write_report(report: CompareReport, out_dir: str | Path) -> Path:
     tol = report.tolerances
     names = {pic.index: frame_picture_name(pic.index) for pic in report.pictures}
     channel_names = {i: channels_picture_name(i) for i in sorted(report.channel_pictures)}
-    files = {"sequence.png", "report.json", "report.md", *names.values(), *channel_names.values()}
+    stereo_names = _stereo_picture_names(report)
+    files = {"sequence.png", "report.json", "report.md", *names.values(), *channel_names.values(),
+             *stereo_names.values()}
     with ownership.locked_output(out):
         record = _report_record(out, writes=files)   # again under the lock: the folder may have changed
         earlier = record.files if record is not None else frozenset()
@@ -167,9 +175,12 @@ def write_report(report: CompareReport, out_dir: str | Path) -> Path:
             atomic_write_bytes(out / names[pic.index], frame_figure(pic, tol))
         for i, (arrays, figures) in sorted(report.channel_pictures.items()):
             atomic_write_bytes(out / channel_names[i], channels_figure(i, arrays, figures))
+        _write_stereo_pictures(report, out, stereo_names)
         report.picture_files = {"sequence": "sequence.png", "frames": {str(i): n for i, n in names.items()}}
         if channel_names:
             report.picture_files["channels"] = {str(i): n for i, n in channel_names.items()}
+        if stereo_names:
+            report.picture_files["stereo"] = {str(i): n for i, n in stereo_names.items()}
         report.timings_s["pictures"] = time.perf_counter() - t0
         atomic_write_text(out / "report.json", json.dumps(report_json(report), indent=2, sort_keys=True,
                                                           allow_nan=False) + "\n")
@@ -178,6 +189,26 @@ def write_report(report: CompareReport, out_dir: str | Path) -> Path:
             ownership.clear(out, ownership.Record("compare", earlier - files))
         ownership.write_record(out, "compare", files)
     return written
+
+
+def _stereo_picture_names(report: CompareReport) -> dict[int, str]:
+    """The stereo pictures' file names by frame ({} without a stereo pair or pictures)."""
+    if report.stereo is None or not report.stereo.arrays:
+        return {}
+    from pipeline.compare.stereo_pictures import stereo_picture_name
+
+    return {i: stereo_picture_name(i) for i in sorted(report.stereo.arrays)}
+
+
+def _write_stereo_pictures(report: CompareReport, out: Path, names: dict[int, str]) -> None:
+    """The stereo pair's pictures (pipeline.compare.stereo_pictures) as ``names``."""
+    if not names:
+        return
+    from pipeline.compare.stereo_pictures import stereo_figure
+
+    for i, name in names.items():
+        figures = report.stereo.disparity[i].figures
+        atomic_write_bytes(out / name, stereo_figure(i, report.stereo.arrays[i], figures))
 
 
 def _num(x: Any, unit: str = "") -> str:
@@ -191,6 +222,10 @@ def _num(x: Any, unit: str = "") -> str:
 def markdown(report: CompareReport) -> str:
     """report.md: verdict, checks, causes, summary figures, pictures, per-frame table."""
     lines = _md_head(report) + _md_checks(report) + _md_summary(report) + _md_kinds(report) + _md_channels(report)
+    if report.stereo is not None:
+        from pipeline.compare.stereo_pictures import stereo_markdown
+
+        lines += stereo_markdown(report.stereo)
     for note in report.settings.notes:
         lines += [f"Note: {NOTES.get(note, note)}.", ""]
     lines += ["## Over the sequence", "", "![per-frame figures](sequence.png)", ""]
@@ -199,6 +234,8 @@ def markdown(report: CompareReport) -> str:
         lines += [f"## Frame {i}", "", f"![frame {i}]({name})", ""]
         if i in channel_pictures:
             lines += [f"![frame {i}: ground-truth channels]({channel_pictures[i]})", ""]
+        if i in report.picture_files.get("stereo", {}):
+            lines += [f"![frame {i}: stereo pair]({report.picture_files['stereo'][i]})", ""]
     return "\n".join(lines + _md_frames(report)) + "\n"
 
 

@@ -7,6 +7,7 @@
     sequence    the RGB-D sequence folder of docs/CONVENTIONS.md: SequenceWriter, read_sequence
     channels    the optional ground-truth channels: normal PNGs, Middlebury .flo flow, validity masks
     versions    the package versions a manifest records (and a Ray cluster must share)
+    stereo      the stereo pair: right/ folders, KITTI disparity PNGs, camera.json stereo
     ply         point clouds and meshes as PLY
     video       fly-through mp4 / GIF: colour beside colour-mapped depth
 

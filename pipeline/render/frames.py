@@ -1,7 +1,7 @@
 """Frames as units of work: what a worker process or a Ray actor renders, and what it hands back.
 
 A :class:`FrameTask` names one frame of one planned sequence (:class:`pipeline.render.job.RenderPlan`);
-it carries the frame's pose and the plan without its trajectory (:func:`worker_plan`: the camera, the
+it carries the frame's poses and the plan without its trajectory (:func:`worker_plan`: the camera, the
 sensor, the options -- a few kB, whatever the sequence's length), so a task is complete on its own: any
 worker can take any task, in any order, and a task that is retried (a worker killed, a Ray actor
 restarted elsewhere) renders the same bytes again. A worker (:class:`FrameWorker`, one per process)
@@ -32,10 +32,10 @@ import numpy as np
 
 from pipeline.errors import CamloopError
 from pipeline.jobs.executors import Executor, InlineExecutor, LocalExecutor, RayExecutor, available_cores
-from pipeline.render.channels import frame_channel_images
 
 if TYPE_CHECKING:
     from pipeline.formats.sequence import SequenceWriter
+    from pipeline.render.capture import FramePoses
     from pipeline.render.job import RenderPlan
     from pipeline.render.options import RenderOptions
     from pipeline.scene import Scene
@@ -55,8 +55,9 @@ class FrameTask:
         Which sequence of the command (0 for ``camloop render``; the item of a batch).
     frame : int
         Frame index in that sequence (it also selects the frame's noise streams).
-    pose : (4, 4) float64
-        ``T_world_cam`` of the frame.
+    poses : FramePoses
+        The poses the frame is rendered at (:class:`pipeline.render.capture.FramePoses`: ``T_world_cam``
+        of its instant, a blurred exposure's sub-frames, a rolling shutter's row bands).
     plan : RenderPlan
         The sequence's :func:`worker_plan`.
     write : bool
@@ -67,7 +68,7 @@ class FrameTask:
 
     job: int
     frame: int
-    pose: np.ndarray
+    poses: FramePoses
     plan: RenderPlan
     write: bool = True
     scene: Any = None
@@ -115,10 +116,10 @@ class FrameWorker:
         """Render and encode one frame; write it (``task.write``) or return its bytes."""
         if task.job != self._job:
             self._open(task)
-        result = self._renderer.render(task.pose, frame=task.frame)
-        files = self._writer.encode_frame(task.frame, result.color, result.depth, depth_gt=result.depth_gt,
-                                          depth_raw=result.depth_raw,
-                                          channels=frame_channel_images(result, task.plan.channels))
+        from pipeline.render.job import _render_frame
+
+        args, kwargs = _render_frame(self._renderer, task.plan, task.frame, task.poses)
+        files = self._writer.encode_frame(*args, **kwargs)     # a stereo pair's images too (kwargs["stereo"])
         if task.write:
             self._writer.write_encoded(files)
             return FrameResult(task.job, task.frame)
@@ -231,8 +232,9 @@ def frame_tasks(executor: Executor, job: int, plan: RenderPlan, scene: Scene, fr
     folder is on storage every node shares (``plan.options.shared_storage``: written there, by its
     absolute path); a local one reads the scene file and writes the PNGs itself."""
     shared = {} if shared is None else shared
+    from pipeline.render.job import frame_poses
+
     write = not executor.remote or plan.options.shared_storage
-    poses = plan.trajectory.T_world_cam
     slim = worker_plan(plan, absolute=executor.remote and write)
     for i in frames:
         handle = None
@@ -240,16 +242,16 @@ def frame_tasks(executor: Executor, job: int, plan: RenderPlan, scene: Scene, fr
             if id(scene) not in shared:
                 shared[id(scene)] = executor.share(pickle.dumps(scene, protocol=pickle.HIGHEST_PROTOCOL))
             handle = shared[id(scene)]
-        yield FrameTask(job, i, poses[i], slim, write=write, scene=handle)
+        yield FrameTask(job, i, frame_poses(plan, i), slim, write=write, scene=handle)
 
 
 def worker_plan(plan: RenderPlan, absolute: bool = False) -> RenderPlan:
-    """The plan as a worker needs it: without the trajectory and the job record (each task brings its
-    pose), the folder absolute when a worker elsewhere writes into it."""
+    """The plan as a worker needs it: without the trajectory, the capture poses and the job record (each
+    task brings its poses), the folder absolute when a worker elsewhere writes into it."""
     from pipeline.scene import Trajectory
 
     none = Trajectory(np.empty((0, 4, 4)), np.empty(0))
-    return dataclasses.replace(plan, trajectory=none, job={},
+    return dataclasses.replace(plan, trajectory=none, job={}, poses=None,
                                out_dir=plan.out_dir.resolve() if absolute else plan.out_dir)
 
 

@@ -41,6 +41,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from pipeline.checks import available_cores, check_image_size
 from pipeline.errors import CamloopError
@@ -62,14 +63,26 @@ from pipeline.jobs.executors import ray_connection
 from pipeline.jobs.interrupts import check_interrupt
 from pipeline.jobs.lock import check_unlocked
 from pipeline.progress import progress_bar
+from pipeline.render.capture import (
+    CapturePoses,
+    FramePoses,
+    capture_files,
+    check_capture,
+    render_frame,
+    rolling_block,
+    write_row_poses,
+)
 from pipeline.render.channels import FlowPass, check_channels, frame_channel_images, remove_scratch
 from pipeline.render.culling import choose_culling, culling_record
+from pipeline.render.exposure import exposure_block
 from pipeline.render.frames import local_workers
 from pipeline.render.job_record import job_difference, job_record
 from pipeline.render.options import RenderOptions
 from pipeline.render.renderer import DEFAULT_ZFAR, DEFAULT_ZNEAR, Renderer, camera_paths
 from pipeline.render.rig import ALIGNMENT, SensorModel
+from pipeline.render.stereo import StereoSequenceWriter, check_stereo, finish_right_flow, right_poses, stereo_images
 from pipeline.scene import NOISE_MODELS, HoleFilling, NoiseSpec, Scene, Trajectory, load_scene, trajectory_from_spec
+from pipeline.scene.schema_capture import CaptureSpec
 
 JOB_FILE = ".camloop-job.json"
 VIDEO_NAME = "flythrough.mp4"
@@ -101,6 +114,10 @@ class RenderPlan:
         The optional channels (``--outputs``, else the scene's ``outputs:``; pipeline.render.channels).
     culling : tuple of str
         Per scene mesh, the faces every camera culls (:mod:`pipeline.render.culling`).
+    capture : CaptureSpec
+        The scene's stereo pair, exposure and rolling shutter (pipeline.render.stereo, pipeline.render.exposure).
+    poses : CapturePoses or None
+        The poses every frame is rendered at (pipeline.render.capture); None: the trajectory's.
     """
 
     scene_path: Path
@@ -112,6 +129,8 @@ class RenderPlan:
     sensor: SensorModel | None = None
     camera_extra: dict | None = None
     channels: tuple[str, ...] = ()
+    capture: CaptureSpec = CaptureSpec()
+    poses: CapturePoses | None = None
     culling: tuple[str, ...] = ()
 
     @property
@@ -147,12 +166,16 @@ def plan_render(scene_path: str | os.PathLike, out_dir: str | os.PathLike, optio
     sensor = _sensor(scene, intrinsics, options.seed)
     channels = options.channels(scene.outputs)
     check_channels(scene, channels, str(scene_path))
+    check_stereo(scene, intrinsics, str(scene_path))
+    check_capture(scene, channels, str(scene_path))
     job = job_record(scene, options, trajectory, intrinsics)
     out_dir = ownership.output_folder(out_dir)
     check_unlocked(out_dir)
+    poses = CapturePoses.plan(trajectory.T_world_cam, trajectory.timestamps, scene.capture, intrinsics.height)
     plan = RenderPlan(scene_path.resolve(), out_dir, options, intrinsics, trajectory, job, sensor=sensor,
-                      camera_extra=_camera_extra(scene, sensor), channels=channels,
-                      culling=_culling(scene, intrinsics, sensor, trajectory, options))
+                      camera_extra=_with_capture(_camera_extra(scene, sensor), scene.capture, intrinsics.height),
+                      channels=channels, capture=scene.capture, poses=poses,
+                      culling=_culling(scene, intrinsics, sensor, _drawn_poses(poses, scene.capture), options))
     if check_out:
         _check_out_dir(plan, scene)
     return plan, scene
@@ -198,12 +221,19 @@ def start_sequence(plan: RenderPlan, scene: Scene) -> None:
 def finish_sequence(plan: RenderPlan, scene: Scene, writer: SequenceWriter | None = None,
                     flow: FlowPass | None = None) -> None:
     """Every frame is on disk: compute the flow still missing (from the triangle images, on the cores
-    here), write the video, the scene's point cloud and the metadata (manifest.json last), remove the
-    scratch images, then the job file, which marks the sequence finished."""
+    here; the right camera's too), write the row poses of a rolling shutter, the video, the scene's point
+    cloud and the metadata (manifest.json last), remove the scratch images, then the job file, which
+    marks the sequence finished."""
     writer = _writer(plan) if writer is None else writer
     flow = _flow_pass(plan, scene) if flow is None else flow
     n = len(plan.trajectory)
-    flow.finish(threads=min(local_workers(plan.options, n), available_cores()))   # Ray's workers are not here
+    threads = min(local_workers(plan.options, n), available_cores())   # Ray's workers are not here
+    flow.finish(threads=threads)
+    if plan.capture.stereo is not None:
+        finish_right_flow(plan.out_dir, plan.channels, plan.intrinsics, plan.trajectory.T_world_cam,
+                          plan.capture.stereo, scene, threads=threads)
+    write_row_poses(plan.out_dir, plan.trajectory.T_world_cam, plan.trajectory.timestamps, plan.capture,
+                    plan.intrinsics.height)
     if plan.options.video:
         _write_video(plan.out_dir, writer, n, plan.trajectory)
     cloud = sample_surface_points([(p, m.T_world_mesh) for m in scene.meshes for p in m.parts],
@@ -219,14 +249,22 @@ def _flow_pass(plan: RenderPlan, scene: Scene) -> FlowPass:
     return FlowPass(plan.out_dir, plan.channels, plan.intrinsics, plan.trajectory.T_world_cam, scene)
 
 
-def _culling(scene: Scene, intrinsics: Intrinsics, sensor: SensorModel | None, trajectory: Trajectory,
+def _drawn_poses(poses: CapturePoses, capture: CaptureSpec) -> NDArray[np.float64]:
+    """(M, 4, 4) every colour-camera pose the job draws: the frames', the motion-blur sub-frames', the
+    rolling-shutter bands' and, with a stereo pair, the right camera at each of them (culling must hold
+    for all of them)."""
+    drawn = [poses.T_world_cam] + [p.reshape(-1, 4, 4) for p in (poses.sub, poses.bands) if p is not None]
+    T = np.concatenate(drawn)
+    return np.concatenate([T, right_poses(T, capture.stereo)]) if capture.stereo is not None else T
+
+
+def _culling(scene: Scene, intrinsics: Intrinsics, sensor: SensorModel | None, T_world_cam: NDArray[np.float64],
              options: RenderOptions) -> tuple[str, ...]:
     """Per scene mesh, the faces the job culls: every back face with ``--cull-back-faces``, else those
     that no camera of the trajectory can see first (:func:`pipeline.render.culling.choose_culling`)."""
     if options.cull_back_faces:
         return ("back",) * len(scene.meshes)
-    return choose_culling(scene.world_meshes(), camera_paths(intrinsics, sensor, trajectory.T_world_cam),
-                          DEFAULT_ZNEAR)
+    return choose_culling(scene.world_meshes(), camera_paths(intrinsics, sensor, T_world_cam), DEFAULT_ZNEAR)
 
 
 def _manifest_extra(plan: RenderPlan) -> dict[str, Any]:
@@ -381,6 +419,13 @@ def _camera_extra(scene: Scene, sensor: SensorModel | None) -> dict | None:
     return extra
 
 
+def _with_capture(extra: dict | None, capture: CaptureSpec, height: int) -> dict | None:
+    """camera.json's blocks plus ``exposure`` (a blurred sequence) and ``rolling_shutter``."""
+    blocks = {"exposure": exposure_block(capture), "rolling_shutter": rolling_block(capture, height)}
+    blocks = {k: v for k, v in blocks.items() if v is not None}
+    return {**(extra or {}), **blocks} if blocks else extra
+
+
 def _depth_sensor_block(rig: DepthRig, preset: str | None, hole_filling: HoleFilling | None) -> dict:
     """camera.json ``depth_sensor``: the depth camera's intrinsics, K, pose, folder and processing."""
     block = rig.depth.to_dict()
@@ -420,6 +465,7 @@ def _job_files(plan: RenderPlan) -> set[str]:
     n = len(plan.trajectory)
     files = {f"{folder}/{i:06d}.png" for folder in folders for i in range(n)}
     files |= set(channel_files(plan.channels, n, scratch=True))   # the scratch too: a stopped job leaves it
+    files |= capture_files(n, plan.channels, plan.capture, scratch=True)   # right/, disparity/, row_poses/
     return files | set(METADATA_FILES) | {JOB_FILE} | ({VIDEO_NAME} if plan.options.video else set())
 
 
@@ -436,6 +482,9 @@ def _start_job(plan: RenderPlan, record: ownership.Record | None) -> None:
 
 
 def _writer(plan: RenderPlan) -> SequenceWriter:
+    if plan.capture.stereo is not None:
+        return StereoSequenceWriter(plan.out_dir, plan.intrinsics, plan.capture.stereo, depth_rig=plan.depth_rig,
+                                    camera_extra=plan.camera_extra, channels=plan.channels)
     return SequenceWriter(plan.out_dir, plan.intrinsics, depth_rig=plan.depth_rig, camera_extra=plan.camera_extra,
                           channels=plan.channels)
 
@@ -444,11 +493,25 @@ def _renderer(plan: RenderPlan, scene: Scene) -> Renderer:
     return Renderer(scene, plan.intrinsics, sensor=plan.sensor, culling=plan.culling, outputs=plan.channels)
 
 
-def _render_frame(renderer: Renderer, plan: RenderPlan, i: int) -> tuple[tuple, dict]:
-    """Frame i rendered, as the arguments of ``writer.write_frame``: ``(args, kwargs)``."""
-    result = renderer.render(plan.trajectory.T_world_cam[i], frame=i)
-    return (i, result.color, result.depth), {"depth_gt": result.depth_gt, "depth_raw": result.depth_raw,
-                                             "channels": frame_channel_images(result, plan.channels)}
+def frame_poses(plan: RenderPlan, i: int) -> FramePoses:
+    """The poses frame ``i`` is rendered at (its instant, a blurred exposure's sub-frames, a rolling
+    shutter's bands): what a worker's task carries."""
+    return plan.poses.frame(i) if plan.poses is not None else FramePoses(plan.trajectory.T_world_cam[i])
+
+
+def _render_frame(renderer: Renderer, plan: RenderPlan, i: int, poses: FramePoses | None = None) -> tuple[tuple,
+                                                                                                       dict]:
+    """Frame i rendered, as the arguments of ``writer.write_frame`` / ``encode_frame``: ``(args, kwargs)``;
+    ``poses`` default :func:`frame_poses` (a worker's plan has no trajectory: its task brings them)."""
+    poses = frame_poses(plan, i) if poses is None else poses
+    result = render_frame(renderer, poses, i)
+    kwargs = {"depth_gt": result.depth_gt, "depth_raw": result.depth_raw,
+              "channels": frame_channel_images(result, plan.channels)}
+    if plan.capture.stereo is not None:
+        kwargs["stereo"] = stereo_images(lambda offset: render_frame(renderer, poses, i, offset),
+                                         plan.intrinsics.fx, result, plan.capture.stereo,
+                                         lambda r: frame_channel_images(r, plan.channels))
+    return (i, result.color, result.depth), kwargs
 
 
 def _render_in_process(plan: RenderPlan, scene: Scene, writer: SequenceWriter, todo: Iterable[int], bar,
