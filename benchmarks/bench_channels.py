@@ -65,32 +65,61 @@ def one_run(outputs: tuple[str, ...], frames: int, changes: dict | None = None) 
         shutil.rmtree(out, ignore_errors=True)
 
 
+TARGETS = {("normal",): ">= 0.87 (<= +15 %)", ("normal_shading",): ">= 0.87 (<= +15 %)", ("flow",): ">= 0.8 (<= +25 %)",
+           "stereo": ">= 0.476 (<= 2.1x)", "motion blur S=8": ">= 0.114 (<= 8 x 1.1)"}
+
+
+def measure(frames: int, capture_only: bool) -> list[dict]:
+    """Run every case (printing the table) and return the rows (benchrows protocol): each case's wall
+    ms per frame against colour + depth only."""
+    import benchrows
+
+    one_run(("normal", "normal_shading", "flow"), 3)     # warm-up: imports, numba kernels, shaders
+    results = []
+    for outputs in ((), ()) if capture_only else RUNS:
+        wall, cpu = one_run(outputs, frames)
+        results.append((outputs, wall, cpu))
+    base_wall = min(w for o, w, _ in results if not o)
+    base_cpu = min(c for o, _, c in results if not o)
+    base_ms = 1000 * base_wall / frames
+    out = []
+    print(f"default scene, {frames} frames, VGA, one process, no video")
+    print(f"{'outputs':<22} {'ms/frame':>9} {'extra':>8} {'CPU ms/frame':>13} {'extra':>8}")
+    for outputs, wall, cpu in results:
+        name = ", ".join(outputs) or "(colour + depth)"
+        print(f"{name:<22} {1000 * wall / frames:9.1f} {wall / base_wall - 1:+8.1%} "
+              f"{1000 * cpu / frames:13.1f} {cpu / base_cpu - 1:+8.1%}")
+        if outputs:
+            out.append(benchrows.row(f"render + {name}, {frames} VGA frames: wall per frame", "ms",
+                                     1000 * wall / frames, peer=base_ms, peer_name="colour + depth only",
+                                     higher_is_better=False, target=TARGETS.get(outputs)))
+    print(f"{'capture':<22} {'ms/frame':>9} {'x c+d':>8} {'CPU ms/frame':>13} {'x c+d':>8}")
+    for name, changes, divisor in CAPTURE_RUNS:
+        n = max(1, frames // divisor)
+        wall, cpu = one_run((), n, changes)
+        per_wall, per_cpu = wall / n, cpu / n
+        print(f"{name:<22} {1000 * per_wall:9.1f} {per_wall / (base_wall / frames):7.2f}x "
+              f"{1000 * per_cpu:13.1f} {per_cpu / (base_cpu / frames):7.2f}x")
+        out.append(benchrows.row(f"render with {name}, {n} VGA frames: wall per frame", "ms", 1000 * per_wall,
+                                 peer=base_ms, peer_name="colour + depth only", higher_is_better=False,
+                                 target=TARGETS.get(name)))
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=60)
     parser.add_argument("--capture-only", action="store_true", help="only the capture keys (and colour + depth)")
     args = parser.parse_args()
-    one_run(("normal", "normal_shading", "flow"), 3)     # warm-up: imports, numba kernels, shaders
-    results = []
-    for outputs in ((), ()) if args.capture_only else RUNS:
-        wall, cpu = one_run(outputs, args.frames)
-        results.append((outputs, wall, cpu))
-    base_wall = min(w for o, w, _ in results if not o)
-    base_cpu = min(c for o, _, c in results if not o)
-    print(f"default scene, {args.frames} frames, VGA, one process, no video")
-    print(f"{'outputs':<22} {'ms/frame':>9} {'extra':>8} {'CPU ms/frame':>13} {'extra':>8}")
-    for outputs, wall, cpu in results:
-        name = ", ".join(outputs) or "(colour + depth)"
-        print(f"{name:<22} {1000 * wall / args.frames:9.1f} {wall / base_wall - 1:+8.1%} "
-              f"{1000 * cpu / args.frames:13.1f} {cpu / base_cpu - 1:+8.1%}")
-    print(f"{'capture':<22} {'ms/frame':>9} {'x c+d':>8} {'CPU ms/frame':>13} {'x c+d':>8}")
-    for name, changes, divisor in CAPTURE_RUNS:
-        frames = max(1, args.frames // divisor)
-        wall, cpu = one_run((), frames, changes)
-        per_wall, per_cpu = wall / frames, cpu / frames
-        print(f"{name:<22} {1000 * per_wall:9.1f} {per_wall / (base_wall / args.frames):7.2f}x "
-              f"{1000 * per_cpu:13.1f} {per_cpu / (base_cpu / args.frames):7.2f}x")
+    measure(args.frames, args.capture_only)
+
+
+def rows(quick: bool = False) -> list[dict]:
+    """The benchrows protocol: quick = 20 frames (the rolling shutter on one)."""
+    return measure(20 if quick else 60, False)
 
 
 if __name__ == "__main__":
-    main()
+    import benchrows
+
+    benchrows.run(main, rows)
