@@ -133,7 +133,8 @@ def test_blurred_colour_is_the_mean_of_sharp_sub_frames_and_depth_stays_sharp(bl
                                           video=False))
     scene = load_scene(blurred.parent / "scene.yaml")
     traj = trajectory_from_spec(scene.trajectory)
-    with Renderer(scene, scene.camera) as renderer:
+    # Drawn as the job drew, with the culling it recorded per mesh.
+    with Renderer(scene, scene.camera, culling=seq.manifest["renderer"]["culled_faces"]) as renderer:
         for i in range(3):
             poses = poses_at(traj.T_world_cam, traj.timestamps, exposure_instants(traj.timestamps[i], 0.03, 4))
             expected = mean_color([renderer.render(T).color for T in poses])

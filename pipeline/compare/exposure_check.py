@@ -90,9 +90,10 @@ def compare_exposure(seq: Any, scene_path: Path) -> ExposureResults | None:
         return None
     exposure, samples = float(block["exposure_s"]), int(block["samples"])
     scene = load_scene(scene_path)
-    back = (seq.manifest or {}).get("renderer", {}).get("back_faces") == "culled"
+    drawn = (seq.manifest or {}).get("renderer", {})   # re-rendered as the job drew: the same culling per mesh
+    culling = drawn.get("culled_faces") or ("back" if drawn.get("back_faces") == "culled" else None)
     figures, causes = [], []
-    with Renderer(scene, seq.intrinsics, cull_back_faces=back) as renderer:
+    with Renderer(scene, seq.intrinsics, culling=culling) as renderer:
         def mean_at(times: np.ndarray) -> np.ndarray:
             poses = poses_at(seq.T_world_cam, seq.timestamps, times)
             return mean_color([renderer.render(T).color for T in poses])
