@@ -19,7 +19,6 @@ Errors are one line naming the file and the key: ``data.yaml: scenes[1].sequence
 """
 from __future__ import annotations
 
-import difflib
 import hashlib
 import os
 from dataclasses import dataclass
@@ -27,11 +26,12 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError, model_validator
+from pydantic import Field, Strict, ValidationError
 
 from pipeline.errors import CamloopError
 from pipeline.scene.schema import MAX_FRAMES
-from pipeline.scene.schema_errors import error_from_validation, unknown_key_error
+from pipeline.scene.schema_errors import error_from_validation
+from pipeline.scene.schema_types import Section
 from pipeline.scene.yaml_io import read_yaml_mapping
 
 __all__ = ["DatasetSpec", "DatasetScene", "DatasetItem", "load_dataset", "item_seed", "MAX_SEQUENCES",
@@ -46,30 +46,14 @@ MAX_DATASET_BYTES = 1 << 20
 """1 MiB: a dataset file lists scene files (a line or two each)."""
 
 
-class _Section(BaseModel):
-    """A mapping of the dataset file: unknown keys are errors (with a did-you-mean hint)."""
-
-    model_config = ConfigDict(extra="forbid")
-
-    @model_validator(mode="before")
-    @classmethod
-    def _reject_unknown_keys(cls, data: Any) -> Any:
-        if isinstance(data, dict):
-            allowed = list(cls.model_fields)
-            for key in data:
-                if key not in allowed:
-                    close = difflib.get_close_matches(str(key), allowed, n=1)
-                    hint = f" (did you mean {close[0]!r}?)" if close else f" (allowed: {', '.join(allowed)})"
-                    raise unknown_key_error(str(key), hint)
-        return data
 
 
-class _Scene(_Section):
+class _Scene(Section):
     path: Annotated[str, Strict(), Field(min_length=1)]
     sequences: Annotated[int, Strict(), Field(ge=1, le=MAX_SEQUENCES)] = 1
 
 
-class _Dataset(_Section):
+class _Dataset(Section):
     seed: Annotated[int, Strict(), Field(ge=0)] = 0
     frames: Annotated[int, Strict(), Field(ge=1, le=MAX_FRAMES)] | None = None
     scenes: Annotated[list[_Scene], Field(min_length=1)]

@@ -10,15 +10,12 @@ section, e.g. for :meth:`pipeline.scene.Scene.from_meshes` or tests).
 """
 from __future__ import annotations
 
-import difflib
 import math
 from collections.abc import Sequence
 from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import (
-    BaseModel,
-    ConfigDict,
     Field,
     Strict,
     ValidationError,
@@ -36,7 +33,7 @@ from pipeline.geometry.transforms import check_rigid_transform, transform_from
 from pipeline.render.lens import check_distortion_folds
 from pipeline.scene.presets import DEPTH_SENSOR_PRESETS, NOISE_PRESETS
 from pipeline.scene.schema_capture import CameraCaptureKeys, SceneCaptureKeys, capture_spec
-from pipeline.scene.schema_errors import error_from_validation, first_message, key_error, unknown_key_error
+from pipeline.scene.schema_errors import error_from_validation, first_message, key_error
 from pipeline.scene.schema_outputs import Outputs
 from pipeline.scene.schema_types import (
     RGB,
@@ -47,6 +44,7 @@ from pipeline.scene.schema_types import (
     Num,
     PosCoord,
     PosNum,
+    Section,
     Side,
     Str,
     Unit,
@@ -96,22 +94,6 @@ def _tuple(value: Sequence[float] | None) -> tuple[float, ...] | None:
     return None if value is None else tuple(value)
 
 
-class _Section(BaseModel):
-    """A mapping of the scene file: unknown keys are errors (with a did-you-mean hint)."""
-
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
-
-    @model_validator(mode="before")
-    @classmethod
-    def _reject_unknown_keys(cls, data: Any) -> Any:
-        if isinstance(data, dict):
-            allowed = list(cls.model_fields)
-            for key in data:
-                if key not in allowed:
-                    close = difflib.get_close_matches(str(key), allowed, n=1)
-                    hint = f" (did you mean {close[0]!r}?)" if close else f" (allowed: {', '.join(allowed)})"
-                    raise unknown_key_error(str(key), hint)
-        return data
 
 
 def _norm(v: Sequence[float]) -> float:
@@ -135,7 +117,7 @@ def _same_point(a: Sequence[float], b: Sequence[float]) -> bool:
 # ----------------------------------------------------------------------------- meshes, camera
 
 
-class _Pose(_Section):
+class _Pose(Section):
     translation: Vec3 = [0.0, 0.0, 0.0]
     rotation_wxyz: Vec4 = [1.0, 0.0, 0.0, 0.0]
 
@@ -151,7 +133,7 @@ class _Pose(_Section):
                               np.asarray(self.translation, dtype=np.float64))
 
 
-class _Mesh(_Section):
+class _Mesh(Section):
     path: Str
     name: Str | None = None
     scale: Any = 1.0
@@ -184,7 +166,7 @@ class _Mesh(_Section):
                         T_world_mesh=T_world_mesh, up=self.up, color=_tuple(self.color))
 
 
-class _Camera(_Section, CameraCaptureKeys):
+class _Camera(Section, CameraCaptureKeys):
     width: Side
     height: Side
     fx: PosNum
@@ -224,7 +206,7 @@ def _intrinsics(section: _Camera | _DepthSensor, file: str | None, key: str) -> 
 # ----------------------------------------------------------------------------- trajectory
 
 
-class _Keyframe(_Section):
+class _Keyframe(Section):
     position: Vec3
     look_at: Vec3 | None = None
     rotation_wxyz: Vec4 | None = None
@@ -246,7 +228,7 @@ class _Keyframe(_Section):
         return Keyframe(tuple(self.position), _tuple(self.look_at), _tuple(self.rotation_wxyz))
 
 
-class _Trajectory(_Section):
+class _Trajectory(Section):
     type: Str = "keyframes"
     frames: Annotated[int, Strict(), Field(ge=1, le=MAX_FRAMES)] = 60
     fps: PosNum = 30.0
@@ -367,7 +349,7 @@ def validate_trajectory(section: Any, file: str | None = None) -> TrajectorySpec
 # ----------------------------------------------------------------------------- lights
 
 
-class _Light(_Section):
+class _Light(Section):
     type: Literal["directional", "point", "spot"]
     name: Str | None = None
     color: RGB = [1.0, 1.0, 1.0]
@@ -443,7 +425,7 @@ def _preset_error(value: Any, presets: dict) -> PydanticCustomError:
     return key_error(("preset",), f"must be one of {', '.join(presets)}, got {format_literal(value)}")
 
 
-class _HoleFilling(_Section):
+class _HoleFilling(Section):
     mode: Literal["farthest", "nearest"] = "farthest"
     size: Annotated[int, Strict(), Field(ge=3, le=15)] = 3
     iterations: Annotated[int, Strict(), Field(ge=1, le=10)] = 1
@@ -456,7 +438,7 @@ class _HoleFilling(_Section):
         return value
 
 
-class _DepthSensor(_Section):
+class _DepthSensor(Section):
     preset: Str | None = None
     width: Side | None = None
     height: Side | None = None
@@ -536,30 +518,30 @@ def _parse_T_color_depth(value: Any) -> list[list[float]]:
 # ----------------------------------------------------------------------------- noise
 
 
-class _Lateral(_Section):
+class _Lateral(Section):
     a_px: NonNeg
     b_px: NonNeg = 0.0
     edge_ratio: PosNum = 0.05
 
 
-class _Axial(_Section):
+class _Axial(Section):
     a: NonNeg
     b: NonNeg
     z0: NonNeg = 0.0
     c: NonNeg = 0.0
 
 
-class _Quantization(_Section):
+class _Quantization(Section):
     baseline: PosNum
     subpixel: PosNum
     focal: PosNum | None = None
 
 
-class _Grazing(_Section):
+class _Grazing(Section):
     max_angle_deg: Annotated[float, Strict(), Field(gt=0, le=90)]
 
 
-class _Range(_Section):
+class _Range(Section):
     min: NonNeg = 0.0
     max: PosNum | None = None
 
@@ -570,7 +552,7 @@ class _Range(_Section):
         return self
 
 
-class _Dark(_Section):
+class _Dark(Section):
     threshold: Unit
 
 
@@ -578,7 +560,7 @@ _NOISE_SPECS = {"lateral": LateralNoise, "axial": AxialNoise, "quantization": Qu
                 "grazing": GrazingDropout, "range": RangeDropout, "dark": DarkDropout}
 
 
-class _Noise(_Section):
+class _Noise(Section):
     preset: Str | None = None
     seed: Annotated[int, Strict(), Field(ge=0)] | None = None
     lateral: _Lateral | None = None
@@ -639,7 +621,7 @@ def validate_noise(section: Any, file: str | None = None) -> NoiseSpec:
 # ----------------------------------------------------------------------------- the whole file
 
 
-class _SceneFile(_Section, SceneCaptureKeys):
+class _SceneFile(Section, SceneCaptureKeys):
     meshes: Annotated[list[_Mesh], Field(min_length=1)]
     camera: _Camera
     trajectory: dict[str, Any]

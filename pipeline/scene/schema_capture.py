@@ -11,13 +11,12 @@ rendering is :mod:`pipeline.render.stereo` and :mod:`pipeline.render.exposure` (
 """
 from __future__ import annotations
 
-import difflib
 from dataclasses import dataclass
-from typing import Annotated, Any
+from typing import Annotated
 
-from pydantic import BaseModel, ConfigDict, Field, Strict, model_validator
+from pydantic import BaseModel, Field, Strict
 
-from pipeline.scene.schema_errors import unknown_key_error
+from pipeline.scene.schema_types import Section
 
 __all__ = ["CaptureSpec", "StereoSpec", "RollingShutterSpec", "Stereo", "RollingShutter", "capture_spec",
            "CameraCaptureKeys", "SceneCaptureKeys",
@@ -32,31 +31,13 @@ _NonNeg = Annotated[float, Strict(), Field(ge=0)]
 _PosInt = Annotated[int, Strict(), Field(ge=1)]
 
 
-class _Keys(BaseModel):
-    """A mapping whose unknown keys are errors with a did-you-mean hint (like the schema's sections)."""
-
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
-
-    @model_validator(mode="before")
-    @classmethod
-    def _reject_unknown_keys(cls, data: Any) -> Any:
-        if isinstance(data, dict):
-            allowed = list(cls.model_fields)
-            for key in data:
-                if key not in allowed:
-                    close = difflib.get_close_matches(str(key), allowed, n=1)
-                    hint = f" (did you mean {close[0]!r}?)" if close else f" (allowed: {', '.join(allowed)})"
-                    raise unknown_key_error(str(key), hint)
-        return data
-
-
-class Stereo(_Keys):
+class Stereo(Section):
     """``stereo:``: the right camera ``baseline`` metres along the colour camera's +x."""
 
     baseline: _PosNum
 
 
-class RollingShutter(_Keys):
+class RollingShutter(Section):
     """``camera.rolling_shutter:``: ``readout`` seconds from the first row to the last, bands of rows."""
 
     readout: _NonNeg

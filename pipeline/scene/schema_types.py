@@ -2,14 +2,17 @@
 coordinates, image sides, vectors and colours, and the validators of single keys they share."""
 from __future__ import annotations
 
+import difflib
 import math
-from typing import Annotated
+from typing import Annotated, Any
 
-from pydantic import AfterValidator, Field, Strict
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, Strict, model_validator
 
 from pipeline.checks import MAX_IMAGE_SIDE
+from pipeline.scene.schema_errors import unknown_key_error
 
 __all__ = [
+    "Section",
     "MAX_COORDINATE",
     "Num",
     "Coord",
@@ -79,3 +82,21 @@ def distortion_length(value: list[float] | None) -> list[float] | None:
     if value is not None and len(value) not in (0, 4, 5, 8):
         raise ValueError("must have 4, 5 or 8 coefficients [k1, k2, p1, p2[, k3[, k4, k5, k6]]]")
     return value
+
+
+class Section(BaseModel):
+    """A mapping of a camloop YAML file (scene, dataset): unknown keys are errors with a did-you-mean hint."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _reject_unknown_keys(cls, data: Any) -> Any:
+        if isinstance(data, dict):
+            allowed = list(cls.model_fields)
+            for key in data:
+                if key not in allowed:
+                    close = difflib.get_close_matches(str(key), allowed, n=1)
+                    hint = f" (did you mean {close[0]!r}?)" if close else f" (allowed: {', '.join(allowed)})"
+                    raise unknown_key_error(str(key), hint)
+        return data
