@@ -1,10 +1,15 @@
 """Small procedural test scenes shared by the test files (import as ``from scenes import ...``)."""
 from __future__ import annotations
 
+import hashlib
 import json
+import os
 from pathlib import Path
 
 import trimesh
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 def write_small_room(folder: Path, name: str = "room.ply", coloured: bool = True) -> Path:
@@ -35,3 +40,25 @@ def as_if_camloop_wrote_it(root: Path) -> None:
     manifest = json.loads((root / "manifest.json").read_text())
     manifest["files"] = checksum_files(root)
     (root / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+
+
+def write_room_scene(folder: Path, scene: dict, name: str = "scene.yaml") -> Path:
+    """``folder``/``name``: the scene mapping ``scene`` as YAML, beside :func:`write_small_room`'s room.ply."""
+    folder.mkdir(parents=True, exist_ok=True)
+    write_small_room(folder)
+    path = folder / name
+    path.write_text(yaml.safe_dump(scene))
+    return path
+
+
+def tree_digest(folder: Path, skip_name: str | None = None) -> dict[str, str]:
+    """sha256 of every file below ``folder`` by relative path (files whose name holds ``skip_name`` left out)."""
+    return {p.relative_to(folder).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob("*")) if p.is_file() and not (skip_name and skip_name in p.name)}
+
+
+def cli_env() -> dict[str, str]:
+    """The environment of a ``python -m pipeline`` subprocess: this checkout first on PYTHONPATH, OSMesa."""
+    path = os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")]))
+    return dict(os.environ, PYTHONPATH=path, PYOPENGL_PLATFORM="osmesa")
+

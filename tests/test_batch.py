@@ -16,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scenes import write_small_room
+from scenes import cli_env as env
+from scenes import tree_digest, write_small_room
 
 from pipeline.cli.main import main
 from pipeline.jobs.lock import LOCK_FILE, FolderLock
@@ -54,14 +55,6 @@ def make_dataset(folder: Path, frames: int = 4, sphere: int = 2, orbit: int = 1)
     return path
 
 
-def tree_digest(folder: Path) -> dict[str, str]:
-    return {p.relative_to(folder).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(folder.rglob("*")) if p.is_file()}
-
-
-def env() -> dict[str, str]:
-    path = os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")]))
-    return dict(os.environ, PYTHONPATH=path, PYOPENGL_PLATFORM="osmesa")
 
 
 def one_line(capsys) -> str:

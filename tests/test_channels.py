@@ -8,15 +8,13 @@ for leaves the folder as it was.
 """
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
-import yaml
-from scenes import write_small_room
+from scenes import tree_digest, write_room_scene
 
 from pipeline.cli.main import build_parser, main
 from pipeline.errors import CamloopError
@@ -34,15 +32,8 @@ SCENE = {
 
 
 def make_scene(folder: Path, **changes) -> Path:
-    write_small_room(folder)
-    path = folder / "scene.yaml"
-    path.write_text(yaml.safe_dump({**SCENE, **changes}))
-    return path
+    return write_room_scene(folder, {**SCENE, **changes})
 
-
-def tree_digest(folder: Path) -> dict[str, str]:
-    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
 # --------------------------------------------------------------------------------------------- names

@@ -5,15 +5,14 @@ would make them: the sub-frames never averaged, the shutter opening at the frame
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
-from scenes import as_if_camloop_wrote_it, write_small_room
+import scenes
+from scenes import as_if_camloop_wrote_it, write_room_scene
 
 from pipeline.errors import CamloopError
 from pipeline.render.exposure import exposure_instants, mean_color, poses_at
@@ -31,16 +30,11 @@ SCENE = {
 
 
 def make_scene(folder: Path, **changes) -> Path:
-    folder.mkdir(parents=True, exist_ok=True)
-    write_small_room(folder)
-    path = folder / "scene.yaml"
-    path.write_text(yaml.safe_dump({**SCENE, **changes}))
-    return path
+    return write_room_scene(folder, {**SCENE, **changes})
 
 
 def tree_digest(folder: Path) -> dict[str, str]:
-    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(folder.rglob("*")) if p.is_file() and "scene.yaml" not in p.name}
+    return scenes.tree_digest(folder, skip_name="scene.yaml")
 
 
 # --------------------------------------------------------------------------------------------- fast

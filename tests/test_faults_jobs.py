@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scenes import cli_env as env
 from scenes import write_small_room
 
 from pipeline.formats.sequence import SequenceWriter
@@ -67,10 +68,6 @@ def snapshot(root: Path) -> dict[str, str]:
                 out[rel] = hashlib.sha256(path.read_bytes()).hexdigest()
     return out
 
-
-def env() -> dict[str, str]:
-    path = os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")]))
-    return dict(os.environ, PYTHONPATH=path, PYOPENGL_PLATFORM="osmesa")
 
 
 def camloop(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:

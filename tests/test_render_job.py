@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import os
 import signal
@@ -13,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scenes import write_small_room
+from scenes import tree_digest, write_small_room
 
 from pipeline.cli.main import build_parser, main
 from pipeline.errors import CamloopError
@@ -41,10 +40,6 @@ def make_scene(folder: Path, frames: int = 6, w: int = 96, h: int = 72) -> Path:
     scene.write_text(SCENE_YAML.format(w=w, h=h, f=f, cx=(w - 1) / 2, cy=(h - 1) / 2, frames=frames))
     return scene
 
-
-def tree_digest(folder: Path) -> dict[str, str]:
-    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
 def run_cli(*args: str, **kw) -> subprocess.CompletedProcess:

@@ -6,14 +6,12 @@ top, each band at its first row's instant.
 """
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
-from scenes import write_small_room
+from scenes import tree_digest, write_room_scene
 
 from pipeline.errors import CamloopError
 from pipeline.formats.tum import read_groundtruth
@@ -31,16 +29,8 @@ SCENE = {
 
 
 def make_scene(folder: Path, **changes) -> Path:
-    folder.mkdir(parents=True, exist_ok=True)
-    write_small_room(folder)
-    path = folder / "scene.yaml"
-    path.write_text(yaml.safe_dump({**SCENE, **changes}))
-    return path
+    return write_room_scene(folder, {**SCENE, **changes})
 
-
-def tree_digest(folder: Path) -> dict[str, str]:
-    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
 def test_bands_and_row_instants_follow_the_convention():

@@ -8,7 +8,6 @@ and small (tiny images, few frames) and leave no process behind.
 """
 from __future__ import annotations
 
-import hashlib
 import os
 import signal
 import subprocess
@@ -17,7 +16,8 @@ import time
 from pathlib import Path
 
 import pytest
-from scenes import write_small_room
+from scenes import cli_env as env
+from scenes import tree_digest, write_small_room
 
 from pipeline.cli.main import main
 from pipeline.cli.render import workers_arg
@@ -44,14 +44,6 @@ def make_scene(folder: Path, frames: int = 6, w: int = 48, h: int = 36) -> Path:
     return path
 
 
-def tree_digest(folder: Path) -> dict[str, str]:
-    return {p.relative_to(folder).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(folder.rglob("*")) if p.is_file()}
-
-
-def env() -> dict[str, str]:
-    path = os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")]))
-    return dict(os.environ, PYTHONPATH=path, PYOPENGL_PLATFORM="osmesa")
 
 
 def ray_processes() -> dict[int, str]:

@@ -6,15 +6,13 @@ right camera placed on the wrong side.
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
-from scenes import as_if_camloop_wrote_it, write_small_room
+from scenes import as_if_camloop_wrote_it, tree_digest, write_room_scene
 
 from pipeline.cli.main import main
 from pipeline.errors import CamloopError
@@ -33,16 +31,8 @@ SCENE = {
 
 
 def make_scene(folder: Path, **changes) -> Path:
-    folder.mkdir(parents=True, exist_ok=True)
-    write_small_room(folder)
-    path = folder / "scene.yaml"
-    path.write_text(yaml.safe_dump({**SCENE, **changes}))
-    return path
+    return write_room_scene(folder, {**SCENE, **changes})
 
-
-def tree_digest(folder: Path) -> dict[str, str]:
-    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
 # --------------------------------------------------------------------------------------------- fast
