@@ -81,6 +81,7 @@ def _check(name: str, label: str, figs: list[ExposureFigures], attr: str) -> Seq
 
 def compare_exposure(seq: Any, scene_path: Path) -> ExposureResults | None:
     """The motion-blur pass of a sequence (None when its frames are sharp)."""
+    from pipeline.render.culling import recorded_culling
     from pipeline.render.exposure import exposure_instants, mean_color, poses_at
     from pipeline.render.renderer import Renderer
     from pipeline.scene import load_scene
@@ -90,8 +91,8 @@ def compare_exposure(seq: Any, scene_path: Path) -> ExposureResults | None:
         return None
     exposure, samples = float(block["exposure_s"]), int(block["samples"])
     scene = load_scene(scene_path)
-    drawn = (seq.manifest or {}).get("renderer", {})   # re-rendered as the job drew: the same culling per mesh
-    culling = drawn.get("culled_faces") or ("back" if drawn.get("back_faces") == "culled" else None)
+    # Re-rendered as the job drew: the culling it recorded per mesh.
+    culling = recorded_culling((seq.manifest or {}).get("renderer", {}), len(scene.meshes))
     figures, causes = [], []
     with Renderer(scene, seq.intrinsics, culling=culling) as renderer:
         def mean_at(times: np.ndarray) -> np.ndarray:

@@ -150,8 +150,7 @@ class FaceView:
         self.culling = tuple(culling)
         self._cull_of: dict[int, str] = {}
         self.intrinsics = intrinsics
-        self._way = ("culled" if all(m == "back" for m in self.culling) else
-                     "two-sided" if all(m == "none" for m in self.culling) else "per mesh")
+        self._way = pyrender_patches.culling_way(self.culling)
         node_class = pyrender_patches.ordered_node_class(pyrender)
         order = itertools.count()
         self._pr_scene = pyrender.Scene(bg_color=np.zeros(4), ambient_light=np.zeros(3))
@@ -190,14 +189,8 @@ class FaceView:
         """
         self._pr_scene.set_pose(self._camera_node, _conventions.opengl_from_opencv(T_world_cam))
         draw = self._patches.read_color_rgba
-        if self._way == "culled":
+        with self._patches.culled_as(self._pyrender, self._offscreen, self._way, self._cull_of):
             rgba = draw(self._offscreen, self._pr_scene, self._flags, self._seg_node_map)
-        elif self._way == "two-sided":
-            with self._patches.culling_disabled(self._pyrender):
-                rgba = draw(self._offscreen, self._pr_scene, self._flags, self._seg_node_map)
-        else:
-            with self._patches.face_culling(self._pyrender, self._offscreen, self._cull_of):
-                rgba = draw(self._offscreen, self._pr_scene, self._flags, self._seg_node_map)
         ids = np.ascontiguousarray(rgba).view("<u4")[..., 0] & 0xFFFFFF
         return ids.astype(np.int32) - 1
 

@@ -52,7 +52,7 @@ from typing import Any
 
 __all__ = ["install", "two_sided_shader_dir", "culling_disabled", "face_culling", "ordered_node_class",
            "FRONT_NORMAL_LINE", "use_face_index_shader", "face_index_shader_dir", "read_color_rgba",
-           "SEGMENTATION_COLOR_UNIFORM"]
+           "SEGMENTATION_COLOR_UNIFORM", "culling_way", "culled_as"]
 
 FRONT_NORMAL_LINE = "vec3 n = normalize(get_normal());"
 """The line of pyrender's ``shaders/mesh.frag`` that the two-sided lighting patch extends."""
@@ -300,3 +300,27 @@ def ordered_node_class(pyrender: Any) -> type:
             return self._camloop_order
 
     return OrderedNode
+
+
+def culling_way(modes: Any) -> str:
+    """How a view with these per-mesh culling modes draws: ``"culled"`` (every mesh's back faces: stock
+    pyrender), ``"two-sided"`` (nothing culled: patch 3) or ``"per mesh"`` (patch 7)."""
+    modes = tuple(modes)
+    if all(m == "back" for m in modes):
+        return "culled"
+    return "two-sided" if all(m == "none" for m in modes) else "per mesh"
+
+
+@contextmanager
+def culled_as(pyrender: Any, offscreen: Any, way: str, cull_of: dict[int, str]) -> Iterator[None]:
+    """Within the block, ``offscreen``'s draws cull as :func:`culling_way`'s ``way`` says (``cull_of``:
+    the mode of each primitive, for ``"per mesh"``)."""
+    if way == "culled":
+        yield
+    elif way == "two-sided":
+        with culling_disabled(pyrender):
+            yield
+    else:
+        with face_culling(pyrender, offscreen, cull_of):
+            yield
+

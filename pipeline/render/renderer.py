@@ -37,7 +37,7 @@ Conventions
   uses as ground truth: an open surface (a wall, a leaf) is seen and labelled from both sides,
   identically in the colour, depth and instance passes, and lit from both sides with its own normal
   (:mod:`pipeline.render.pyrender_patches`, patches 2 and 3). ``culling`` may cull a side per mesh
-  in every pass (patch 5); :mod:`pipeline.render.culling` chooses the sides no camera sees first,
+  in every pass (patch 7); :mod:`pipeline.render.culling` chooses the sides no camera sees first,
   and the render job culls those.
 - Colour is deterministic, run to run and process to process (OSMesa software rasterisation,
   no multisampling, pyrender's node order pinned: patch 4). Textures and vertex colours are kept
@@ -255,9 +255,8 @@ class _CameraView:
         self._patches = pyrender_patches
         self.segmentation = segmentation
         # Three ways to draw: stock pyrender culling everything (all "back"), two-sided everywhere
-        # (patch 3), or each mesh as it was given (patch 5).
-        self._way = ("culled" if all(m == "back" for m in culling) else
-                     "two-sided" if all(m == "none" for m in culling) else "per mesh")
+        # (patch 3), or each mesh as it was given (patch 7).
+        self._way = pyrender_patches.culling_way(culling)
         self._cull_of: dict[int, str] = {}
         node_class = pyrender_patches.ordered_node_class(pyrender)
         order = itertools.count()   # insertion index = node hash: the same set order in every process
@@ -305,12 +304,7 @@ class _CameraView:
 
     def _draw(self, flags: Any, **kwargs: Any) -> Any:
         """One pyrender pass, with culling as this view wants it in every pass."""
-        if self._way == "culled":
-            return self._offscreen.render(self._pr_scene, flags=flags, **kwargs)
-        if self._way == "two-sided":
-            with self._patches.culling_disabled(self._pyrender):
-                return self._offscreen.render(self._pr_scene, flags=flags, **kwargs)
-        with self._patches.face_culling(self._pyrender, self._offscreen, self._cull_of):
+        with self._patches.culled_as(self._pyrender, self._offscreen, self._way, self._cull_of):
             return self._offscreen.render(self._pr_scene, flags=flags, **kwargs)
 
     def frame(self, T_world_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
@@ -398,7 +392,6 @@ class Renderer:
         self.segmentation = bool(segmentation)
         self.znear, self.zfar = znear, zfar
         self.culling = _check_culling(culling, len(scene.meshes))
-        self.cull_back_faces = all(m == "back" for m in self.culling)
         self.sensor = sensor
         self.rig = sensor.rig if sensor is not None else None
         self._color_lens = _lens_for(intr) if sensor is not None else None
