@@ -403,3 +403,14 @@ def read_depth_png(path: str | os.PathLike, depth_scale: float = DEPTH_SCALE) ->
             f"depth PNG must be 16-bit single channel, got {bits}-bit with {channels} channel(s)", file=str(path)
         )
     return decode_depth(raw, depth_scale)
+
+
+def srgb_to_linear(c: np.ndarray) -> np.ndarray:
+    """sRGB-encoded values in [0, 1] -> linear light (IEC 61966-2-1), the inverse of the display curve."""
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def linear_to_srgb(c: np.ndarray) -> np.ndarray:
+    """Linear values in [0, 1] -> sRGB encoding (IEC 61966-2-1)."""
+    return np.where(c <= 0.0031308, 12.92 * c, 1.055 * np.power(c, 1.0 / 2.4) - 0.055)
+

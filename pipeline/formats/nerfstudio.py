@@ -28,7 +28,7 @@ import trimesh
 from numpy.typing import ArrayLike, NDArray
 
 from pipeline.errors import CamloopError
-from pipeline.formats.io import DEPTH_SCALE
+from pipeline.formats.io import DEPTH_SCALE, linear_to_srgb, srgb_to_linear
 from pipeline.geometry.camera import Intrinsics
 from pipeline.geometry.conventions import nerfstudio_intrinsics, opencv_from_opengl, opengl_from_opencv
 
@@ -205,14 +205,8 @@ def sample_surface_points(
     return points, colors
 
 
-def _srgb_to_linear(c: NDArray) -> NDArray:
-    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
-
-
 def _linear_to_srgb_bytes(c: NDArray) -> NDArray[np.uint8]:
-    c = np.clip(c, 0.0, 1.0)
-    encoded = np.where(c <= 0.0031308, 12.92 * c, 1.055 * np.power(c, 1.0 / 2.4) - 0.055)
-    return np.round(encoded * 255.0).astype(np.uint8)
+    return np.round(linear_to_srgb(np.clip(c, 0.0, 1.0)) * 255.0).astype(np.uint8)
 
 
 def _surface_colours(part: trimesh.Trimesh, faces: NDArray, bary: NDArray) -> NDArray[np.uint8]:
@@ -229,9 +223,9 @@ def _surface_colours(part: trimesh.Trimesh, faces: NDArray, bary: NDArray) -> ND
             factor = getattr(material, "baseColorFactor", None)
             if factor is None or np.all(np.asarray(factor)[:3] == 255):
                 return texel
-            return _linear_to_srgb_bytes(_srgb_to_linear(texel / 255.0) * np.asarray(factor)[:3] / 255.0)
+            return _linear_to_srgb_bytes(srgb_to_linear(texel / 255.0) * np.asarray(factor)[:3] / 255.0)
     if visual.kind == "vertex":
-        linear = _srgb_to_linear(np.asarray(visual.vertex_colors, dtype=np.float64)[:, :3] / 255.0)
+        linear = srgb_to_linear(np.asarray(visual.vertex_colors, dtype=np.float64)[:, :3] / 255.0)
         return _linear_to_srgb_bytes(np.einsum("nk,nkd->nd", bary, linear[corners]))
     if visual.kind == "face":
         return np.asarray(visual.face_colors)[faces, :3].astype(np.uint8)

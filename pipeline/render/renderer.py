@@ -63,6 +63,7 @@ import trimesh
 
 from pipeline.checks import check_intrinsics
 from pipeline.formats.channels import NORMAL, NORMAL_SHADING, channels_from_outputs, needs_faces
+from pipeline.formats.io import linear_to_srgb, srgb_to_linear
 from pipeline.geometry import conventions as _conventions
 from pipeline.geometry.camera import Intrinsics
 from pipeline.geometry.transforms import check_rigid_transform
@@ -155,16 +156,6 @@ def _light_pose(position: np.ndarray | None, direction: np.ndarray | None) -> np
     return T
 
 
-def _srgb_to_linear(c: np.ndarray) -> np.ndarray:
-    """sRGB-encoded values in [0, 1] -> linear (IEC 61966-2-1), the inverse of the display curve."""
-    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
-
-
-def _linear_to_srgb(c: np.ndarray) -> np.ndarray:
-    """Linear values in [0, 1] -> sRGB encoding (IEC 61966-2-1)."""
-    return np.where(c <= 0.0031308, 12.92 * c, 1.055 * np.power(c, 1.0 / 2.4) - 0.055)
-
-
 def _texture_image(part: trimesh.Trimesh) -> Any:
     visual = part.visual
     if visual.kind != "texture" or visual.uv is None:
@@ -201,7 +192,7 @@ def _merge_untextured(parts: Sequence[trimesh.Trimesh]) -> list[trimesh.Trimesh]
             material = getattr(part.visual, "material", None)
             rgba = getattr(material, "main_color", None) if part.visual.defined else None
             linear = np.asarray(_UNTEXTURED_RGBA) if rgba is None else np.asarray(rgba, dtype=np.float64) / 255.0
-            encoded = np.append(_linear_to_srgb(linear[:3]), linear[3:4] if linear.size > 3 else 1.0)
+            encoded = np.append(linear_to_srgb(linear[:3]), linear[3:4] if linear.size > 3 else 1.0)
             colours = np.tile(np.round(encoded * 255).astype(np.uint8), (len(part.vertices), 1))
         coloured.append(trimesh.Trimesh(part.vertices, part.faces, vertex_normals=part.vertex_normals,
                                         vertex_colors=colours, process=False))
@@ -231,7 +222,7 @@ def _mesh_primitives(pyrender: Any, scene_mesh: Any, default_material: Any, doub
                 # them into its linear result before the display gamma: linearise them, as
                 # it does texture texels, so they show as authored instead of washed out.
                 colour = primitive.color_0.astype(np.float64)
-                colour[:, :3] = _srgb_to_linear(colour[:, :3])
+                colour[:, :3] = srgb_to_linear(colour[:, :3])
                 primitive.color_0 = colour.astype(np.float32)
             primitives.append(primitive)
     return primitives
